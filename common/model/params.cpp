@@ -37,15 +37,25 @@ MountLimits MountLimits::from_json(const Json& j, const std::string& context) {
   const auto u = r.numbers("u_max_nm", 2, Range::positive());
   l.u_max = {u[0], u[1]};
   l.min_altitude_deg = r.number_or("min_altitude_deg", Range::closed(-10.0, 89.0), 0.0);
+  l.max_altitude_deg = r.number_or("max_altitude_deg", Range::closed(l.min_altitude_deg + 1.0, 90.0), 90.0);
+  const auto wrap = r.numbers_or("azimuth_range_deg", 2, Range::closed(-540.0, 540.0), {-270.0, 270.0});
+  if (!(wrap[1] - wrap[0] >= 360.0))
+    throw ConfigError(r.field("azimuth_range_deg") + ": [" + format_number(wrap[0]) + ", " + format_number(wrap[1]) +
+                      "] must span at least 360 deg (every azimuth reachable), each end in [-540, 540]");
+  l.azimuth_range_deg = {wrap[0], wrap[1]};
+  l.end_stop_margin_deg = r.number_or("end_stop_margin_deg", Range{0.0, 10.0, true, true}, 1.0);
   const auto v = r.numbers_or("v_max_deg_s", 2, Range{0.0, 90.0, true, false}, {5.0, 5.0});
   const auto a = r.numbers_or("a_max_deg_s2", 2, Range{0.0, 90.0, true, false}, {2.0, 2.0});
+  const auto jk = r.numbers_or("j_max_deg_s3", 2, Range{0.0, 900.0, true, false}, {8.0, 8.0});
   l.v_max_deg_s = {v[0], v[1]};
   l.a_max_deg_s2 = {a[0], a[1]};
+  l.j_max_deg_s3 = {jk[0], jk[1]};
+  l.track_fraction = r.number_or("track_fraction", Range{0.0, 1.0, true, false}, 0.5);
   l.on_target_arcsec = r.number_or("on_target_arcsec", Range{0.0, 3600.0, true, false}, 1.0);
   if (r.has("park")) {
     ObjectReader park = r.child("park");
     l.park_deg = {park.number("az_deg", Range{0.0, 360.0, false, true}),
-                  park.number("alt_deg", Range::closed(l.min_altitude_deg, 90.0))};
+                  park.number("alt_deg", Range::closed(l.min_altitude_deg, l.max_altitude_deg))};
     park.finish();
   }
   l.max_offset_arcsec = r.number_or("max_offset_arcsec", Range{0.0, 36000.0, true, false}, 3600.0);

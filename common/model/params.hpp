@@ -29,12 +29,18 @@ struct TelescopeParams {
   Json to_json() const;
 };
 
-/// Mount limits used by the controllers (torque) and scenarios (altitude).
+/// Mount limits used by the controllers (torque, soft limits, slews), the ephemeris (altitude,
+/// cable wrap, keyhole) and the plant (hard end-stops).
 struct MountLimits {
   Eigen::Vector2d u_max = {60.0, 15.0};  ///< |u_i| <= u_max,i (N m); erratum 5 of DESIGN.md §3
-  double min_altitude_deg = 0.0;         ///< a target below this is rejected
-  Eigen::Vector2d v_max_deg_s = {5.0, 5.0};   ///< slew planner velocity limit per axis
-  Eigen::Vector2d a_max_deg_s2 = {2.0, 2.0};  ///< slew planner acceleration limit per axis
+  double min_altitude_deg = 0.0;         ///< soft limit of q2; a target below this is rejected
+  double max_altitude_deg = 90.0;        ///< soft limit of q2 (the zenith, or below it)
+  Eigen::Vector2d azimuth_range_deg = {-270.0, 270.0};  ///< soft limits of q1: the cable wrap
+  double end_stop_margin_deg = 1.0;  ///< the plant's hard end-stops lie this far beyond the soft limits
+  Eigen::Vector2d v_max_deg_s = {5.0, 5.0};    ///< slew planner velocity limit per axis
+  Eigen::Vector2d a_max_deg_s2 = {2.0, 2.0};   ///< slew planner acceleration limit per axis
+  Eigen::Vector2d j_max_deg_s3 = {8.0, 8.0};   ///< slew planner jerk limit per axis
+  double track_fraction = 0.5;  ///< a track may need at most this share of each v/a/j limit (else: keyhole)
   double on_target_arcsec = 1.0;              ///< |error| below this on both axes: on target
   Eigen::Vector2d park_deg = {0.0, 90.0};     ///< azimuth, altitude the mount parks at
   double max_offset_arcsec = 3600.0;          ///< the largest pointing offset an operator may set per axis
