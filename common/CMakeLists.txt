@@ -30,9 +30,9 @@ target_link_libraries(lmt_dds PUBLIC lmt_util lmt_idl CycloneDDS::ddsc)
 add_library(lmt_service service/daemon.cpp service/commands.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_dds Threads::Threads)
 
-# motion: slew planning.
-add_library(lmt_motion motion/slew.cpp)
-target_link_libraries(lmt_motion PUBLIC lmt_astro)
+# motion: slew planning (quintic slews; jerk-limited profiles and joining a target).
+add_library(lmt_motion motion/slew.cpp motion/profile.cpp)
+target_link_libraries(lmt_motion PUBLIC lmt_astro lmt_model)
 
 # mirror: the liquid mirror's spin drive (DC motor + rotating fluid) and its speed control.
 add_library(lmt_mirror mirror/drive.cpp mirror/spin_control.cpp)

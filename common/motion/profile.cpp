@@ -1,0 +1,185 @@
+#include "motion/profile.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+
+namespace lmt::motion {
+namespace {
+
+double checked(const std::string& name, double x, const Range& range) {
+  if (!range.contains(x)) {
+    std::ostringstream s;
+    s << name << ": " << x << " is outside the allowed range " << range.describe();
+    throw ConfigError(s.str());
+  }
+  return x;
+}
+
+/// Time of a phase that changes the velocity by dv >= 0 from and to zero acceleration: jerk j
+/// for a/j, acceleration a for dv/a - a/j, jerk -j for a/j when dv >= a^2/j; otherwise a
+/// triangle of acceleration, jerk +-j for sqrt(dv/j) each (dv = j t^2).
+double phase_time(double dv, const AxisLimits& L) {
+  return dv * L.j >= L.a * L.a ? dv / L.a + L.a / L.j : 2.0 * std::sqrt(dv / L.j);
+}
+
+/// Distance of a phase from velocity va to vb: the velocity is point-symmetric about the phase's
+/// midpoint (the acceleration is symmetric in time), so its mean is (va + vb) / 2.
+double phase_distance(double va, double vb, const AxisLimits& L) {
+  return 0.5 * (va + vb) * phase_time(std::abs(vb - va), L);
+}
+
+}  // namespace
+
+void AxisLimits::validate(const std::string& context) const {
+  checked(context + ".v", v, Range::positive());
+  checked(context + ".a", a, Range::positive());
+  checked(context + ".j", j, Range::positive());
+}
+
+std::array<AxisLimits, 2> axis_limits(const model::MountLimits& m) {
+  constexpr double r = std::numbers::pi / 180.0;
+  std::array<AxisLimits, 2> l;
+  for (int i = 0; i < 2; ++i) l[i] = {m.v_max_deg_s[i] * r, m.a_max_deg_s2[i] * r, m.j_max_deg_s3[i] * r};
+  return l;
+}
+
+AxisProfile::AxisProfile(double p0, double v0, double p1, const AxisLimits& L) : p0_(p0), v0_(v0), p1_(p1) {
+  L.validate("AxisProfile.limits");
+  checked("AxisProfile.p0", p0, Range::any());
+  checked("AxisProfile.p1", p1, Range::any());
+  checked("AxisProfile.v0", v0, Range::closed(-L.v, L.v));
+
+  // Plan in a frame (sign s) where the target lies at or beyond the point a pure stop reaches;
+  // the peak velocity then points along +s and lies in [max(w0, 0), v].
+  const double h = p1 - p0;
+  const double s = h >= phase_distance(v0, 0.0, L) ? 1.0 : -1.0;
+  const double d = s * h, w0 = s * v0;
+  const auto D = [&](double vp) { return phase_distance(w0, vp, L) + phase_distance(vp, 0.0, L); };
+  double vp = L.v, cruise = 0;
+  if (D(L.v) <= d) {
+    cruise = (d - D(L.v)) / L.v;
+  } else {  // D strictly increasing on [lo, v] with D(lo) <= d < D(v): bisect to the last bit
+    double lo = std::max(w0, 0.0), hi = L.v;
+    for (int k = 0; k < 200; ++k) {
+      const double mid = 0.5 * (lo + hi);
+      if (mid <= lo || mid >= hi) break;
+      (D(mid) <= d ? lo : hi) = mid;
+    }
+    vp = lo;
+  }
+  peak_ = s * vp;
+
+  // The seven segments (duration, jerk in the planning frame); empty ones are dropped.
+  const auto shape = [&](double dv) {  // (jerk time, constant-acceleration time) of a phase
+    if (dv * L.j >= L.a * L.a) return std::pair{L.a / L.j, std::max(0.0, dv / L.a - L.a / L.j)};
+    return std::pair{std::sqrt(dv / L.j), 0.0};
+  };
+  const auto [tj1, ta1] = shape(vp - w0);
+  const auto [tj2, ta2] = shape(vp);
+  const std::array<std::pair<double, double>, 7> pieces{
+      {{tj1, L.j}, {ta1, 0.0}, {tj1, -L.j}, {cruise, 0.0}, {tj2, -L.j}, {ta2, 0.0}, {tj2, L.j}}};
+  AxisSample x{p0, v0, 0.0, 0.0};
+  double t = 0;
+  for (const auto& [T, jerk] : pieces) {
+    if (!(T > 0)) continue;
+    x.j = s * jerk;
+    segments_[static_cast<std::size_t>(n_++)] = {t, x};
+    // Exact integral of constant jerk over T.
+    x = {x.p + T * (x.v + T * (x.a / 2 + T * x.j / 6)), x.v + T * (x.a + T * x.j / 2), x.a + T * x.j, 0.0};
+    t += T;
+  }
+  duration_ = t;
+}
+
+AxisSample AxisProfile::at(double t) const {
+  if (!(t > 0) || n_ == 0) return t >= duration_ ? AxisSample{p1_, 0, 0, 0} : AxisSample{p0_, v0_, 0, 0};
+  if (t >= duration_) return {p1_, 0, 0, 0};
+  int k = n_ - 1;
+  while (segments_[static_cast<std::size_t>(k)].t0 > t) --k;
+  const auto& seg = segments_[static_cast<std::size_t>(k)];
+  const double u = t - seg.t0;
+  const AxisSample& x = seg.start;
+  return {x.p + u * (x.v + u * (x.a / 2 + u * x.j / 6)), x.v + u * (x.a + u * x.j / 2), x.a + u * x.j, x.j};
+}
+
+std::vector<double> AxisProfile::switch_times() const {
+  std::vector<double> t;
+  for (int k = 0; k < n_; ++k) t.push_back(segments_[static_cast<std::size_t>(k)].t0);
+  t.push_back(duration_);
+  return t;
+}
+
+namespace {
+
+std::array<AxisProfile, 2> plan_error(double t0_s, const Eigen::Vector2d& q0, const Eigen::Vector2d& qd0,
+                                      const astro::ReferencePoint& target, const std::array<AxisLimits, 2>& limits,
+                                      const TargetBounds& bounds) {
+  checked("JoinPlan.t0_s", t0_s, Range::any());
+  std::array<AxisLimits, 2> reduced;
+  for (int i = 0; i < 2; ++i) {
+    const std::string ax = i == 0 ? "[0]" : "[1]";
+    checked("JoinPlan.q0" + ax, q0[i], Range::any());
+    checked("JoinPlan.qd0" + ax, qd0[i], Range::any());
+    checked("JoinPlan.target.q" + ax, target.q[i], Range::any());
+    checked("JoinPlan.target.qd" + ax, target.qd[i], Range::any());
+    checked("JoinPlan.target.qdd" + ax, target.qdd[i], Range::any());
+    const AxisLimits& L = limits[static_cast<std::size_t>(i)];
+    L.validate("JoinPlan.limits" + ax);
+    // The error's room is what the target leaves of each limit: bound < limit strictly.
+    reduced[static_cast<std::size_t>(i)] = {
+        L.v - checked("JoinPlan.target_bounds.v" + ax, bounds.v[i], Range{0.0, L.v, false, true}),
+        L.a - checked("JoinPlan.target_bounds.a" + ax, bounds.a[i], Range{0.0, L.a, false, true}),
+        L.j - checked("JoinPlan.target_bounds.j" + ax, bounds.j[i], Range{0.0, L.j, false, true})};
+    const double v_room = reduced[static_cast<std::size_t>(i)].v;
+    checked("JoinPlan.qd0" + ax + " - target.qd" + ax + " (within the velocity limit less the target's bound)",
+            qd0[i] - target.qd[i], Range::closed(-v_room, v_room));
+  }
+  return {AxisProfile(q0[0] - target.q[0], qd0[0] - target.qd[0], 0.0, reduced[0]),
+          AxisProfile(q0[1] - target.q[1], qd0[1] - target.qd[1], 0.0, reduced[1])};
+}
+
+}  // namespace
+
+JoinPlan::JoinPlan(double t0_s, const Eigen::Vector2d& q0, const Eigen::Vector2d& qd0,
+                   const astro::ReferencePoint& target_t0, const std::array<AxisLimits, 2>& limits,
+                   const TargetBounds& target_bounds)
+    : t0_(t0_s), axes_(plan_error(t0_s, q0, qd0, target_t0, limits, target_bounds)) {}
+
+JoinPlan JoinPlan::to_fixed(double t0_s, const Eigen::Vector2d& q0, const Eigen::Vector2d& qd0,
+                            const Eigen::Vector2d& q1, const std::array<AxisLimits, 2>& limits) {
+  astro::ReferencePoint target;
+  target.q = q1;
+  JoinPlan plan(t0_s, q0, qd0, target, limits, TargetBounds{});
+  plan.fixed_target_ = q1;
+  return plan;
+}
+
+astro::ReferencePoint JoinPlan::error_at(double t_s) const {
+  astro::ReferencePoint e;
+  for (int i = 0; i < 2; ++i) {
+    const AxisProfile& P = axes_[static_cast<std::size_t>(i)];
+    // Compared in absolute time so that the end is exact: t0 + T - t0 may round below T.
+    const AxisSample x = t_s >= t0_ + P.duration() ? AxisSample{} : P.at(t_s - t0_);
+    e.q[i] = x.p;
+    e.qd[i] = x.v;
+    e.qdd[i] = x.a;
+  }
+  return e;
+}
+
+astro::ReferencePoint JoinPlan::at(double t_s, const astro::ReferencePoint& target_at_t) const {
+  const astro::ReferencePoint e = error_at(t_s);
+  return {target_at_t.q + e.q, target_at_t.qd + e.qd, target_at_t.qdd + e.qdd};
+}
+
+astro::ReferencePoint JoinPlan::at(double t_s) const {
+  if (!fixed_target_) throw std::logic_error("JoinPlan::at(t): the plan joins a moving target; pass its point");
+  astro::ReferencePoint target;
+  target.q = *fixed_target_;
+  return at(t_s, target);
+}
+
+}  // namespace lmt::motion

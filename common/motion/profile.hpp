@@ -1,0 +1,128 @@
+#pragma once
+// Jerk-limited ("double S") motion planning: the time-optimal piecewise-constant-jerk motion of
+// one axis to rest (AxisProfile), and the mount's two axes joining a moving or fixed target
+// (JoinPlan), planned in error space so that a track begins without a transient.
+#include <algorithm>
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "astro/reference.hpp"
+#include "model/params.hpp"
+
+namespace lmt::motion {
+
+/// Bounds on one axis's |velocity|, |acceleration|, |jerk| (rad/s, rad/s^2, rad/s^3).
+struct AxisLimits {
+  double v = 0, a = 0, j = 0;
+  /// Throws ConfigError naming `context`.v/.a/.j and the allowed range unless each is finite and > 0.
+  void validate(const std::string& context) const;
+};
+
+/// The planner's limits per axis from telescope.json (deg -> rad).
+std::array<AxisLimits, 2> axis_limits(const model::MountLimits& limits);
+
+/// One axis's state at one instant.
+struct AxisSample {
+  double p = 0, v = 0, a = 0, j = 0;
+};
+
+/// The motion of one axis from (p0, v0, acceleration 0) at t = 0 to rest at p1 (velocity and
+/// acceleration 0), with |v| <= v, |a| <= a, |jerk| <= j: at most 7 segments of constant jerk.
+///
+/// Construction (the classical double S): an acceleration phase takes the velocity from v0 to
+/// the peak vp with jerk +j, constant acceleration (if a is reached), jerk -j; an optional cruise
+/// at vp = v; a deceleration phase from vp to 0, mirrored. A phase changing the velocity by dv
+/// from and to zero acceleration takes T(dv) = dv/a + a/j when dv >= a^2/j (a reached), else
+/// 2 sqrt(dv/j), and covers (v_begin + v_end)/2 * T(dv), because its velocity is point-symmetric
+/// about the phase's midpoint. The distance D(vp) of the two phases grows strictly with vp, so vp
+/// is the root of D(vp) = |p1 - p0| (or v with a cruise of (|p1 - p0| - D(v)) / v when D(v) falls short).
+///
+/// When the axis cannot stop before p1 (it would overshoot) or moves away from it, the peak
+/// velocity points back towards p1 and the acceleration phase runs from v0 through zero to it in
+/// one piece, which is never slower than stopping and then starting a rest-to-rest motion (the
+/// phase time T(dv) is subadditive). A target just short of the point a pure stop reaches thus
+/// costs a return: the duration grows like the square root of the shortfall there (1.5e-7 s for
+/// 1e-16 rad at the default limits), while just beyond that point it grows linearly. Rest-to-rest, the profile is time-optimal: every instant has
+/// an active constraint (|jerk| = j, |a| = a or |v| = v), and the duration is the closed form
+/// h/v + v/a + a/j when all limits are reached. From a moving start it is the optimum of this
+/// 7-segment family, the standard construction, not proven globally optimal.
+class AxisProfile {
+ public:
+  /// Throws ConfigError for non-finite p0, v0, p1, invalid limits or |v0| > limits.v.
+  AxisProfile(double p0, double v0, double p1, const AxisLimits& limits);
+
+  /// The state at t seconds after the start: before 0 the start (acceleration and jerk 0), after
+  /// duration() the target at rest; in between the exact integral of the jerk segments.
+  AxisSample at(double t) const;
+  double duration() const { return duration_; }
+  /// The peak velocity (signed): the cruise velocity when there is a cruise.
+  double peak_velocity() const { return peak_; }
+  /// Where the jerk changes: every segment's start, then duration().
+  std::vector<double> switch_times() const;
+
+ private:
+  struct Segment {
+    double t0;         ///< start time
+    AxisSample start;  ///< state at t0; start.j is the segment's constant jerk
+  };
+  double p0_, v0_, p1_;
+  std::array<Segment, 7> segments_{};
+  int n_ = 0;
+  double duration_ = 0, peak_ = 0;
+};
+
+/// Bounds on the target's own |velocity|, |acceleration|, |jerk| per axis over the motion (rad/s,
+/// rad/s^2, rad/s^3). A fixed target: all zero. A track accepted under track_fraction f needs at
+/// most f times the mount's limits.
+struct TargetBounds {
+  Eigen::Vector2d v = Eigen::Vector2d::Zero();
+  Eigen::Vector2d a = Eigen::Vector2d::Zero();
+  Eigen::Vector2d j = Eigen::Vector2d::Zero();
+};
+
+/// The mount joining a target: q_ref(t) = target(t) + e(t - t0), where each axis of the error
+/// e = q - target goes from (q0 - target.q, qd0 - target.qd) at t0 to rest at 0 by an AxisProfile
+/// within the limits reduced by the target's bounds (limit - bound for each of v, a, j). By the
+/// triangle inequality q_ref stays inside the full limits, and from end_s() on it equals the
+/// target in position, velocity and acceleration, so the track begins without a transient.
+///
+/// The error's starting acceleration is 0: the reference starts with the target's acceleration,
+/// not the mount's. When a plan supersedes another in flight, the reference's acceleration
+/// therefore steps from the mount's actual one by at most the full a limit.
+class JoinPlan {
+ public:
+  /// Throws ConfigError when t0_s, q0, qd0 or the target are not finite, a limit is invalid, a
+  /// bound is negative or leaves no room under its limit, or |qd0 - target.qd| exceeds the
+  /// reduced velocity limit.
+  JoinPlan(double t0_s, const Eigen::Vector2d& q0, const Eigen::Vector2d& qd0, const astro::ReferencePoint& target_t0,
+           const std::array<AxisLimits, 2>& limits, const TargetBounds& target_bounds);
+
+  /// A slew to the fixed position q1 (target velocity and bounds 0); at(t) then needs no target.
+  static JoinPlan to_fixed(double t0_s, const Eigen::Vector2d& q0, const Eigen::Vector2d& qd0,
+                           const Eigen::Vector2d& q1, const std::array<AxisLimits, 2>& limits);
+
+  /// The reference at t_s given the target's point at t_s: target + e(t_s - t0), e held at its
+  /// start before t0 and 0 from end_s() on (the target itself).
+  astro::ReferencePoint at(double t_s, const astro::ReferencePoint& target_at_t) const;
+  /// The reference of a plan made by to_fixed(); std::logic_error for a plan on a moving target.
+  astro::ReferencePoint at(double t_s) const;
+  /// The planned error e(t_s - t0) = q_ref - target.
+  astro::ReferencePoint error_at(double t_s) const;
+
+  double start_s() const { return t0_; }
+  /// When the longer axis ends: the plan's end.
+  double end_s() const { return t0_ + duration_s(); }
+  double duration_s() const { return std::max(axes_[0].duration(), axes_[1].duration()); }
+  const AxisProfile& axis(int i) const { return axes_[static_cast<std::size_t>(i)]; }
+
+ private:
+  double t0_;
+  std::array<AxisProfile, 2> axes_;
+  std::optional<Eigen::Vector2d> fixed_target_;
+};
+
+}  // namespace lmt::motion
