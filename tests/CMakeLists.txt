@@ -19,6 +19,7 @@ lmt_unit_test(test_plant lmt_plant)
 lmt_unit_test(test_sim lmt_simulation)
 lmt_unit_test(test_mirror lmt_mirror)
 lmt_unit_test(test_motion lmt_motion)
+lmt_unit_test(test_slew_closed_loop lmt_motion lmt_control lmt_plant)
 lmt_unit_test(test_telemetry lmt_telemetry)
 
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)

@@ -33,23 +33,30 @@ struct AxisSample {
 /// The motion of one axis from (p0, v0, acceleration 0) at t = 0 to rest at p1 (velocity and
 /// acceleration 0), with |v| <= v, |a| <= a, |jerk| <= j: at most 7 segments of constant jerk.
 ///
-/// Construction (the classical double S): an acceleration phase takes the velocity from v0 to
-/// the peak vp with jerk +j, constant acceleration (if a is reached), jerk -j; an optional cruise
-/// at vp = v; a deceleration phase from vp to 0, mirrored. A phase changing the velocity by dv
-/// from and to zero acceleration takes T(dv) = dv/a + a/j when dv >= a^2/j (a reached), else
-/// 2 sqrt(dv/j), and covers (v_begin + v_end)/2 * T(dv), because its velocity is point-symmetric
-/// about the phase's midpoint. The distance D(vp) of the two phases grows strictly with vp, so vp
-/// is the root of D(vp) = |p1 - p0| (or v with a cruise of (|p1 - p0| - D(v)) / v when D(v) falls short).
+/// Construction (the classical double S). A phase that changes the velocity by dv >= 0 from and
+/// to zero acceleration is jerk +j, constant acceleration, jerk -j: it takes T(dv) = dv/a + a/j
+/// when dv >= a^2/j (a is reached), else 2 sqrt(dv/j) (a triangle, peak sqrt(dv j) < a). Its
+/// acceleration is symmetric in time, so its velocity is point-symmetric about the midpoint and
+/// the phase covers (v_begin + v_end)/2 * T(dv). The profile is an acceleration phase from v0 to
+/// the peak velocity vp, an optional cruise at vp = v, and a deceleration phase from vp to 0,
+/// covering D(vp) = (v0 + vp)/2 T(|vp - v0|) + vp/2 T(vp) plus the cruise.
 ///
-/// When the axis cannot stop before p1 (it would overshoot) or moves away from it, the peak
-/// velocity points back towards p1 and the acceleration phase runs from v0 through zero to it in
-/// one piece, which is never slower than stopping and then starting a rest-to-rest motion (the
-/// phase time T(dv) is subadditive). A target just short of the point a pure stop reaches thus
-/// costs a return: the duration grows like the square root of the shortfall there (1.5e-7 s for
-/// 1e-16 rad at the default limits), while just beyond that point it grows linearly. Rest-to-rest, the profile is time-optimal: every instant has
-/// an active constraint (|jerk| = j, |a| = a or |v| = v), and the duration is the closed form
-/// h/v + v/a + a/j when all limits are reached. From a moving start it is the optimum of this
-/// 7-segment family, the standard construction, not proven globally optimal.
+/// Direction: a pure stop ends at p0 + v0/2 T(|v0|). The peak velocity points towards p1 as seen
+/// from that stopping point (sign s). Measured along s (w0 = s v0, h = s (p1 - p0) >= s times the
+/// stop's distance), D(vp) grows strictly for vp from max(w0, 0), where it is the pure stop, to
+/// v, so vp is the root of D(vp) = h (by bisection, to the last bit), or vp = v with a cruise of
+/// (h - D(v)) / v when D(v) falls short.
+///
+/// Optimality. Rest-to-rest the profile is time-optimal: every instant has an active constraint
+/// (|jerk| = j, |a| = a or |v| = v, the bang-bang form of the minimum-time problem), and with all
+/// limits reached the duration is h/v + v/a + a/j. When the axis moves away from p1 or cannot
+/// stop before it (it would overshoot), the acceleration phase runs from v0 through zero to a peak
+/// velocity pointing back, in one piece: a stop and a return to p1 without dwelling at rest. This
+/// is no slower than a stop profile followed by a rest-to-rest profile (the tests compare them),
+/// but it is near- rather than exactly time-optimal: from a moving start the 7-segment family is
+/// the standard construction, not a proven optimum. A target just short of the stopping point
+/// costs a whole return: the duration grows like the square root of the shortfall there (1.5e-7 s
+/// for 1e-16 rad at the default limits), and linearly just beyond it.
 class AxisProfile {
  public:
   /// Throws ConfigError for non-finite p0, v0, p1, invalid limits or |v0| > limits.v.

@@ -1,5 +1,6 @@
 // Point-to-point slews (quintic) and jerk-limited profiles: limits never exceeded, end conditions
 // met, for any start and target; time-optimality where it is known in closed form.
+#include <gtest/gtest-spi.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,7 +11,9 @@
 #include <string>
 #include <string_view>
 
+#include "astro/observer.hpp"
 #include "motion/profile.hpp"
+#include "util/time.hpp"
 #include "motion/slew.hpp"
 
 using lmt::motion::Slew;
@@ -159,6 +162,11 @@ TEST(AxisProfile, RestToRestWithEveryLimitReachedTakesExactlyTheClosedForm) {
   EXPECT_NEAR(P.peak_velocity(), kDefault.v, 1e-15);
   check_profile(P, -90 * kRad, 0.0, 90 * kRad, kDefault, "180 deg");
   expect_bang_bang(P, kDefault, "180 deg");
+  // The check catches padding: the same move planned 1 % under the limits has slack everywhere.
+  EXPECT_FATAL_FAILURE(expect_bang_bang(AxisProfile(0.0, 0.0, std::numbers::pi,
+                                                    {0.99 * kDefault.v, 0.99 * kDefault.a, 0.99 * kDefault.j}),
+                                        kDefault, "padded"),
+                       "no active limit");
 }
 
 TEST(AxisProfile, RestToRestBelowTheVelocityLimitMatchesItsClosedForm) {
@@ -363,4 +371,51 @@ TEST(JoinPlan, RejectsBoundsThatLeaveNoRoomAndStartsTooFast) {
   expect_rejected([&] { JoinPlan::to_fixed(0, z, z, z, {kDefault, AxisLimits{1, 0, 1}}); }, {"JoinPlan.limits[1].a"});
   expect_rejected([&] { JoinPlan::to_fixed(0, z, Eigen::Vector2d(0, -2 * kDefault.v), z, limits); },
                   {"JoinPlan.qd0[1] - target.qd[1]"});
+}
+
+TEST(JoinPlan, JoinsRegulusFromTheParkedMountAndEndsOnItsTrack) {
+  // The seed's case: the mount at rest at q = (0, 0) joins Regulus (eq. 83 place, 10 Hz samples
+  // interpolated by quintic Hermite segments) at 2023-03-02T04:00:00Z.
+  lmt::astro::Star regulus;
+  regulus.name = "Regulus";
+  regulus.ra_rad = (10 + 8 / 60.0 + 22.311 / 3600.0) * 15 * kRad;
+  regulus.dec_rad = (11 + 58 / 60.0 + 1.95 / 3600.0) * kRad;
+  const lmt::astro::Site site;
+  const auto traj = lmt::astro::ReferenceTrajectory::generate(
+      [&](lmt::TimeNs t) { return lmt::astro::eq83_place(regulus, site, t); },
+      lmt::parse_utc_iso8601("2023-03-02T04:00:00Z"), 200.0, 0.0);
+  // The target's bounds over the run from its samples, doubled as margin for the interpolation.
+  TargetBounds b;
+  const auto& s = traj.samples();
+  for (std::size_t k = 0; k + 1 < s.size(); ++k)
+    for (int i = 0; i < 2; ++i) {
+      b.v[i] = std::max(b.v[i], 2 * std::abs(s[k].qd[i]));
+      b.a[i] = std::max(b.a[i], 2 * std::abs(s[k].qdd[i]));
+      b.j[i] = std::max(b.j[i], 2 * std::abs(s[k + 1].qdd[i] - s[k].qdd[i]) / traj.period_s());
+    }
+  const std::array<AxisLimits, 2> limits{kDefault, kDefault};
+  const double t0 = 5.0;
+  const Eigen::Vector2d z = Eigen::Vector2d::Zero();
+  const JoinPlan plan(t0, z, z, traj.at(t0), limits, b);
+  std::printf("join Regulus at (%.3f, %.3f) deg from (0, 0): %.4f s\n", traj.at(t0).q[0] / kRad,
+              traj.at(t0).q[1] / kRad, plan.duration_s());
+  ASSERT_LT(plan.end_s() + 10, 200.0);
+  for (double t : {plan.end_s(), plan.end_s() + 0.05, plan.end_s() + 10}) {
+    const auto tg = traj.at(t), r = plan.at(t, tg);
+    EXPECT_EQ(r.q, tg.q);
+    EXPECT_EQ(r.qd, tg.qd);
+    EXPECT_EQ(r.qdd, tg.qdd);
+  }
+  EXPECT_LT((plan.at(t0, traj.at(t0)).q - z).norm(), 1e-15);
+  const double dt = 1e-3;
+  Eigen::Vector2d last_a = plan.at(t0, traj.at(t0)).qdd;
+  for (double t = t0 + dt; t <= plan.end_s() + 1; t += dt) {
+    const auto r = plan.at(t, traj.at(t));
+    for (int i = 0; i < 2; ++i) {
+      ASSERT_LE(std::abs(r.qd[i]), kDefault.v * (1 + 1e-9)) << "t " << t;
+      ASSERT_LE(std::abs(r.qdd[i]), kDefault.a * (1 + 1e-9)) << "t " << t;
+      ASSERT_LE(std::abs(r.qdd[i] - last_a[i]) / dt, kDefault.j * (1 + 1e-6)) << "t " << t;
+    }
+    last_a = r.qdd;
+  }
 }
