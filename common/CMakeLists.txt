@@ -27,11 +27,11 @@ add_library(lmt_dds dds/dds.cpp dds/qos.cpp)
 target_link_libraries(lmt_dds PUBLIC lmt_util lmt_idl CycloneDDS::ddsc)
 
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
-add_library(lmt_service service/daemon.cpp service/commands.cpp)
+add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_dds Threads::Threads)
 
-# motion: slew planning (quintic slews; jerk-limited profiles and joining a target).
-add_library(lmt_motion motion/slew.cpp motion/profile.cpp)
+# motion: planned motion (jerk-limited profiles, joining a moving target), the soft limits.
+add_library(lmt_motion motion/slew.cpp motion/profile.cpp motion/limits.cpp)
 target_link_libraries(lmt_motion PUBLIC lmt_astro lmt_model)
 
 # mirror: the liquid mirror's spin drive (DC motor + rotating fluid) and its speed control.

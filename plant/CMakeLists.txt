@@ -5,4 +5,4 @@ target_link_libraries(lmt_plant PUBLIC lmt_model)
 
 # The lmt-plant daemon.
 add_executable(lmt-plant daemon/main.cpp)
-target_link_libraries(lmt-plant PRIVATE lmt_plant lmt_simulation lmt_service)
+target_link_libraries(lmt-plant PRIVATE lmt_plant lmt_simulation lmt_service lmt_motion)

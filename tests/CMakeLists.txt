@@ -20,6 +20,7 @@ lmt_unit_test(test_sim lmt_simulation)
 lmt_unit_test(test_mirror lmt_mirror)
 lmt_unit_test(test_motion lmt_motion)
 lmt_unit_test(test_slew_closed_loop lmt_motion lmt_control lmt_plant)
+lmt_unit_test(test_limits lmt_motion)
 lmt_unit_test(test_telemetry lmt_telemetry)
 
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)
@@ -58,6 +59,13 @@ if(NOT LMT_SANITIZE)
   target_compile_definitions(test_telemetry_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   add_dependencies(test_telemetry_stack lmt-plant lmt-ephemeris lmt-axis-controller lmt-telemetry lmtctl)
   gtest_discover_tests(test_telemetry_stack PROPERTIES LABELS integration TIMEOUT 600 RUN_SERIAL TRUE)
+
+  # Safe operations: limits, slews, lost references, daemons killed and restarted (domains 150-159).
+  add_executable(test_safety integration/test_safety.cpp)
+  target_link_libraries(test_safety PRIVATE lmt_simulation lmt_service GTest::gtest_main)
+  target_compile_definitions(test_safety PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_safety lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
+  gtest_discover_tests(test_safety PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
 
 # deploy/ scripts: stack.sh end to end (domain 126), systemd units through systemd-analyze.

@@ -17,6 +17,7 @@ Qos reliable_keep_last(int depth) {
 Qos axis_state(bool realtime) {
   Qos q = reliable_keep_last(kStreamDepth);
   if (realtime) dds_qset_deadline(q.get(), DDS_MSECS(2));
+  dds_qset_liveliness(q.get(), DDS_LIVELINESS_AUTOMATIC, DDS_MSECS(500));  // a lost plant is seen in 0.5 s
   return q;
 }
 
@@ -70,6 +71,15 @@ Qos command() {
 Qos sim_clock() {
   Qos q = reliable_keep_last(1);
   dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
+  return q;
+}
+
+Qos events() {
+  constexpr int kEventDepth = 100;
+  Qos q = reliable_keep_last(kEventDepth);
+  dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, kEventDepth, DDS_LENGTH_UNLIMITED,
+                              DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
   return q;
 }
 

@@ -8,7 +8,8 @@ namespace lmt::dds::qos {
 
 /// AxisState (and MirrorState): reliable, keep-last 1000 (1 s at 1 kHz: a reader, e.g. the
 /// telemetry recorder, may fall that far behind without losing a sample); deadline 2 ms when the
-/// plant runs in realtime.
+/// plant runs in realtime; automatic liveliness with a 500 ms lease (a lost plant is seen by the
+/// controller).
 Qos axis_state(bool realtime);
 /// AxisCommand (and MirrorCommand): reliable, keep-last 64; automatic liveliness with a 500 ms
 /// lease (a lost controller is seen by the plant).
@@ -29,6 +30,8 @@ Qos status();
 Qos command();
 /// SimClock: reliable, transient-local, keep-last 1.
 Qos sim_clock();
+/// Event: reliable, transient-local, keep-last 100 (a late lmtctl or recorder sees the recent ones).
+Qos events();
 
 /// The telemetry recorder's reader of a topic: reliable, keep-all (nothing dropped on the
 /// reader's side); transient-local where the topic's writers offer it (every topic but

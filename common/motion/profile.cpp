@@ -39,6 +39,8 @@ void AxisLimits::validate(const std::string& context) const {
   checked(context + ".j", j, Range::positive());
 }
 
+double stopping_distance(double v0, const AxisLimits& limits) { return phase_distance(v0, 0.0, limits); }
+
 std::array<AxisLimits, 2> axis_limits(const model::MountLimits& m) {
   constexpr double r = std::numbers::pi / 180.0;
   std::array<AxisLimits, 2> l;

@@ -25,6 +25,10 @@ struct AxisLimits {
 /// The planner's limits per axis from telescope.json (deg -> rad).
 std::array<AxisLimits, 2> axis_limits(const model::MountLimits& limits);
 
+/// The distance (signed as v0) an axis moving at v0 with acceleration 0 needs to come to rest
+/// within the limits: v0/2 T(|v0|), with T the velocity-change time of AxisProfile's construction.
+double stopping_distance(double v0, const AxisLimits& limits);
+
 /// One axis's state at one instant.
 struct AxisSample {
   double p = 0, v = 0, a = 0, j = 0;

@@ -24,7 +24,8 @@ struct Bus {
         sim_clock(participant, lmt_SimClock_desc, "SimClock", dds::qos::sim_clock()),
         mirror_state(participant, lmt_MirrorState_desc, "MirrorState", dds::qos::axis_state(realtime)),
         mirror_command(participant, lmt_MirrorCommand_desc, "MirrorCommand", dds::qos::axis_command()),
-        mirror_status(participant, lmt_MirrorStatus_desc, "MirrorStatus", dds::qos::status()) {}
+        mirror_status(participant, lmt_MirrorStatus_desc, "MirrorStatus", dds::qos::status()),
+        event(participant, lmt_Event_desc, "Event", dds::qos::events()) {}
 
   dds::Participant participant;
   bool realtime;
@@ -38,6 +39,7 @@ struct Bus {
   dds::Topic<lmt_MirrorState> mirror_state;      ///< QoS as AxisState
   dds::Topic<lmt_MirrorCommand> mirror_command;  ///< QoS as AxisCommand
   dds::Topic<lmt_MirrorStatus> mirror_status;    ///< QoS as ControllerStatus
+  dds::Topic<lmt_Event> event;
 };
 
 }  // namespace lmt::service

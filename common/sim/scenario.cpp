@@ -53,6 +53,7 @@ Scenario Scenario::from_json(const Json& j, const std::string& context) {
     s.x0.qd = {qd[0] * kRad, qd[1] * kRad};
     x.finish();
   }
+  s.limits = r.boolean_or("limits", true);
   if (r.has("plant") && r.object("plant").contains("step_s"))
     throw ConfigError(r.field("plant.step_s") + ": the scenario's step_s sets the plant's step; remove this field");
   s.plant = r.has("plant") ? plant::PlantConfig::from_json(r.object("plant"), r.field("plant")) : plant::PlantConfig{};

@@ -37,6 +37,10 @@ struct Scenario {
   MetricsConfig metrics;
   std::optional<std::string> controller;  ///< the law to run, when the scenario fixes one
   std::optional<double> mirror_focal_length_m;  ///< "mirror": {"focal_length_m"}: spin the mirror up to it
+  /// "limits": false runs without the controller's soft limits and the plant's end-stops: the
+  /// paper's disturbance experiment, whose unresisted 5 N m drives the stiff-less laws' altitude
+  /// far past the zenith (the paper reports it so).
+  bool limits = true;
 
   long steps() const;
   static Scenario load(const std::filesystem::path& path);

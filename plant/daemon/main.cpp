@@ -9,12 +9,18 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <numbers>
 #include <thread>
 
 #include "mirror/drive.hpp"
+#include "motion/limits.hpp"
 #include "plant/plant.hpp"
 #include "service/bus.hpp"
 #include "service/daemon.hpp"
+#include "service/events.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
 
@@ -24,6 +30,7 @@ namespace {
 
 constexpr std::int64_t kWatchdogNs = 50'000'000;  // 50 ms without a valid command -> brake
 constexpr std::uint64_t kStaleSteps = 10;          // realtime: older answers are not applied
+constexpr const char* kEstopFault = "emergency stop (latched in the plant until 'reset')";
 
 /// Latency from publishing state k to receiving its command, over a sliding window.
 class LatencyStats {
@@ -54,23 +61,29 @@ class LatencyStats {
 
 class PlantDaemon {
  public:
-  PlantDaemon(const service::DaemonOptions& o, std::optional<TimeNs> start, service::ShutdownSignal& shutdown)
+  PlantDaemon(const service::DaemonOptions& o, std::optional<TimeNs> start,
+              std::optional<std::filesystem::path> state_file, service::ShutdownSignal& shutdown)
       : opts_(o),
         shutdown_(shutdown),
         env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
-        scenario_(load_scenario(o, start)),
+        state_file_(std::move(state_file)),
+        scenario_(load_scenario(o, start, state_file_)),
         plant_(env_.telescope.params, scenario_.plant, scenario_.x0),
         u_max_(env_.telescope.limits.u_max),
+        limits_(env_.telescope.limits),
         bus_(o.domain, o.mode == "realtime"),
+        events_(bus_, "lmt-plant", o.mount_id, event_clock_),
         state_writer_(bus_.participant, bus_.axis_state, dds::qos::axis_state_writer(bus_.realtime)),
         clock_writer_(bus_.participant, bus_.sim_clock, dds::qos::sim_clock()),
         command_listener_(dds::Listeners{
             .deadline_missed = {},
             .liveliness_changed =
-                [](const dds_liveliness_changed_status_t& st) {
+                [this](const dds_liveliness_changed_status_t& st) {
                   if (st.not_alive_count_change > 0)
-                    spdlog::warn("AxisCommand writer lost (liveliness): {} alive, {} not alive", st.alive_count,
-                                 st.not_alive_count);
+                    events_.warning("controller_lost",
+                                    fmt::format("an AxisCommand writer lost its liveliness (500 ms): {} alive, {} not "
+                                                "alive; the command watchdog brakes the axes",
+                                                st.alive_count, st.not_alive_count));
                   if (st.alive_count_change > 0) spdlog::info("AxisCommand writer alive ({} alive)", st.alive_count);
                 },
             .publication_matched = {},
@@ -106,22 +119,58 @@ class PlantDaemon {
                  steps_limit_ >= 0 ? fmt::format(", {} steps", steps_limit_) : std::string());
     if (opts_.mode == "lockstep") run_lockstep();
     else run_realtime();
+    save_state();
     spdlog::info("lmt-plant stopped at step {} (t = {:.3f} s), {} commands, {} rejected, {} deadline misses",
                  plant_.steps(), plant_.t(), commands_, rejected_, deadline_misses_);
     return 0;
   }
 
  private:
-  static sim::Scenario load_scenario(const service::DaemonOptions& o, std::optional<TimeNs> start) {
+  static sim::Scenario load_scenario(const service::DaemonOptions& o, std::optional<TimeNs> start,
+                                     const std::optional<std::filesystem::path>& state_file) {
     if (o.scenario) {
       if (start) throw ConfigError("--start: not with --scenario (the scenario gives the start)");
+      if (state_file) throw ConfigError("--state-file: not with --scenario (the scenario gives the initial state)");
       return sim::Scenario::load(*o.scenario);
     }
-    sim::Scenario s;  // no scenario: start now (or at --start), at rest at q = (0, 0), the ideal plant
+    // No scenario: start now (or at --start), the ideal plant, at rest at q = (0, 0) or where the
+    // state file says the axes were (the mount does not move while its daemon is down).
+    sim::Scenario s;
     s.name = "operator";
     s.start = start ? *start : Clock::wall_now() / 1'000'000 * 1'000'000;
     s.duration_s = 0;
+    if (state_file && std::filesystem::exists(*state_file)) {
+      const Json saved_json = load_json_file(*state_file);
+      ObjectReader r(saved_json, state_file->filename().string());
+      const auto q = r.numbers("q_rad", 2, Range::closed(-4 * std::numbers::pi, 4 * std::numbers::pi));
+      const TimeNs saved = r.integer("t_ns", 0, std::numeric_limits<std::int64_t>::max());
+      r.finish();
+      s.x0.q = {q[0], q[1]};
+      spdlog::info("axes at q = ({:.6f}, {:.6f}) deg, from {} (saved at {}), at rest", q[0] * 180 / std::numbers::pi,
+                   q[1] * 180 / std::numbers::pi, state_file->string(), format_utc_iso8601(saved, 3));
+    }
     return s;
+  }
+
+  /// Where the axes are, for a restart of this daemon: written (atomically) every 100 steps.
+  void save_state() {
+    if (!state_file_) return;
+    const auto& x = plant_.true_state();
+    const Json j{{"_doc", "lmt-plant: the axes' position when last saved (every 100 ms); read at start"},
+                 {"q_rad", {x.q[0], x.q[1]}},
+                 {"t_ns", now_ns()}};
+    const auto tmp = std::filesystem::path(state_file_->string() + ".tmp");
+    {
+      std::ofstream out(tmp);
+      out << j.dump() << "\n";
+      if (!out.flush()) {
+        spdlog::error("--state-file: cannot write {}", tmp.string());
+        return;
+      }
+    }
+    std::error_code ec;
+    std::filesystem::rename(tmp, *state_file_, ec);
+    if (ec) spdlog::error("--state-file: cannot rename {} to {}: {}", tmp.string(), state_file_->string(), ec.message());
   }
 
   TimeNs now_ns() const { return scenario_.start + seconds_to_ns(plant_.t()); }
@@ -225,13 +274,21 @@ class PlantDaemon {
   }
 
   void apply(const lmt_AxisCommand& c) {
+    if (c.estop && fault_ != kEstopFault) {  // latched here, so that it outlives the controller
+      braked_ = true;
+      u_.setZero();
+      fault_ = kEstopFault;
+      event_clock_.set_sim_time(now_ns());
+      events_.error("estop", "emergency stop: axes braked; latched until the operator's 'reset'");
+      return;
+    }
     if (!c.enable) {  // the controller asks for nothing: brakes on
       braked_ = true;
       u_.setZero();
       return;
     }
     if (!fault_.empty()) {
-      if (!c.clear_fault) return;  // a latched fault needs a re-armed controller (an operator's command)
+      if (!c.clear_fault || c.estop) return;  // a latched fault needs a re-armed controller (an operator's command)
       spdlog::info("fault '{}' cleared by a re-armed controller (command seq {})", fault_, c.seq);
       fault_.clear();
     }
@@ -246,6 +303,30 @@ class PlantDaemon {
       plant_.step_braked();
     } else {
       plant_.step(u_);
+      check_end_stops();
+    }
+  }
+
+  /// The hard end-stops, end_stop_margin_deg beyond the controller's soft limits: an axis at or
+  /// beyond one and still moving outwards is braked, and the fault latches until a re-armed
+  /// controller clears it. Driving back inwards from beyond a stop is allowed.
+  void check_end_stops() {
+    if (!scenario_.limits) return;
+    const model::AxisState& x = plant_.true_state();
+    const Eigen::Vector2d lo = limits_.end_stop_lo(), hi = limits_.end_stop_hi();
+    for (int i = 0; i < 2; ++i) {
+      const bool low = x.q[i] <= lo[i] && x.qd[i] < 0, high = x.q[i] >= hi[i] && x.qd[i] > 0;
+      if (!low && !high) continue;
+      braked_ = true;
+      u_.setZero();
+      fault_ = fmt::format("end-stop: {} axis at {:.4f} deg reached its hard end-stop {:.4f} deg; axes braked",
+                           motion::axis_name(i), x.q[i] * 180 / std::numbers::pi,
+                           (low ? lo[i] : hi[i]) * 180 / std::numbers::pi);
+      event_clock_.set_sim_time(now_ns());
+      events_.error("end_stop", fault_ + fmt::format(" (step {}); a re-armed controller clears it, and the axis may "
+                                                    "then only drive back inwards",
+                                                    plant_.steps()));
+      return;
     }
   }
 
@@ -321,10 +402,14 @@ class PlantDaemon {
       if (!braked_ && Clock::monotonic_ns() - last_valid_ns > kWatchdogNs) {
         braked_ = true;
         fault_ = "watchdog: no valid AxisCommand for 50 ms; axes braked";
-        spdlog::error("{} (step {}, last applied seq {})", fault_, k, applied_seq);
+        event_clock_.set_sim_time(now_ns());
+        events_.error("watchdog", fmt::format("{} (step {}, last applied seq {})", fault_, k, applied_seq));
       }
       mirror_watchdog();
-      if (k % 100 == 0) latency_.update_percentiles();
+      if (k % 100 == 0) {
+        latency_.update_percentiles();
+        save_state();
+      }
       step();
       next += period;
       std::this_thread::sleep_until(next);
@@ -355,10 +440,14 @@ class PlantDaemon {
   service::DaemonOptions opts_;
   service::ShutdownSignal& shutdown_;
   sim::Environment env_;
+  std::optional<std::filesystem::path> state_file_;
   sim::Scenario scenario_;
   plant::MountPlant plant_;
   Eigen::Vector2d u_max_;
+  motion::SoftLimits limits_;  ///< where the hard end-stops are
   service::Bus bus_;
+  Clock event_clock_{Clock::Source::sim};  ///< the sim time events are stamped with
+  service::EventPort events_;              ///< before the listener that publishes through it
   dds::Writer<lmt_AxisState> state_writer_;
   dds::Writer<lmt_SimClock> clock_writer_;
   dds::Listener command_listener_;  ///< before the reader it is attached to
@@ -393,7 +482,9 @@ int main(int argc, char** argv) {
   service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
   return service::run_main(
       "lmt-plant", "The simulated telescope mount on DDS.",
-      {{"start", "UTC", "sim time starts at this instant, e.g. 2023-03-02T04:00:00Z (default: now)"}}, argc, argv,
+      {{"start", "UTC", "sim time starts at this instant, e.g. 2023-03-02T04:00:00Z (default: now)"},
+       {"state-file", "FILE", "keep the axes' position here (every 100 ms) and start from it (not with --scenario)"}},
+      argc, argv,
       [&](const CommandLine& cli, const service::DaemonOptions& o) {
         std::optional<TimeNs> start;
         if (auto s = cli.str("start")) {
@@ -403,7 +494,9 @@ int main(int argc, char** argv) {
             throw ConfigError(std::string("--start: ") + e.what());
           }
         }
-        PlantDaemon d(o, start, shutdown);
+        std::optional<std::filesystem::path> state_file;
+        if (auto f = cli.str("state-file")) state_file = *f;
+        PlantDaemon d(o, start, state_file, shutdown);
         return d.run();
       });
 }

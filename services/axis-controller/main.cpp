@@ -1,7 +1,12 @@
 // lmt-axis-controller: the ControllerBank on DDS. Answers every AxisState with an AxisCommand,
-// follows the TrackReference stream (TRACKING), its own planned slews (SLEWING) or a fixed
+// follows the TrackReference stream (TRACKING), its own planned motions (SLEWING: a slew, park,
+// a stop, or acquiring a track by joining it in position, velocity and acceleration) or a fixed
 // position (HOLDING), switches the control law at runtime, and publishes ControllerStatus.
-// Owns the operator commands slew, stop, controller and gains.
+// After any law it applies the soft limits (motion/limits.hpp): a state that is beyond one, or
+// that could not stop before it, brakes the axes and latches a fault.
+// What it does by itself -- a track that ends or sets, a reference lost, a limit, a restarted
+// plant, its own restart -- it publishes as an Event.
+// Owns the operator commands slew, stop, estop, reset, offset, park, unpark, controller, gains.
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -10,10 +15,12 @@
 #include <optional>
 
 #include "control/bank.hpp"
-#include "motion/slew.hpp"
+#include "motion/limits.hpp"
+#include "motion/profile.hpp"
 #include "service/bus.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
+#include "service/events.hpp"
 #include "sim/scenario.hpp"
 
 using namespace lmt;
@@ -23,7 +30,12 @@ namespace {
 constexpr double kRad = std::numbers::pi / 180.0;
 constexpr double kArcsec = kRad / 3600.0;
 constexpr double kTrackPeriod_s = 0.1;
-constexpr double kReferenceTimeout_s = 2.5;  // realtime: no reference this long past the last sample -> hold
+// The Rubin auxiliary telescope mount's tracking timeout: past the last reference sample the
+// controller extrapolates it this long, then stops and reports.
+constexpr double kReferenceTimeout_s = 2.5;
+constexpr double kLatePastSample_s = 1.0;  // a track's samples older than this at first sight are history
+constexpr const char* kEstopFault = "emergency stop";  // the plant's latched estop fault starts so
+constexpr const char* kWatchdogFault = "watchdog:";    // the plant's command watchdog fault starts so
 
 const char* mode_name(lmt_ControllerMode m) {
   switch (m) {
@@ -46,8 +58,12 @@ class AxisControllerDaemon {
         model_(env_.telescope.params),
         bank_(model_, initial_config(), env_.telescope.limits.u_max),
         lockstep_(o.mode == "lockstep"),
+        limits_(env_.telescope.limits),
+        limits_plan_(motion::axis_limits(env_.telescope.limits)),
+        limits_on_(!scenario_ || scenario_->limits),
         bus_(o.domain, o.mode == "realtime"),
         clock_(Clock::Source::sim),
+        events_(bus_, "lmt-axis-controller", o.mount_id, clock_),
         state_listener_(dds::Listeners{
             .deadline_missed =
                 [this](const dds_requested_deadline_missed_status_t& st) {
@@ -55,7 +71,10 @@ class AxisControllerDaemon {
                   if (st.total_count < 10 || st.total_count % 1000 == 0)
                     spdlog::warn("AxisState deadline (2 ms) missed: {} so far", st.total_count);
                 },
-            .liveliness_changed = {},
+            .liveliness_changed =
+                [this](const dds_liveliness_changed_status_t& st) {
+                  plant_alive_ = static_cast<int>(st.alive_count);  // handled by the control thread
+                },
             .publication_matched = {},
             .subscription_matched = {},
             .requested_incompatible_qos =
@@ -87,6 +106,7 @@ class AxisControllerDaemon {
       step_s_ = scenario_->step_s;
       mode_ = lmt_MODE_TRACKING;  // the scenario's track, from t = 0, without an operator
     }
+    if (!limits_on_) spdlog::warn("scenario '{}' runs without soft limits (\"limits\": false)", scenario_->name);
     commands_.own_long("slew", [this](const std::string& id, const Json& a) { return do_slew(id, a); });
     commands_.own("stop", [this](const Json& a) { do_stop(a); });
     commands_.own("estop", [this](const Json& a) { do_estop(a); });
@@ -117,6 +137,7 @@ class AxisControllerDaemon {
       if (!lockstep_ && pending_.size() > 1) pending_.erase(pending_.begin(), pending_.end() - 1);
       for (const auto& s : pending_) answer(s);
       pending_.clear();
+      watch_plant();
     }
     publish_status();
     spdlog::info("lmt-axis-controller stopped after {} control steps, {} law switches, {} AxisState deadline misses",
@@ -152,6 +173,8 @@ class AxisControllerDaemon {
     });
   }
 
+  TimeNs now_ns() const { return last_state_ ? last_state_->t_ns : 0; }
+
   void add_reference(const lmt_TrackReference& r) {
     if (r.track_id == track_id_ &&
         std::abs(static_cast<double>(r.t_ns - track_t0_ns_) * 1e-9 - static_cast<double>(r.seq) * kTrackPeriod_s) > 1e-3) {
@@ -171,13 +194,10 @@ class AxisControllerDaemon {
           spdlog::warn("TrackReference of track {} ignored: an older track than the current {}", r.track_id, track_id_);
         return;
       }
-      const TimeNs t0 = r.t_ns - seconds_to_ns(s.t_s);
-      // A track that began before this controller (a restart) is resumed only on an operator's
-      // command; a scenario's own track is followed from its start.
-      if (!scenario_ && first_state_ns_ && t0 < *first_state_ns_ - 1'000'000'000) {
-        spdlog::warn("ignoring track {} of '{}', begun before this controller started; send 'track' to resume",
-                     r.track_id, r.target ? r.target : "");
-        ignored_tracks_.insert(r.track_id);
+      // History (a restart of this controller receives the stream's durable samples): a track is
+      // adopted at its first sample near now, and only if it is still being streamed.
+      if (!scenario_ && r.t_ns < now_ns() - seconds_to_ns(kLatePastSample_s)) {
+        if (r.last) ignored_tracks_.insert(r.track_id);  // it ended before now
         return;
       }
       if (estop_ || parked_) {
@@ -186,14 +206,34 @@ class AxisControllerDaemon {
         ignored_tracks_.insert(r.track_id);
         return;
       }
+      const bool resumed = !scenario_ && steps_ > 0 && track_id_ == 0 && started_by_restart_;
       track_id_ = r.track_id;
-      track_t0_ns_ = t0;
+      track_t0_ns_ = r.t_ns - seconds_to_ns(s.t_s);
       offset_.setZero();  // an offset belongs to the track it was set on
       track_ = astro::ReferenceTrajectory::empty(kTrackPeriod_s);
       track_ended_ = false;
       target_ = r.target ? r.target : "";
-      if (mode_ == lmt_MODE_FAULT) rearm("track");
-      set_mode(lmt_MODE_TRACKING, "new track " + std::to_string(track_id_) + " of '" + target_ + "'");
+      if (mode_ == lmt_MODE_FAULT && !estop_) rearm("track");
+      if (scenario_) {
+        // The paper's experiment: the law is driven straight onto the star from the mount's
+        // initial state, as in the batch simulator.
+        set_mode(lmt_MODE_TRACKING, "new track " + std::to_string(track_id_) + " of '" + target_ + "'");
+      } else {
+        begin_acquire(fmt::format("{} track {} of '{}'", resumed ? "resuming" : "new", track_id_, target_));
+        if (resumed)
+          events_.info("track_resumed",
+                       fmt::format("restarted: resuming track {} of '{}' found streaming; joining it from the "
+                                   "mount's state",
+                                   track_id_, target_));
+      }
+    }
+    const auto& have = track_.samples();
+    if (!have.empty() && s.t_s <= have.back().t_s + 1e-9) return;  // already held (a restarted ephemeris)
+    if (!have.empty() && s.t_s > have.back().t_s + 1.5 * kTrackPeriod_s) {
+      spdlog::warn("track {}: samples {:.1f} s .. {:.1f} s missing (was lmt-ephemeris restarted?); continuing from "
+                   "seq {}",
+                   track_id_, have.back().t_s, s.t_s, r.seq);
+      track_ = astro::ReferenceTrajectory::empty(kTrackPeriod_s);
     }
     try {
       track_.append(s);
@@ -201,6 +241,48 @@ class AxisControllerDaemon {
     } catch (const ConfigError& e) {
       spdlog::warn("TrackReference seq {} ignored: {}", r.seq, e.what());
     }
+  }
+
+  /// The track's time (s since its start) of a state.
+  double track_time(const State& s, double t_law) const {
+    return scenario_ ? t_law - static_cast<double>(track_t0_ns_ - run_start_ns_) * 1e-9
+                     : static_cast<double>(s.t_ns - track_t0_ns_) * 1e-9;
+  }
+
+  /// The track's reference at track time t: interpolated where the samples cover it; past the
+  /// last sample of a track still streaming, extrapolated from it (constant acceleration) for at
+  /// most kReferenceTimeout_s; otherwise nothing.
+  std::optional<astro::ReferencePoint> track_point(double t) {
+    if (track_.covers(t)) {
+      extrapolating_ = false;
+      return track_.at(t);
+    }
+    if (track_.samples().empty() || track_ended_) return std::nullopt;
+    const auto& last = track_.samples().back();
+    const double dt = t - last.t_s;
+    if (dt < 0 || dt > kReferenceTimeout_s) return std::nullopt;
+    if (!extrapolating_) spdlog::warn("track {}: no reference past {:.1f} s; extrapolating the last sample", track_id_, last.t_s);
+    extrapolating_ = true;
+    return astro::ReferencePoint{last.q + last.qd * dt + 0.5 * last.qdd * dt * dt, last.qd + last.qdd * dt, last.qdd};
+  }
+
+  /// Bounds of the track's velocity, acceleration and jerk per axis, for planning a join: twice
+  /// the largest over the samples known, within the share of the limits (track_fraction) that
+  /// the ephemeris guarantees a track it accepted never needs more than.
+  motion::TargetBounds track_bounds() const {
+    const auto& lim = env_.telescope.limits;
+    motion::TargetBounds b;
+    const auto& v = track_.samples();
+    for (std::size_t k = 0; k < v.size(); ++k) {
+      b.v = b.v.cwiseMax(v[k].qd.cwiseAbs());
+      b.a = b.a.cwiseMax(v[k].qdd.cwiseAbs());
+      if (k > 0) b.j = b.j.cwiseMax((v[k].qdd - v[k - 1].qdd).cwiseAbs() / kTrackPeriod_s);
+    }
+    const double f = lim.track_fraction;
+    b.v = (2 * b.v).cwiseMin(f * lim.v_max_deg_s * kRad);
+    b.a = (2 * b.a).cwiseMin(f * lim.a_max_deg_s2 * kRad);
+    b.j = (2 * b.j).cwiseMin(f * lim.j_max_deg_s3 * kRad);
+    return b;
   }
 
   // ---- control ----------------------------------------------------------------------------
@@ -216,35 +298,77 @@ class AxisControllerDaemon {
   std::optional<control::Reference> reference(const State& s, double t_law) {
     switch (mode_) {
       case lmt_MODE_TRACKING: {
-        const double t_track = scenario_ ? t_law - static_cast<double>(track_t0_ns_ - run_start_ns_) * 1e-9
-                                         : static_cast<double>(s.t_ns - track_t0_ns_) * 1e-9;
-        if (track_.covers(t_track)) {
-          const auto p = track_.at(t_track);
-          return control::Reference{p.q + offset_, p.qd, p.qdd};
+        const auto p = track_point(track_time(s, t_law));
+        if (!p) {
+          const bool after = !track_.samples().empty() && track_time(s, t_law) > track_.samples().back().t_s;
+          if (!after) return std::nullopt;  // not here yet
+          if (track_ended_) {
+            events_.info("track_complete", fmt::format("track {} of '{}' complete; stopping", track_id_, target_));
+          } else {
+            ref_lost_ = true;
+            events_.warning("reference_lost",
+                            fmt::format("track {} of '{}': no reference for {} s past the last sample; stopped (the "
+                                        "track is acquired again when its reference returns)",
+                                        track_id_, target_, kReferenceTimeout_s));
+          }
+          return begin_stop(s, t_law, track_ended_ ? "track of '" + target_ + "' ended" : "reference lost");
         }
-        const bool after = !track_.samples().empty() && t_track > track_.samples().back().t_s;
-        if (after && (track_ended_ || t_track - track_.samples().back().t_s > kReferenceTimeout_s)) {
-          hold_ = track_.samples().back().q;
-          set_mode(lmt_MODE_HOLDING, track_ended_ ? "track of '" + target_ + "' ended; holding its last position"
-                                                  : "reference lost for 2.5 s; holding the last reference position");
-          return control::Reference{hold_, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+        const Eigen::Vector2d q = p->q + offset_;
+        if (limits_on_ && !limits_.contains(q)) {
+          if (q[1] < limits_.lo()[1])
+            events_.warning("target_set", fmt::format("'{}' set below the altitude limit {} deg at {}; track {} "
+                                                      "ended, stopping",
+                                                      target_, env_.telescope.limits.min_altitude_deg,
+                                                      format_utc_iso8601(s.t_ns, 1), track_id_));
+          else
+            events_.warning("soft_limit", fmt::format("track {} of '{}' leaves the soft limits: {}; stopping",
+                                                      track_id_, target_, *limits_.outside(q)));
+          track_ended_ = true;
+          return begin_stop(s, t_law, "the track left the soft limits");
         }
-        return std::nullopt;
+        return control::Reference{q, p->qd, p->qdd};
       }
       case lmt_MODE_SLEWING: {
-        const auto p = slew_->at(t_law);
-        if (t_law >= slew_->end_s()) {
-          hold_ = slew_->target();
-          end_slew_command(lmt_ACK_COMPLETE, "");
-          if (parking_) {
-            parking_ = false;
-            parked_ = true;
+        if (!motion_) {
+          // Acquiring a track whose reference does not cover now yet: plan the join once it does.
+          if (!start_acquire(s, t_law)) return std::nullopt;
+        }
+        std::optional<astro::ReferencePoint> target;
+        if (motion_->onto_track) {
+          target = track_point(track_time(s, t_law));
+          if (!target) {  // the track's reference is gone (or ended) before the join completed
+            motion_.reset();
+            return begin_stop(s, t_law, "the track's reference ended during its acquisition");
           }
-          set_mode(lmt_MODE_HOLDING, parked_ ? "parked" : slew_purpose_ + " complete");
+          target->q += offset_;
+        }
+        const auto p = target ? motion_->plan.at(t_law, *target) : motion_->plan.at(t_law);
+        if (t_law >= motion_->plan.end_s()) {
+          if (motion_->onto_track) {
+            motion_.reset();
+            set_mode(lmt_MODE_TRACKING, fmt::format("on track {} of '{}'", track_id_, target_));
+          } else {
+            hold_ = motion_->plan.at(motion_->plan.end_s()).q;
+            end_slew_command(lmt_ACK_COMPLETE, "");
+            if (parking_) {
+              parking_ = false;
+              parked_ = true;
+            }
+            const std::string purpose = motion_->purpose;
+            motion_.reset();
+            set_mode(lmt_MODE_HOLDING, parked_ ? "parked" : purpose + " complete");
+          }
         }
         return control::Reference{p.q, p.qd, p.qdd};
       }
       case lmt_MODE_HOLDING:
+        if (ref_lost_ && !track_ended_ && track_point(track_time(s, t_law))) {
+          ref_lost_ = false;
+          events_.info("reference_back", fmt::format("track {} of '{}': its reference is back; acquiring it again",
+                                                     track_id_, target_));
+          begin_acquire("reference back");
+          return reference(s, t_law);
+        }
         return control::Reference{hold_, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
       case lmt_MODE_IDLE:
       case lmt_MODE_FAULT:
@@ -256,10 +380,8 @@ class AxisControllerDaemon {
   void answer(const State& s) {
     if (!valid(s)) return;
     clock_.set_sim_time(s.t_ns);
-    if (!first_state_ns_) {
-      first_state_ns_ = s.t_ns;
-      run_start_ns_ = s.t_ns - seconds_to_ns(static_cast<double>(s.seq) * step_s_);
-    }
+    if (last_state_ && s.seq + 1 < last_state_->seq) plant_restarted(s);
+    if (!first_state_ns_) first_state(s);
     last_state_ = s;
     const double t_law = static_cast<double>(s.seq) * step_s_;  // as the batch loop: t = k h
     std::optional<control::Reference> r = reference(s, t_law);
@@ -274,8 +396,19 @@ class AxisControllerDaemon {
     if (!r) {  // realtime, reference not here yet: hold where the mount is (not on target)
       r = control::Reference{s.x.q, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
     }
-    const bool enable = mode_ != lmt_MODE_IDLE && mode_ != lmt_MODE_FAULT;
-    const Eigen::Vector2d u = enable ? bank_.update(t_law, s.x, *r) : Eigen::Vector2d::Zero();
+    bool enable = mode_ != lmt_MODE_IDLE && mode_ != lmt_MODE_FAULT;
+    Eigen::Vector2d u = enable ? bank_.update(t_law, s.x, *r) : Eigen::Vector2d::Zero();
+    // The soft limits, last, after whichever law: brake rather than go on.
+    if (enable && limits_on_) {
+      if (const auto why = limits_.violation(s.x)) {
+        enable = false;
+        u.setZero();
+        track_ended_ = true;
+        motion_.reset();
+        events_.error("soft_limit", "soft limit: " + *why + "; axes braked. 'reset', then slew back inside");
+        set_mode(lmt_MODE_FAULT, "soft limit: " + *why);
+      }
+    }
     lmt_AxisCommand c{};
     c.mount_id = service::c_str(opts_.mount_id);
     c.t_ns = s.t_ns;
@@ -284,6 +417,7 @@ class AxisControllerDaemon {
     c.tau[1] = u[1];
     c.enable = enable;
     c.clear_fault = enable && rearmed_;
+    c.estop = estop_;
     command_writer_.write(c);
     ++steps_;
     ref_now_ = r->q;
@@ -296,6 +430,120 @@ class AxisControllerDaemon {
     if (steps_ % 100 == 0) publish_status();
   }
 
+  /// The first state this controller sees. After a restart of this controller it tells what the
+  /// plant holds: a latched emergency stop stays latched here; a watchdog fault (the previous
+  /// controller stopped answering) is cleared, since this start is its remedy, and a track still
+  /// streaming is resumed.
+  void first_state(const State& s) {
+    first_state_ns_ = s.t_ns;
+    run_start_ns_ = s.t_ns - seconds_to_ns(static_cast<double>(s.seq) * step_s_);
+    if (scenario_) return;
+    started_by_restart_ = s.seq > 0;
+    if (!s.fault) return;
+    if (s.fault_reason.rfind(kEstopFault, 0) == 0) {
+      estop_ = true;
+      mode_ = lmt_MODE_FAULT;
+      events_.warning("estop_latched", "started with the plant's emergency stop latched; it stays until 'reset'");
+    } else if (s.fault_reason.rfind(kWatchdogFault, 0) == 0) {
+      rearmed_ = true;
+      hold_ = s.x.q;
+      mode_ = lmt_MODE_HOLDING;
+      events_.info("recovered", "started with the plant braked by its watchdog (the previous controller stopped "
+                                "answering): cleared; holding the current position, resuming any track streaming");
+    }
+  }
+
+  /// The plant's step count went back: lmt-plant restarted (its state may differ from before).
+  /// What was being followed is re-planned from the state it reports now.
+  void plant_restarted(const State& s) {
+    events_.warning("plant_restarted",
+                    fmt::format("lmt-plant restarted (step {} after {}); re-planning the {} from its state",
+                                s.seq, last_state_->seq, mode_name(mode_)));
+    last_state_ = s;
+    const double t_law = static_cast<double>(s.seq) * step_s_;
+    run_start_ns_ = s.t_ns - seconds_to_ns(t_law);
+    if (scenario_) return;
+    if (mode_ == lmt_MODE_TRACKING || (mode_ == lmt_MODE_SLEWING && (!motion_ || motion_->onto_track))) {
+      begin_acquire("lmt-plant restarted");
+    } else if (mode_ == lmt_MODE_SLEWING || mode_ == lmt_MODE_HOLDING) {
+      const Eigen::Vector2d to = mode_ == lmt_MODE_SLEWING ? motion_->plan.at(motion_->plan.end_s()).q : hold_;
+      const std::string purpose = mode_ == lmt_MODE_SLEWING ? motion_->purpose : "restore";
+      plan_fixed(s, t_law, to, purpose);
+      set_mode(lmt_MODE_SLEWING, fmt::format("{} to {:.4f} {:.4f} deg re-planned ({:.1f} s)", purpose, to[0] / kRad,
+                                             to[1] / kRad, motion_->plan.duration_s()));
+    }
+  }
+
+  /// Liveliness of the AxisState writer (500 ms lease): a lost plant is reported once; the plant
+  /// holds by itself (its brakes), and the controller answers again when states return.
+  void watch_plant() {
+    const int alive = plant_alive_.load();
+    if (alive == plant_alive_seen_) return;
+    if (alive == 0 && plant_alive_seen_ > 0)
+      events_.error("plant_lost", "no AxisState writer alive (500 ms liveliness lease): lmt-plant lost; its "
+                                  "brakes hold the mount");
+    else if (alive > 0 && plant_alive_seen_ == 0 && steps_ > 0)
+      events_.info("plant_back", "an AxisState writer is alive again");
+    plant_alive_seen_ = alive;
+  }
+
+  // ---- planned motion ---------------------------------------------------------------------
+
+  /// SLEWING onto the current track: planned at the first state its reference covers.
+  void begin_acquire(const std::string& why) {
+    motion_.reset();
+    end_slew_command(lmt_ACK_FAILED, "superseded: " + why);
+    parking_ = false;
+    set_mode(lmt_MODE_SLEWING, why + ": acquiring the track");
+  }
+
+  bool start_acquire(const State& s, double t_law) {
+    const auto target = track_point(track_time(s, t_law));
+    if (!target) return false;
+    astro::ReferencePoint t = *target;
+    t.q += offset_;
+    try {
+      const motion::TargetBounds b = track_bounds();
+      Eigen::Vector2d qd = s.x.qd;
+      for (int i = 0; i < 2; ++i) {  // inside the velocity room the target leaves
+        const double room = (1 - 1e-9) * (limits_plan_[i].v - b.v[i]);
+        qd[i] = t.qd[i] + std::clamp(qd[i] - t.qd[i], -room, room);
+      }
+      motion_.emplace(Motion{motion::JoinPlan(t_law, s.x.q, qd, t, limits_plan_, b), true, "acquire"});
+    } catch (const ConfigError& e) {
+      events_.error("acquire_failed", fmt::format("track {} of '{}' cannot be joined: {}", track_id_, target_, e.what()));
+      begin_stop(s, t_law, "the track cannot be joined");
+      return false;
+    }
+    spdlog::info("acquiring track {} of '{}': join planned over {:.2f} s", track_id_, target_, motion_->plan.duration_s());
+    return true;
+  }
+
+  void plan_fixed(const State& s, double t_law, const Eigen::Vector2d& to, const std::string& purpose) {
+    Eigen::Vector2d qd = s.x.qd;
+    for (int i = 0; i < 2; ++i) {  // a law may exceed the planner's velocity by a hair
+      const double room = (1 - 1e-9) * limits_plan_[i].v;
+      qd[i] = std::clamp(qd[i], -room, room);
+    }
+    motion_.emplace(Motion{motion::JoinPlan::to_fixed(t_law, s.x.q, qd, to, limits_plan_), false, purpose});
+  }
+
+  /// A controlled deceleration from the state to rest, within the planner's limits; then HOLDING
+  /// where it ends. Returns the reference at this instant.
+  control::Reference begin_stop(const State& s, double t_law, const std::string& why) {
+    end_slew_command(lmt_ACK_FAILED, "interrupted: " + why);
+    parking_ = false;
+    Eigen::Vector2d to = s.x.q;
+    for (int i = 0; i < 2; ++i) {
+      const double v = std::clamp(s.x.qd[i], -limits_plan_[i].v, limits_plan_[i].v);
+      to[i] += motion::stopping_distance(v, limits_plan_[i]);
+    }
+    plan_fixed(s, t_law, to, "stop");
+    set_mode(lmt_MODE_SLEWING, fmt::format("{}: decelerating to rest in {:.2f} s", why, motion_->plan.duration_s()));
+    const auto p = motion_->plan.at(t_law);
+    return control::Reference{p.q, p.qd, p.qdd};
+  }
+
   // ---- operator commands ------------------------------------------------------------------
 
   void require_state() const {
@@ -303,11 +551,13 @@ class AxisControllerDaemon {
       throw ConfigError("no AxisState received yet from mount '" + opts_.mount_id + "' (is lmt-plant running?)");
   }
 
-  /// A slew completes when the planned motion has ended; another motion command fails it.
+  /// A slew completes when the planned motion has ended; another motion command fails it. The
+  /// azimuth is reached at its axis angle inside the cable-wrap range nearest the mount's.
   double do_slew(const std::string& id, const Json& args) {
     ObjectReader r(args, "slew");
     const double az = r.number("az_deg", Range{0.0, 360.0, false, true});
-    const double alt = r.number("alt_deg", Range::closed(env_.telescope.limits.min_altitude_deg, 90.0));
+    const auto& lim = env_.telescope.limits;
+    const double alt = r.number("alt_deg", Range::closed(lim.min_altitude_deg, lim.max_altitude_deg));
     r.finish();
     require_movable("slew");
     return start_slew(id, az, alt, "slew");
@@ -323,19 +573,19 @@ class AxisControllerDaemon {
 
   double start_slew(const std::string& id, double az, double alt, const std::string& purpose) {
     const auto& s = *last_state_;
-    // The azimuth turn nearest the current axis angle (cable-wrap choice comes with the limits).
-    const double q1 = az * kRad + 2 * std::numbers::pi * std::round((s.x.q[0] - az * kRad) / (2 * std::numbers::pi));
+    const Eigen::Vector2d to(limits_.azimuth_axis_angle(az * kRad, s.x.q[0]), alt * kRad);
     const double t_law = static_cast<double>(s.seq) * step_s_;
-    slew_.emplace(t_law, s.x.q, s.x.qd, Eigen::Vector2d(q1, alt * kRad), env_.telescope.limits.v_max_deg_s * kRad,
-                  env_.telescope.limits.a_max_deg_s2 * kRad);
+    plan_fixed(s, t_law, to, purpose);
     target_ = purpose == "park" ? "park" : fmt::format("az {:.4f} alt {:.4f}", az, alt);
+    track_ended_ = true;  // a slew leaves the track
+    ref_lost_ = false;
     if (mode_ == lmt_MODE_FAULT) rearm(purpose);
     end_slew_command(lmt_ACK_FAILED, "superseded by " + purpose + " " + id);
     slew_command_ = id;
-    slew_purpose_ = purpose;
     parking_ = purpose == "park";
-    set_mode(lmt_MODE_SLEWING, fmt::format("{} to {} ({:.1f} s)", purpose, target_, slew_->duration_s()));
-    return slew_->duration_s();
+    set_mode(lmt_MODE_SLEWING, fmt::format("{} to {} (axis angles {:.4f} {:.4f} deg, {:.1f} s)", purpose, target_,
+                                           to[0] / kRad, to[1] / kRad, motion_->plan.duration_s()));
+    return motion_->plan.duration_s();
   }
 
   void end_slew_command(lmt_AckState state, const std::string& reason) {
@@ -353,29 +603,27 @@ class AxisControllerDaemon {
     if (estop_) throw ConfigError("stop: the emergency stop is latched (the axes are braked); send 'reset' first");
     const auto& s = *last_state_;
     if (mode_ == lmt_MODE_FAULT) rearm("stop");
-    parking_ = false;
-    const Eigen::Vector2d a_max = env_.telescope.limits.a_max_deg_s2 * kRad;
+    track_ended_ = true;  // a stop leaves the track
+    ref_lost_ = false;
     if (mode_ == lmt_MODE_FAULT || mode_ == lmt_MODE_IDLE || s.x.qd.cwiseAbs().maxCoeff() < 1e-9) {
+      end_slew_command(lmt_ACK_FAILED, "interrupted: stop");
+      parking_ = false;
+      motion_.reset();
       hold_ = s.x.q;
       set_mode(lmt_MODE_HOLDING, "stop: holding the current position");
       return;
     }
-    // To rest at twice the braking distance v|v|/(2 a_max): the quintic needs that room to stay
-    // inside a_max from a moving start.
-    const Eigen::Vector2d to = s.x.q + s.x.qd.cwiseProduct(s.x.qd.cwiseAbs()).cwiseQuotient(a_max);
-    const double t_law = static_cast<double>(s.seq) * step_s_;
-    slew_.emplace(t_law, s.x.q, s.x.qd, to, (env_.telescope.limits.v_max_deg_s * kRad).cwiseMax(s.x.qd.cwiseAbs()), a_max);
-    end_slew_command(lmt_ACK_FAILED, "interrupted: stop");
-    slew_purpose_ = "stop";
-    set_mode(lmt_MODE_SLEWING, fmt::format("stop: decelerating to rest in {:.2f} s", slew_->duration_s()));
+    begin_stop(s, static_cast<double>(s.seq) * step_s_, "stop");
   }
 
   /// Immediate brake: the controller asks for nothing (the plant brakes the axes) and latches
   /// the stop until 'reset'.
   void do_estop(const Json& args) {
     ObjectReader(args, "estop").finish();
-    estop_ = true;
+    estop_ = true;  // sent to the plant with every command, and latched there
     parking_ = false;
+    motion_.reset();
+    track_ended_ = true;
     end_slew_command(lmt_ACK_FAILED, "interrupted: emergency stop");
     set_mode(lmt_MODE_FAULT, "emergency stop by the operator; axes braked until 'reset'");
   }
@@ -388,6 +636,7 @@ class AxisControllerDaemon {
       throw ConfigError(std::string("reset: nothing to reset (mode ") + mode_name(mode_) + ", no fault latched)");
     estop_ = false;
     rearm("reset");
+    motion_.reset();
     hold_ = last_state_->x.q;
     set_mode(lmt_MODE_HOLDING, "reset: holding the current position");
   }
@@ -402,10 +651,10 @@ class AxisControllerDaemon {
     r.finish();
     if (mode_ != lmt_MODE_TRACKING)
       throw ConfigError(std::string("offset: only while tracking (mode ") + mode_name(mode_) + "); start a track first");
-    const double alt = track_.samples().empty() ? 0.0 : track_.samples().back().q[1] + dalt * kArcsec;
-    if (alt < env_.telescope.limits.min_altitude_deg * kRad || alt > 90.0 * kRad)
-      throw ConfigError("offset: would take the altitude outside [" + format_number(env_.telescope.limits.min_altitude_deg) +
-                        ", 90] deg");
+    if (!track_.samples().empty()) {
+      const Eigen::Vector2d q = track_.samples().back().q + Eigen::Vector2d(daz, dalt) * kArcsec;
+      if (const auto why = limits_.outside(q)) throw ConfigError("offset: would take the " + *why);
+    }
     offset_ = {daz * kArcsec, dalt * kArcsec};
     spdlog::info("pointing offset now az {} arcsec, alt {} arcsec", format_number(daz), format_number(dalt));
     publish_status();
@@ -502,8 +751,14 @@ class AxisControllerDaemon {
   model::MountModel model_;
   control::ControllerBank bank_;
   bool lockstep_;
+  motion::SoftLimits limits_;
+  std::array<motion::AxisLimits, 2> limits_plan_;  ///< the planner's v, a, j per axis (rad)
+  bool limits_on_;  ///< false only for a scenario with "limits": false (the paper's disturbance run)
   service::Bus bus_;
   Clock clock_;
+  service::EventPort events_;
+  std::atomic<int> plant_alive_{0};  ///< AxisState writers alive (from the listener, a DDS thread)
+  int plant_alive_seen_ = 0;
   std::atomic<std::uint32_t> state_deadline_misses_{0};  ///< from the listener (a DDS thread)
   dds::Listener state_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_AxisState> state_reader_;
@@ -522,7 +777,13 @@ class AxisControllerDaemon {
   TimeNs track_t0_ns_ = 0, run_start_ns_ = 0;
   std::optional<TimeNs> first_state_ns_;
   astro::ReferenceTrajectory track_ = astro::ReferenceTrajectory::empty(kTrackPeriod_s);
-  std::optional<motion::Slew> slew_;
+  /// What SLEWING follows: a plan onto a fixed position, or onto the track (acquiring it).
+  struct Motion {
+    motion::JoinPlan plan;
+    bool onto_track;
+    std::string purpose;  ///< slew, park, stop, restore, acquire
+  };
+  std::optional<Motion> motion_;  ///< empty while SLEWING: acquiring, the join not planned yet
   Eigen::Vector2d hold_ = Eigen::Vector2d::Zero();
   Eigen::Vector2d ref_now_ = Eigen::Vector2d::Zero(), err_ = Eigen::Vector2d::Zero();
   std::string target_, active_name_, fault_reason_;
@@ -538,7 +799,9 @@ class AxisControllerDaemon {
   bool estop_ = false;    ///< an operator's emergency stop, latched until 'reset'
   bool parked_ = false;   ///< at the park position; motion refused until 'unpark'
   bool parking_ = false;  ///< the slew in progress ends parked
-  std::string slew_purpose_ = "slew";
+  bool ref_lost_ = false;       ///< stopped for want of a reference: acquire again when it returns
+  bool extrapolating_ = false;  ///< past the track's last sample (logged once)
+  bool started_by_restart_ = false;  ///< the plant was already running when this controller started
   Eigen::Vector2d offset_ = Eigen::Vector2d::Zero();  ///< rad, added to the track's reference
 };
 

@@ -68,6 +68,8 @@ constexpr const char* kUsage =
     "  controller tida-pbc|idc|nbc-stsm        switch the control law        (lmt-axis-controller)\n"
     "  gains NAME JSON                         set a law's gains, JSON object (lmt-axis-controller)\n"
     "  wait on-target                          wait until ControllerStatus.on_target\n"
+    "  events [--watch]                        the recent events (what the daemons did by themselves);\n"
+    "                                          --watch: and new ones until SIGINT/SIGTERM\n"
     "  mirror focal-length M                   set the liquid mirror's focal length (lmt-mirror-controller)\n"
     "  mirror stop                             controlled spin-down of the mirror  (lmt-mirror-controller)\n"
     "exit status: 0 done; 1 internal error; 2 bad usage or command rejected/failed by its owner;\n"
@@ -195,7 +197,7 @@ Plan make_plan(const CommandLine& cli) {
 
   std::vector<std::string> own_flags;
   std::size_t n_words = 1;
-  if (c == "status") own_flags = {"watch"};
+  if (c == "status" || c == "events") own_flags = {"watch"};
   else if (c == "track") own_flags = {"star", "ra", "dec", "duration"};
   else if (c == "slew") own_flags = {"az", "alt"};
   else if (c == "controller") n_words = 2;
@@ -220,7 +222,7 @@ Plan make_plan(const CommandLine& cli) {
   }
   if (words.size() > n_words) throw ConfigError("'" + c + "': unexpected word '" + words[n_words] + "'");
 
-  if (c == "status") {
+  if (c == "status" || c == "events") {
     plan.watch = cli.flag("watch");
   } else if (c == "wait") {
     if (words[1] != "on-target") throw ConfigError("wait: '" + words[1] + "' is not one of: on-target");
@@ -657,6 +659,50 @@ int run_wait_on_target(Context& ctx) {
 }
 
 // ------------------------------------------------------------------------------------------------
+// Events
+
+const char* severity_name(int s) {
+  static const char* names[] = {"INFO", "WARNING", "ERROR"};
+  return s >= 0 && s <= 2 ? names[s] : "?";
+}
+
+/// Prints the mount's events: the recent ones every daemon keeps (transient-local, 100 each),
+/// received within 1 s (they arrive with discovery; --timeout if shorter); --watch: then every
+/// new one until stopped.
+int run_events(Context& ctx, bool watch) {
+  dds::Reader<lmt_Event> reader(ctx.bus.participant, ctx.bus.event, dds::qos::events());
+  dds::ReadCondition ready(reader);
+  Waiter w(ctx);
+  w.attach(ready, 1);
+  const double window_s = std::min(1.0, ctx.opts.timeout_s);
+  const std::int64_t until = Clock::monotonic_ns() + seconds_to_ns(window_s);
+  std::size_t n = 0;
+  for (;;) {
+    reader.take_each([&](const lmt_Event& e) {
+      if (e.mount_id == nullptr || ctx.opts.mount_id != e.mount_id) return;
+      ++n;
+      if (ctx.opts.json) {
+        OJson j{{"t_ns", e.t_ns},          {"utc", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3) : ""},
+                {"source", str_or_empty(e.source)}, {"severity", severity_name(e.severity)},
+                {"code", str_or_empty(e.code)},     {"text", str_or_empty(e.text)}};
+        std::printf("%s\n", j.dump().c_str());
+      } else {
+        std::printf("%s %-7s %-19s %-16s %s\n", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3).c_str() : "-",
+                    severity_name(e.severity), str_or_empty(e.source).c_str(), str_or_empty(e.code).c_str(),
+                    str_or_empty(e.text).c_str());
+      }
+      std::fflush(stdout);
+    });
+    if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
+    if (!watch && Clock::monotonic_ns() >= until) break;
+    w.wait(watch ? Clock::monotonic_ns() + seconds_to_ns(1) : until, std::chrono::milliseconds(200));
+  }
+  if (n == 0 && !ctx.opts.json) std::printf("no events from mount '%s' on %s\n", ctx.opts.mount_id.c_str(),
+                                            ctx.domain_text().c_str());
+  return kExitOk;
+}
+
+// ------------------------------------------------------------------------------------------------
 // Commands
 
 std::string make_command_id() {
@@ -788,6 +834,7 @@ int execute(const Plan& plan, const Options& o, service::ShutdownSignal& shutdow
   Context ctx(o, shutdown);
   if (plan.command == "status") return run_status(ctx, plan.watch);
   if (plan.command == "wait") return run_wait_on_target(ctx);
+  if (plan.command == "events") return run_events(ctx, plan.watch);
   return run_command(ctx, plan);
 }
 

@@ -1,0 +1,191 @@
+#pragma once
+// What the multi-process tests share: an observer of a domain's AxisState, ControllerStatus and
+// Event samples, stars placed for realtime runs, and the realtime stack.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <mutex>
+#include <numbers>
+#include <optional>
+#include <thread>
+
+#include "astro/observer.hpp"
+#include "harness.hpp"
+#include "service/bus.hpp"
+#include "sim/scenario.hpp"
+#include "util/clock.hpp"
+
+namespace lmt::testing {
+
+constexpr double kRad = std::numbers::pi / 180.0;
+
+inline const sim::Environment& env() {
+  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+  return e;
+}
+
+/// Watches AxisState and ControllerStatus of mount lmt1 on a domain from a thread of the test.
+class Observer {
+ public:
+  explicit Observer(int domain)
+      : bus_(domain, false),
+        states_(bus_.participant, bus_.axis_state, dds::qos::axis_state(false)),
+        status_(bus_.participant, bus_.controller_status, dds::qos::status()),
+        events_reader_(bus_.participant, bus_.event, dds::qos::events()),
+        thread_([this] { loop(); }) {}
+  ~Observer() {
+    stop_ = true;
+    thread_.join();
+  }
+  struct Last {
+    std::uint64_t seq = 0;
+    TimeNs t_ns = 0;
+    Eigen::Vector2d q = Eigen::Vector2d::Zero(), qd = Eigen::Vector2d::Zero();
+    bool braked = false, fault = false;
+    std::uint64_t deadline_misses = 0;
+    double p50 = 0, p99 = 0;
+    std::string mode, controller;
+    bool on_target = false;
+    Eigen::Vector2d err = Eigen::Vector2d::Zero();
+    bool parked = false, estop = false;
+    Eigen::Vector2d offset_arcsec = Eigen::Vector2d::Zero();
+    long n_states = 0;
+    std::string target;
+    Eigen::Vector2d ref = Eigen::Vector2d::Zero();
+  };
+  struct Event {
+    std::string source, code, text;
+    int severity = 0;
+  };
+  Last last() {
+    std::lock_guard<std::mutex> l(m_);
+    return last_;
+  }
+  /// Max |err| (arcsec) over the status samples seen since the last call.
+  double take_max_err() {
+    std::lock_guard<std::mutex> l(m_);
+    return std::exchange(max_err_, 0.0);
+  }
+  /// Every Event seen so far.
+  std::vector<Event> events() {
+    std::lock_guard<std::mutex> l(m_);
+    return events_;
+  }
+  /// The first event with this code seen so far.
+  std::optional<Event> event(const std::string& code) {
+    std::lock_guard<std::mutex> l(m_);
+    for (const auto& e : events_)
+      if (e.code == code) return e;
+    return std::nullopt;
+  }
+  bool wait_event(const std::string& code, double timeout_s) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    while (std::chrono::steady_clock::now() < end) {
+      if (event(code)) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
+  /// Every event as text, for failure messages.
+  std::string event_text() {
+    std::string t;
+    for (const auto& e : events()) t += e.source + " " + e.code + ": " + e.text + "\n";
+    return t;
+  }
+  /// Steps at which the plant first reported braked after being free, with the step before.
+  std::vector<std::pair<std::uint64_t, TimeNs>> brake_events() {
+    std::lock_guard<std::mutex> l(m_);
+    return brakes_;
+  }
+  template <class Pred>
+  bool wait(Pred p, double timeout_s) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    while (std::chrono::steady_clock::now() < end) {
+      if (p(last())) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
+
+ private:
+  void loop() {
+    while (!stop_) {
+      states_.take_each([this](const lmt_AxisState& s) {
+        std::lock_guard<std::mutex> l(m_);
+        if (s.braked && !last_.braked && last_.n_states > 0) brakes_.push_back({s.seq, s.t_ns});
+        last_.seq = s.seq;
+        last_.t_ns = s.t_ns;
+        last_.q = {s.q[0], s.q[1]};
+        last_.qd = {s.qd[0], s.qd[1]};
+        last_.braked = s.braked;
+        last_.fault = s.fault;
+        last_.deadline_misses = s.deadline_misses;
+        last_.p50 = s.latency_us_p50;
+        last_.p99 = s.latency_us_p99;
+        ++last_.n_states;
+      });
+      status_.take_each([this](const lmt_ControllerStatus& s) {
+        static const char* modes[] = {"IDLE", "SLEWING", "TRACKING", "HOLDING", "FAULT"};
+        std::lock_guard<std::mutex> l(m_);
+        last_.mode = modes[s.mode];
+        last_.controller = s.controller;
+        last_.on_target = s.on_target;
+        last_.err = {s.err_arcsec[0], s.err_arcsec[1]};
+        last_.parked = s.parked;
+        last_.estop = s.estop;
+        last_.offset_arcsec = {s.offset_arcsec[0], s.offset_arcsec[1]};
+        last_.target = s.target ? s.target : "";
+        last_.ref = {s.ref[0], s.ref[1]};
+        max_err_ = std::max({max_err_, std::abs(s.err_arcsec[0]), std::abs(s.err_arcsec[1])});
+      });
+      events_reader_.take_each([this](const lmt_Event& e) {
+        std::lock_guard<std::mutex> l(m_);
+        events_.push_back({e.source ? e.source : "", e.code ? e.code : "", e.text ? e.text : "",
+                           static_cast<int>(e.severity)});
+      });
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  }
+  service::Bus bus_;
+  dds::Reader<lmt_AxisState> states_;
+  dds::Reader<lmt_ControllerStatus> status_;
+  dds::Reader<lmt_Event> events_reader_;
+  std::mutex m_;
+  std::vector<Event> events_;
+  Last last_;
+  double max_err_ = 0;
+  std::vector<std::pair<std::uint64_t, TimeNs>> brakes_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+/// A catalogue star between 35 and 70 deg altitude at the seed's site now, for realtime runs.
+inline std::string star_up_now(double lo_deg = 35, double hi_deg = 70) {
+  astro::ErfaObserver obs(env().site);
+  const TimeNs now = Clock::wall_now();
+  for (const auto& s : env().catalogue.stars()) {
+    const auto p0 = obs.observe(s, now), p1 = obs.observe(s, now + 900 * kNsPerSecond);
+    if (p0.alt_rad > lo_deg * kRad && p0.alt_rad < hi_deg * kRad && p1.alt_rad > lo_deg * kRad &&
+        p1.alt_rad < hi_deg * kRad)
+      return s.name;
+  }
+  return "";
+}
+inline std::string star_down_now() {
+  astro::ErfaObserver obs(env().site);
+  const TimeNs now = Clock::wall_now();
+  for (const auto& s : env().catalogue.stars())
+    if (obs.observe(s, now).alt_rad < -20 * kRad) return s.name;
+  return "";
+}
+
+inline void start_realtime_stack(Stack& st) {
+  st.start("lmt-plant", {"--mode", "realtime"});
+  st.start("lmt-ephemeris", {"--mode", "realtime"});
+  st.start("lmt-axis-controller", {"--mode", "realtime"});
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
+}
+
+}  // namespace lmt::testing

@@ -1,0 +1,229 @@
+// Safe operations with real daemons (issue 6): the plant's hard end-stops, the controller's soft
+// limits, the cable-wrap choice of a slew, the slew figures, a lost reference, and daemons
+// killed with SIGKILL and restarted mid-track (the controller's restart is in test_stack's
+// Watchdog test). DDS domains 150-159, one per test.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <fstream>
+
+#include "harness.hpp"
+#include "stack_support.hpp"
+
+using namespace lmt;
+using namespace lmt::testing;
+namespace fs = std::filesystem;
+
+namespace {
+
+/// A copy of deploy/config in the test's directory, with `edit` applied to telescope.json.
+fs::path config_with(Stack& st, const std::function<void(Json&)>& edit) {
+  const auto cfg = st.dir() / "config";
+  fs::create_directories(cfg);
+  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
+    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f, fs::copy_options::overwrite_existing);
+  Json t = load_json_file(cfg / "telescope.json");
+  edit(t);
+  std::ofstream(cfg / "telescope.json") << t.dump(2);
+  return cfg;
+}
+
+/// A scenario of the seed's Regulus run starting from `q_deg` moving at `qd_deg_s`.
+fs::path scenario_from(Stack& st, const std::array<double, 2>& q_deg, const std::array<double, 2>& qd_deg_s,
+                       double duration_s = 20) {
+  Json s = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
+  s["name"] = "limits-test";
+  s["duration_s"] = duration_s;
+  s["initial_state"] = {{"q_deg", {q_deg[0], q_deg[1]}}, {"qd_deg_s", {qd_deg_s[0], qd_deg_s[1]}}};
+  const auto p = st.dir() / "scenario.json";
+  std::ofstream(p) << s.dump(2);
+  return p;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+// ---- limits ---------------------------------------------------------------------------------
+
+TEST(Limits, ThePlantsHardEndStopBrakesAndLatchesAFault) {
+  // The plant alone, its altitude axis 0.1 deg inside the end-stop (soft limit 90 + margin 1)
+  // and moving outwards at 10 deg/s with no controller to stop it.
+  Stack st(150, "endstop");
+  Observer obs(150);
+  const auto scenario = scenario_from(st, {100.0, 90.9}, {0.0, 10.0});
+  st.start("lmt-plant", {"--mode", "realtime", "--scenario", scenario.string()});
+  ASSERT_TRUE(obs.wait_event("end_stop", 10)) << st.log("lmt-plant");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.braked && l.fault; }, 2));
+  const auto l = obs.last();
+  const double q2 = l.q[1] / kRad;
+  std::printf("end-stop: altitude braked at %.4f deg (stop at 91 deg), event: %s\n", q2,
+              obs.event("end_stop")->text.c_str());
+  EXPECT_GE(q2, 91.0);
+  EXPECT_LT(q2, 91.0 + 10.0 * 0.002);  // within two 1 ms steps at 10 deg/s
+  EXPECT_EQ(l.qd[1], 0.0);
+  EXPECT_NE(obs.event("end_stop")->text.find("altitude axis"), std::string::npos);
+  // Braked and latched: a second later it has not moved.
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  EXPECT_EQ(obs.last().q[1], l.q[1]);
+}
+
+TEST(Limits, TheControllersSoftLimitBrakesBeforeTheMountCanReachIt) {
+  // Lockstep: altitude 85 deg rising at 6 deg/s. At the planner's 2 deg/s^2 it would stop at
+  // 94 deg, beyond the 90 deg soft limit: the controller brakes at once, whichever law runs.
+  Stack st(151, "softlimit");
+  Observer obs(151);
+  const auto scenario = scenario_from(st, {100.0, 85.0}, {0.0, 6.0});
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "lockstep", "--scenario", scenario.string()});
+  ASSERT_TRUE(obs.wait_event("soft_limit", 20)) << st.log("lmt-axis-controller");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "FAULT" && l.braked; }, 5))
+      << st.log("lmt-axis-controller");
+  const auto e = *obs.event("soft_limit");
+  const auto l = obs.last();
+  std::printf("soft limit tripped at step %llu, altitude %.4f deg: %s\n", static_cast<unsigned long long>(l.seq),
+              l.q[1] / kRad, e.text.c_str());
+  EXPECT_LT(l.q[1] / kRad, 90.0);
+  EXPECT_NE(e.text.find("would stop at 94"), std::string::npos) << e.text;
+  EXPECT_EQ(e.source, "lmt-axis-controller");
+  EXPECT_FALSE(obs.event("end_stop"));
+}
+
+TEST(Limits, SlewsOutsideTheSoftLimitsAreRejectedAndTheWrapIsTheNearestTurnInside) {
+  Stack st(152, "slewlimits");
+  Observer obs(152);
+  const auto cfg = config_with(st, [](Json& t) {
+    t["limits"]["max_altitude_deg"] = 80.0;
+    t["limits"]["min_altitude_deg"] = 15.0;
+    t["limits"]["park"] = {{"az_deg", 0.0}, {"alt_deg", 80.0}};
+  });
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "realtime", "--config", cfg.string()});
+  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.n_states > 100; }, 10));
+
+  for (const auto& [alt, what] : {std::pair{"85", "above the maximum"}, std::pair{"10", "below the minimum"}}) {
+    const auto r = st.lmtctl({"slew", "--az", "10", "--alt", alt});
+    std::printf("slew to altitude %s deg (%s): exit %d: %s", alt, what, r.status, r.err.c_str());
+    EXPECT_EQ(r.status, 2);
+    EXPECT_NE(r.err.find("slew.alt_deg"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("[15, 80]"), std::string::npos) << r.err;
+  }
+  EXPECT_EQ(obs.last().mode, "IDLE");  // nothing moved
+  EXPECT_EQ(obs.last().q, Eigen::Vector2d::Zero());
+
+  // Azimuth 300 from q1 = 0: the turn inside [-270, 270] nearest the mount is -60 deg.
+  const auto r = st.lmtctl({"--timeout", "60", "slew", "--az", "300", "--alt", "20"});
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  const auto l = obs.last();
+  std::printf("slew to az 300: azimuth axis at %.4f deg\n", l.q[0] / kRad);
+  EXPECT_NEAR(l.q[0] / kRad, -60.0, 1e-3);
+  EXPECT_NEAR(l.q[1] / kRad, 20.0, 1e-3);
+}
+
+TEST(Slews, ThreeAndAHalfDegreesSettleToOneArcsecondInUnderFourSeconds) {
+  Stack st(153, "slewfigure");
+  Observer obs(153);
+  start_realtime_stack(st);
+  ASSERT_EQ(st.lmtctl({"--timeout", "60", "slew", "--az", "10", "--alt", "45"}).status, 0);
+  ASSERT_EQ(st.lmtctl({"--timeout", "10", "wait", "on-target"}).status, 0);
+  for (const char* law : {"tida-pbc", "idc", "nbc-stsm"}) {
+    ASSERT_EQ(st.lmtctl({"controller", law}).status, 0);
+    const double from = obs.last().q[0] / kRad;
+    const std::string to = from < 12 ? "13.5" : "10";
+    const auto t0 = std::chrono::steady_clock::now();
+    // The slew's ack COMPLETE comes when the planned motion has ended; on target (1 arcsec, both
+    // axes) is then confirmed by the status stream.
+    ASSERT_EQ(st.lmtctl({"--timeout", "20", "slew", "--az", to, "--alt", "45"}).status, 0);
+    const double planned = seconds_since(t0);
+    ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "HOLDING" && l.on_target; }, 10));
+    const double settled = seconds_since(t0);
+    std::printf("%s: 3.5 deg slew: COMPLETE after %.2f s, within 1 arcsec after %.2f s (wall, including lmtctl's "
+                "discovery)\n",
+                law, planned, settled);
+    EXPECT_LT(settled, 4.0) << law;
+  }
+}
+
+// ---- faults ---------------------------------------------------------------------------------
+
+TEST(Faults, ALostReferenceIsExtrapolatedThenStoppedAndAcquiredAgainWhenItReturns) {
+  const std::string star = star_up_now();
+  ASSERT_FALSE(star.empty());
+  Stack st(154, "reflost");
+  Observer obs(154);
+  st.start("lmt-plant", {"--mode", "realtime"});
+  const pid_t eph = st.start("lmt-ephemeris", {"--mode", "realtime", "--horizon", "2"});
+  st.start("lmt-axis-controller", {"--mode", "realtime"});
+  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
+  ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
+  ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
+  // The ephemeris freezes: 2 s of reference ahead, then 2.5 s extrapolated, then a stop.
+  ::kill(eph, SIGSTOP);
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(obs.wait_event("reference_lost", 15)) << st.log("lmt-axis-controller");
+  const double lost_after = seconds_since(t0);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "HOLDING"; }, 5));
+  std::printf("reference lost reported %.2f s after the ephemeris froze (2 s horizon + 2.5 s)\n", lost_after);
+  EXPECT_GT(lost_after, 4.0);
+  EXPECT_LT(lost_after, 7.0);
+  ::kill(eph, SIGCONT);
+  ASSERT_TRUE(obs.wait_event("reference_back", 10)) << st.log("lmt-axis-controller");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING" && l.on_target; }, 30))
+      << st.log("lmt-axis-controller");
+  std::printf("tracking and on target again %.2f s after the ephemeris resumed\n", seconds_since(t0) - lost_after);
+}
+
+TEST(Restarts, AKilledPlantIsReportedAndARestartedOneIsTrackedAgainWithoutAnOperator) {
+  const std::string star = star_up_now();
+  ASSERT_FALSE(star.empty());
+  Stack st(155, "plantrestart");
+  Observer obs(155);
+  const std::string state = (st.dir() / "plant-state.json").string();
+  const pid_t plant = st.start("lmt-plant", {"--mode", "realtime", "--state-file", state}, "plant1");
+  st.start("lmt-ephemeris", {"--mode", "realtime"});
+  st.start("lmt-axis-controller", {"--mode", "realtime"});
+  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
+  ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
+  ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
+  const auto before = obs.last();
+  st.kill9(plant);
+  ASSERT_TRUE(obs.wait_event("plant_lost", 5)) << st.log("lmt-axis-controller");
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const auto t0 = std::chrono::steady_clock::now();
+  st.start("lmt-plant", {"--mode", "realtime", "--state-file", state}, "plant2");
+  ASSERT_TRUE(st.wait_log("plant2", "from " + state)) << st.log("plant2");
+  ASSERT_TRUE(obs.wait_event("plant_restarted", 10)) << st.log("lmt-axis-controller");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING" && l.on_target; }, 60))
+      << st.log("lmt-axis-controller");
+  std::printf("plant killed at az %.4f alt %.4f deg, restarted from its state file; tracking on target %.2f s after "
+              "the restart; events: %s",
+              before.q[0] / kRad, before.q[1] / kRad, seconds_since(t0), obs.event_text().c_str());
+}
+
+TEST(Restarts, AnEmergencyStopOutlivesTheControllerAndOnlyResetClearsIt) {
+  Stack st(157, "estoprestart");
+  Observer obs(157);
+  st.start("lmt-plant", {"--mode", "realtime"});
+  st.start("lmt-ephemeris", {"--mode", "realtime"});
+  const pid_t ctrl = st.start("lmt-axis-controller", {"--mode", "realtime"}, "ctrl1");
+  ASSERT_TRUE(st.wait_log("ctrl1", "ready"));
+  ASSERT_EQ(st.lmtctl({"--timeout", "60", "slew", "--az", "5", "--alt", "30"}).status, 0);
+  ASSERT_EQ(st.lmtctl({"estop"}).status, 0);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.braked && l.fault; }, 2));
+  st.kill9(ctrl);
+  st.start("lmt-axis-controller", {"--mode", "realtime"}, "ctrl2");
+  ASSERT_TRUE(obs.wait_event("estop_latched", 20)) << st.log("ctrl2");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.estop && l.mode == "FAULT"; }, 5));
+  const auto r = st.lmtctl({"slew", "--az", "10", "--alt", "30"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("emergency stop is latched"), std::string::npos) << r.err;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_TRUE(obs.last().braked);
+  ASSERT_EQ(st.lmtctl({"reset"}).status, 0);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return !l.braked && !l.fault && l.mode == "HOLDING"; }, 5));
+  std::printf("estop latched in the plant across a controller restart; slew refused; reset released it\n");
+}
