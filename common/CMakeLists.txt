@@ -13,8 +13,10 @@ add_library(lmt_control control/controller.cpp control/tida_pbc.cpp control/idc.
             control/nbc_stsm.cpp control/bank.cpp)
 target_link_libraries(lmt_control PUBLIC lmt_model)
 
-# astro: catalogue, site, observed place through ERFA, reference sampling and interpolation.
-add_library(lmt_astro astro/catalogue.cpp astro/observer.cpp astro/reference.cpp)
+# astro: catalogue, site, observed place through ERFA, reference sampling and interpolation,
+# the zenith keyhole and the cable-wrap choice.
+add_library(lmt_astro astro/catalogue.cpp astro/observer.cpp astro/reference.cpp astro/keyhole.cpp
+            astro/wrap.cpp)
 target_link_libraries(lmt_astro PUBLIC lmt_util Eigen3::Eigen PkgConfig::ERFA)
 
 # sim: scenarios, the closed loop plant + controller bank + reference, and the Table 2 metrics.

@@ -15,6 +15,7 @@ lmt_unit_test(test_util lmt_util)
 lmt_unit_test(test_model lmt_model)
 lmt_unit_test(test_control lmt_control)
 lmt_unit_test(test_astro lmt_astro)
+lmt_unit_test(test_pointing lmt_astro)
 lmt_unit_test(test_plant lmt_plant)
 lmt_unit_test(test_sim lmt_simulation)
 lmt_unit_test(test_mirror lmt_mirror)
@@ -50,6 +51,14 @@ if(NOT LMT_SANITIZE)
   target_compile_definitions(test_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   add_dependencies(test_stack lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
   gtest_discover_tests(test_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+
+  # Safe pointing with real daemons: keyhole, parked / estop, cable wrap, default duration
+  # (domains 140-149).
+  add_executable(test_pointing_stack integration/test_pointing.cpp)
+  target_link_libraries(test_pointing_stack PRIVATE lmt_simulation lmt_service GTest::gtest_main)
+  target_compile_definitions(test_pointing_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_pointing_stack lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
+  gtest_discover_tests(test_pointing_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 
   # The telemetry recorder with real daemons (domains 131-135).
   add_executable(test_telemetry_stack integration/test_telemetry_stack.cpp)

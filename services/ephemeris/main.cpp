@@ -8,19 +8,40 @@
 //   the same place function as sim::make_reference, so that they equal the batch simulator's.
 // A track ends when its duration_s is covered, or when the target sets below the telescope's
 // altitude limit (that sample is published as the last one, with a warning), or when a new
-// TRACK replaces it.
+// TRACK replaces it. Without duration_s an operator's track lasts until the target sets below
+// min_altitude_deg or 3600 s, whichever is first; an explicit duration_s past the setting is rejected.
 // Operator tracks use the scenario's ephemeris model and refraction when a scenario is given,
 // otherwise ERFA with site.json.
+// Safe pointing: every operator TRACK is checked before anything changes (a rejected one leaves
+// the current track streaming), in this order:
+//   * the mount's ControllerStatus (read here, transient-local): refused while parked or while the
+//     emergency stop is latched;
+//   * visibility over the track (above min_altitude_deg);
+//   * the zenith keyhole (astro::find_keyholes): where the track would need more than
+//     track_fraction x (v_max, a_max, j_max) on an axis, it is rejected with the window in UTC and
+//     what would work (a shorter duration_s, or a start after the window);
+//   * the cable wrap (astro::choose_wrap): of the turns A + 360 k inside azimuth_range_deg, the one
+//     that stays inside longest (ties: the nearest to the status's q1, or to 0 without a status);
+//     rejected, with the longest duration_s any turn allows, when none stays inside for the track.
+//   The samples are then published with q[0] in the chosen turn: the azimuth axis angle.
+// The scenario's own track (--scenario) is exactly the batch simulator's: no status, keyhole or
+// wrap check, first azimuth in [0, 360) deg.
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <memory>
 #include <numbers>
 #include <optional>
+#include <stdexcept>
+#include <utility>
+#include <vector>
 
+#include "astro/keyhole.hpp"
 #include "astro/observer.hpp"
 #include "astro/reference.hpp"
+#include "astro/wrap.hpp"
 #include "service/bus.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
@@ -41,6 +62,9 @@ constexpr double kRiseSearchSpan_s = 86400.0;
 constexpr std::size_t kMaxSamplesPerPass = 2000;  // keeps the loop responsive after a clock jump
 constexpr auto kWaitTimeout = std::chrono::milliseconds(50);
 constexpr TimeNs kClockJumpNs = 60 * kNsPerSecond;  // a SimClock step larger than this is reported
+constexpr double kWrapStep_s = 2.0;        // the azimuth path of the wrap choice: at most every 2 s
+constexpr double kKeyholeGap_s = 60.0;     // keyhole windows closer than this are one passage
+constexpr double kKeyholeSearch_s = 600.0; // how far past a window's culmination its end is sought
 
 const Range kHorizonRange{0.0, 600.0, true, false};
 const Range kTrackDurationRange{0.0, 86400.0, true, false};
@@ -74,15 +98,18 @@ Place make_place(const astro::Star& star, const PlaceModel& m) {
   return p;
 }
 
-/// One track being streamed: samples k = 0, 1, ... at T0 + k * 0.1 s.
+/// One track being streamed: samples k = 0, 1, ... at T0 + k * 0.1 s; q[0] published as the
+/// stream's azimuth + az_offset_rad (the cable-wrap turn; 0 for a scenario's track).
 struct Track {
-  Track(std::uint64_t id_, const astro::Star& star, const PlaceModel& m, TimeNs t0_, double duration_s_)
+  Track(std::uint64_t id_, const astro::Star& star, const PlaceModel& m, TimeNs t0_, double duration_s_,
+        double az_offset_rad_)
       : id(id_),
         target(star.name),
         t0(t0_),
         duration_s(duration_s_),
         // The last sample index as ReferenceTrajectory::generate: one sample beyond the end.
         k_last(static_cast<std::size_t>(std::ceil(duration_s_ / kPeriod_s - 1e-9)) + 1),
+        az_offset_rad(az_offset_rad_),
         place(make_place(star, m)),
         stream(place.f, t0_, kPeriod_s) {}
 
@@ -94,6 +121,7 @@ struct Track {
   TimeNs t0;
   double duration_s;
   std::size_t k_last;
+  double az_offset_rad;
   Place place;
   astro::ReferenceStream stream;
   bool streaming = true;
@@ -101,6 +129,26 @@ struct Track {
 };
 
 std::string utc(TimeNs t) { return format_utc_iso8601(t, 0); }
+
+/// Where the target first goes below `min_alt_rad` within (0, duration_s], checked every 10 s and
+/// refined to 1 s: (last instant known above, first known below), seconds from t0.
+std::optional<std::pair<double, double>> first_below(const Place& p, double min_alt_rad, TimeNs t0, double duration_s) {
+  auto alt_at = [&](double dt_s) { return p.f(t0 + seconds_to_ns(dt_s)).alt_rad; };
+  double above = 0;  // last instant known above the limit
+  for (double dt = kSetCheckStep_s;; dt += kSetCheckStep_s) {
+    const double t = std::min(dt, duration_s);
+    if (!(alt_at(t) >= min_alt_rad)) {
+      double below = t;  // refine the setting instant to 1 s
+      while (below - above > 1.0) {
+        const double mid = 0.5 * (above + below);
+        (alt_at(mid) >= min_alt_rad ? above : below) = mid;
+      }
+      return std::pair{above, below};
+    }
+    above = t;
+    if (t >= duration_s) return std::nullopt;
+  }
+}
 
 /// Throws ConfigError unless `star` is above the altitude limit at t0 and stays above it,
 /// checked every 10 s, until t0 + duration_s. Says when it rises or sets.
@@ -126,23 +174,13 @@ void check_visible(const astro::Star& star, const PlaceModel& places, double min
       msg += "; it does not rise above it within 24 h at this site";
     throw ConfigError(msg);
   }
-  double above = 0;  // last instant known above the limit
-  for (double dt = kSetCheckStep_s;; dt += kSetCheckStep_s) {
-    const double t = std::min(dt, duration_s);
-    if (!(alt_at(t) >= min_alt_rad)) {
-      double below = t;  // refine the setting instant to 1 s
-      while (below - above > 1.0) {
-        const double mid = 0.5 * (above + below);
-        (alt_at(mid) >= min_alt_rad ? above : below) = mid;
-      }
-      throw ConfigError(fmt::format(
-          "{}.duration_s: target '{}' sets below {} deg at {}, {:.0f} s from {}; shorten duration_s to at most "
-          "{:.0f} s (allowed {})",
-          context, star.name, min_alt_deg, utc(t0 + seconds_to_ns(below)), below, now, std::floor(above),
-          duration_range.describe()));
-    }
-    above = t;
-    if (t >= duration_s) break;
+  if (const auto set = first_below(p, min_alt_rad, t0, duration_s)) {
+    const auto [above, below] = *set;
+    throw ConfigError(fmt::format(
+        "{}.duration_s: target '{}' sets below {} deg at {}, {:.0f} s from {}; shorten duration_s to at most "
+        "{:.0f} s (allowed {})",
+        context, star.name, min_alt_deg, utc(t0 + seconds_to_ns(below)), below, now, std::floor(above),
+        duration_range.describe()));
   }
 }
 
@@ -183,10 +221,14 @@ class EphemerisDaemon {
         scenario_(setup_.scenario),
         min_alt_deg_(env_.telescope.limits.min_altitude_deg),
         min_alt_rad_(min_alt_deg_ / kRadToDeg),
+        bounds_(astro::TrackBounds::from_limits_deg(env_.telescope.limits.v_max_deg_s, env_.telescope.limits.a_max_deg_s2,
+                                                    env_.telescope.limits.j_max_deg_s3,
+                                                    env_.telescope.limits.track_fraction)),
         clock_(Clock::Source::sim),
         bus_(o.domain, o.mode == "realtime"),
         reference_writer_(bus_.participant, bus_.track_reference, dds::qos::track_reference()),
         clock_reader_(bus_.participant, bus_.sim_clock, dds::qos::sim_clock()),
+        status_reader_(bus_.participant, bus_.controller_status, dds::qos::status()),
         commands_(bus_, "lmt-ephemeris", o.mount_id, clock_),
         guard_(bus_.participant),
         waitset_(bus_.participant),
@@ -206,7 +248,7 @@ class EphemerisDaemon {
       // The scenario's track starts at its UTC instant, without an operator and without waiting
       // for SimClock: "now" is T0 until the first SimClock arrives.
       start_track(setup_.scenario_star, scenario_->start, setup_.scenario_duration_s,
-                  "scenario '" + scenario_->name + "'");
+                  "scenario '" + scenario_->name + "'", 0.0);
       publish_due(scenario_->start);
       started = fmt::format("; scenario '{}': track 1 '{}' from {}, {} samples published", scenario_->name,
                             track_->target, utc(track_->t0), track_->stream.count());
@@ -224,6 +266,7 @@ class EphemerisDaemon {
       waitset_.wait(backlog ? std::chrono::nanoseconds(0) : std::chrono::nanoseconds(kWaitTimeout));
       if (shutdown_.stop_requested()) break;
       take_sim_clock();
+      take_status();
       commands_.poll();
       backlog = publish_due(now());
     }
@@ -270,6 +313,110 @@ class EphemerisDaemon {
     });
   }
 
+  /// The mount's last ControllerStatus (the axis controller's): parked, estop, q1.
+  void take_status() {
+    status_reader_.take_each([&](const lmt_ControllerStatus& c) {
+      if (c.mount_id == nullptr || opts_.mount_id != c.mount_id) return;
+      if (!status_)
+        spdlog::info("status: first ControllerStatus of mount '{}' at {}: q1 {:.4f} deg{}{}", opts_.mount_id,
+                     format_utc_iso8601(c.t_ns, 3), c.q[0] * kRadToDeg, c.parked ? ", parked" : "",
+                     c.estop ? ", emergency stop latched" : "");
+      status_ = MountStatus{c.t_ns, c.q[0], c.parked, c.estop};
+    });
+  }
+
+  /// Throws ConfigError when the track would enter the zenith keyhole within what is published
+  /// ([t0, t0 + duration_s + one period]): the window in UTC, and what would work.
+  void check_keyhole(const astro::Star& star, const astro::PlaceFunction& f, TimeNs t0, double duration_s) const {
+    const auto windows = astro::find_keyholes(f, t0, duration_s + kPeriod_s, bounds_);
+    if (windows.empty()) return;
+    const astro::KeyholeWindow& w = windows.front();
+    // The whole passage, beyond the track's end too: windows closer than kKeyholeGap_s are one.
+    const double search_s = std::max(0.0, static_cast<double>(w.culmination - w.enter) * 1e-9) + kKeyholeSearch_s;
+    TimeNs leave = w.leave;
+    for (const auto& x : astro::find_keyholes(f, w.enter, search_s, bounds_))
+      if (x.enter <= leave + seconds_to_ns(kKeyholeGap_s)) leave = std::max(leave, x.leave);
+    const TimeNs after = (leave / kNsPerSecond + 1) * kNsPerSecond;  // the next whole second
+    const auto& lim = env_.telescope.limits;
+    const double limit = w.order == 1 ? lim.v_max_deg_s[w.axis] : w.order == 2 ? lim.a_max_deg_s2[w.axis]
+                                                                               : lim.j_max_deg_s3[w.axis];
+    const char* unit = w.order == 1 ? "deg/s" : w.order == 2 ? "deg/s^2" : "deg/s^3";
+    std::string msg = fmt::format(
+        "track: target '{}' passes {:.4f} deg from the zenith at {}: from {} to {} ({:.1f} s) the {} axis would need "
+        "{:.2f} x the {} a track may use (track_fraction {} of {} {} {}): the zenith keyhole",
+        star.name, w.zenith_distance_rad * kRadToDeg, format_utc_iso8601(w.culmination, 1),
+        format_utc_iso8601(w.enter, 1), format_utc_iso8601(leave, 1), static_cast<double>(leave - w.enter) * 1e-9,
+        w.axis == 0 ? "azimuth" : "altitude", w.peak_ratio, astro::need_order_name(w.order), lim.track_fraction,
+        w.order == 1 ? "v_max" : w.order == 2 ? "a_max" : "j_max", limit, unit);
+    // What is published ends one period after duration_s: that must end before the window.
+    const double before_s = std::floor(static_cast<double>(w.enter - t0) * 1e-9 - kPeriod_s);
+    if (w.enter > t0 && before_s >= 1.0)
+      msg += fmt::format("; give duration_s at most {:.0f} s to end before it enters, or track it after {}", before_s,
+                         utc(after));
+    else
+      msg += fmt::format("; track it after {}", utc(after));
+    throw ConfigError(msg);
+  }
+
+  /// The cable-wrap turn of a track over [t0, t0 + duration_s + one period]: its azimuth offset.
+  /// Throws ConfigError when no turn keeps it inside azimuth_range_deg for the whole track.
+  double plan_wrap(const astro::Star& star, const astro::PlaceFunction& f, TimeNs t0, double duration_s) const {
+    const double span = duration_s + kPeriod_s;
+    // Samples no farther apart than 2 s, or than a quarter of the largest step choose_wrap takes
+    // (90 deg) at the azimuth rate a track may use (the keyhole check has bounded it).
+    const double max_step_s = std::min(kWrapStep_s, 0.25 * (std::numbers::pi / 2) / bounds_.v[0]);
+    const auto n = static_cast<std::size_t>(std::ceil(span / max_step_s)) + 1;
+    const double period = span / static_cast<double>(n - 1);
+    std::vector<double> az(n);
+    az[0] = f(t0).az_rad;  // in [0, 2 pi), as the stream's first sample
+    for (std::size_t i = 1; i < n; ++i) {
+      const double a = f(t0 + seconds_to_ns(period * static_cast<double>(i))).az_rad;
+      az[i] = a - 2 * std::numbers::pi * std::round((a - az[i - 1]) / (2 * std::numbers::pi));
+    }
+    const Eigen::Vector2d range = env_.telescope.limits.azimuth_range_deg;
+    const double q1 = status_ ? status_->q1_rad : 0.0;
+    astro::WrapChoice c;
+    try {
+      c = astro::choose_wrap(az, period, q1, range[0] / kRadToDeg, range[1] / kRadToDeg);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(fmt::format("track: target '{}': the cable-wrap check failed: {}", star.name, e.what()));
+    }
+    const std::string range_s = fmt::format("azimuth_range_deg [{}, {}]", range[0], range[1]);
+    auto leaves = [&](const astro::WrapOption& o) {
+      return fmt::format("as axis angle {:.1f} deg it leaves the range after {:.0f} s, at {}",
+                         o.axis_start_rad * kRadToDeg, o.inside_s, utc(t0 + seconds_to_ns(o.inside_s)));
+    };
+    const astro::WrapOption* best = c.best();
+    if (best == nullptr)
+      throw ConfigError(fmt::format("track: target '{}' at azimuth {:.1f} deg is outside {} at every turn of the "
+                                    "cable wrap",
+                                    star.name, az[0] * kRadToDeg, range_s));
+    if (!best->whole) {
+      std::string each;
+      for (const auto& o : c.options) each += (each.empty() ? "" : "; ") + leaves(o);
+      throw ConfigError(fmt::format(
+          "track: no turn of the cable wrap keeps target '{}' (azimuth {:.1f} deg now) inside {} for the track's "
+          "{} s: {}; the longest duration_s any wrap allows is {:.0f} s",
+          star.name, az[0] * kRadToDeg, range_s, duration_s, each, std::max(0.0, std::floor(best->inside_s - kPeriod_s))));
+    }
+    std::string others;
+    for (const auto& o : c.options) {
+      if (&o == best) continue;
+      others += o.whole ? fmt::format("; the other turn, axis angle {:.1f} deg, stays inside too but is {:.1f} deg "
+                                      "farther from q1",
+                                      o.axis_start_rad * kRadToDeg, (o.slew_rad - best->slew_rad) * kRadToDeg)
+                        : fmt::format("; the other turn, axis angle {:.1f} deg, leaves it after {:.0f} s, at {}",
+                                      o.axis_start_rad * kRadToDeg, o.inside_s, utc(t0 + seconds_to_ns(o.inside_s)));
+    }
+    if (c.options.size() == 1) others = "; no other turn starts inside the range";
+    spdlog::info("wrap: az {:.1f} deg as axis angle {:.1f} deg, inside the range [{}, {}] for the whole {} s (q1 {:.1f} "
+                 "deg{}, {:.1f} deg from it){}",
+                 az[0] * kRadToDeg, best->axis_start_rad * kRadToDeg, range[0], range[1], duration_s, q1 * kRadToDeg,
+                 status_ ? " from ControllerStatus" : ": no ControllerStatus yet, assumed 0", best->slew_rad * kRadToDeg,
+                 others);
+    return best->axis_start_rad - az[0];
+  }
+
   /// The "track" command: validates everything, then replaces the current track (if any).
   void do_track(const Json& args) {
     ObjectReader r(args, "track");
@@ -292,32 +439,51 @@ class EphemerisDaemon {
       const double dec = r.number("dec_deg", kDecRange);
       star = astro::star_from_radec(ra, dec, fmt::format("RA {:.4f} Dec {:+.4f}", ra, dec));
     }
-    const double duration_s = r.number_or("duration_s", kTrackDurationRange, kDefaultTrackDuration_s);
+    const bool explicit_duration = r.has("duration_s");
+    double duration_s = r.number_or("duration_s", kTrackDurationRange, kDefaultTrackDuration_s);
     r.finish();
     if (!clock_.started())
       throw ConfigError(
           fmt::format("no time yet: no SimClock from lmt-plant on domain {} (mount '{}'); start "
                       "lmt-plant and retry",
                       opts_.domain, opts_.mount_id));
+    take_status();
+    if (status_ && status_->estop) throw ConfigError("track: the emergency stop is latched; send 'reset' first");
+    if (status_ && status_->parked) throw ConfigError("track: the mount is parked; send 'unpark' first");
     const TimeNs t0 = clock_.now();
-    check_visible(star, places_, min_alt_deg_, t0, duration_s, kTrackDurationRange, "track", "now");
-    start_track(star, t0, duration_s, "operator");
+    const Place place = make_place(star, places_);
+    std::string until;
+    if (explicit_duration) {
+      check_visible(star, places_, min_alt_deg_, t0, duration_s, kTrackDurationRange, "track", "now");
+    } else {
+      // Until it sets below the limit (the setting sample is the last one), or 3600 s.
+      check_visible(star, places_, min_alt_deg_, t0, 0.0, kTrackDurationRange, "track", "now");
+      if (const auto set = first_below(place, min_alt_rad_, t0, kDefaultTrackDuration_s)) {
+        duration_s = set->second;
+        until = fmt::format(", until it sets below {} deg at about {}", min_alt_deg_,
+                            utc(t0 + seconds_to_ns(set->second)));
+      }
+    }
+    check_keyhole(star, place.f, t0, duration_s);
+    const double az_offset = plan_wrap(star, place.f, t0, duration_s);
+    start_track(star, t0, duration_s, "operator" + until, az_offset);
   }
 
-  void start_track(const astro::Star& star, TimeNs t0, double duration_s, const std::string& by) {
+  void start_track(const astro::Star& star, TimeNs t0, double duration_s, const std::string& by,
+                   double az_offset_rad) {
     if (track_)
       spdlog::info("track {} '{}' replaced after {} samples{}", track_->id, track_->target, track_->stream.count(),
                    track_->streaming ? "" : " (it had ended)");
     // Unique across restarts of this daemon: the start instant in ns (later ids are larger).
     last_track_id_ = std::max(last_track_id_ + 1, static_cast<std::uint64_t>(t0));
     ++tracks_started_;
-    track_ = std::make_unique<Track>(last_track_id_, star, places_, t0, duration_s);
+    track_ = std::make_unique<Track>(last_track_id_, star, places_, t0, duration_s, az_offset_rad);
     const astro::HorizontalPlace h = track_->place.f(t0);
     spdlog::info(
-        "track {} '{}' ({}): start {}, duration {} s, az {:.4f} deg, alt {:.4f} deg, model {}; streaming "
-        "{} s ahead",
+        "track {} '{}' ({}): start {}, duration {} s, az {:.4f} deg (axis {:.4f} deg), alt {:.4f} deg, model {}; "
+        "streaming {} s ahead",
         track_->id, track_->target, by, format_utc_iso8601(t0, 3), duration_s, h.az_rad * kRadToDeg,
-        h.alt_rad * kRadToDeg, astro::to_string(places_.model), horizon_s_);
+        (h.az_rad + az_offset_rad) * kRadToDeg, h.alt_rad * kRadToDeg, astro::to_string(places_.model), horizon_s_);
   }
 
   /// Publishes every sample with t_ns <= now + horizon. Returns true when it stopped early
@@ -352,6 +518,7 @@ class EphemerisDaemon {
       r.qd[i] = s.qd[i];
       r.qdd[i] = s.qdd[i];
     }
+    r.q[0] += tr.az_offset_rad;  // the axis angle in the chosen cable-wrap turn (0: as the batch)
     r.target = service::c_str(tr.target);
     r.last = s.q.y() < min_alt_rad_ || k >= tr.k_last;
     reference_writer_.write(r);
@@ -379,15 +546,25 @@ class EphemerisDaemon {
   const std::optional<sim::Scenario>& scenario_;
   double min_alt_deg_;
   double min_alt_rad_;
+  astro::TrackBounds bounds_;  ///< track_fraction x (v_max, a_max, j_max), rad
   Clock clock_;
   service::Bus bus_;
   dds::Writer<lmt_TrackReference> reference_writer_;
   dds::Reader<lmt_SimClock> clock_reader_;
+  dds::Reader<lmt_ControllerStatus> status_reader_;
   service::CommandPort commands_;
   dds::GuardCondition guard_;
   dds::WaitSet waitset_;
   dds::ReadCondition clock_ready_;
   dds::ReadCondition command_ready_;
+  /// What the axis controller last said about the mount.
+  struct MountStatus {
+    TimeNs t_ns = 0;
+    double q1_rad = 0;  ///< the azimuth axis angle (unwrapped)
+    bool parked = false;
+    bool estop = false;
+  };
+  std::optional<MountStatus> status_;
   std::unique_ptr<Track> track_;
   std::uint64_t tracks_started_ = 0;
   std::uint64_t last_track_id_ = 0;

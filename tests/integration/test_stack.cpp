@@ -375,7 +375,7 @@ TEST(Operator, ParkUnparkOffsetEstopAndResetRefuseWhatIsUnsafeAndChangeNothingTh
   EXPECT_NEAR(parked_q[1] / kRad, 10.0, 1.0 / 3600);
   refused({"slew", "--az", "20", "--alt", "30"}, "parked; send 'unpark' first");
   refused({"park"}, "already parked");
-  ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);  // the ephemeris streams it; the mount stays
+  refused({"track", "--star", star}, "the mount is parked; send 'unpark' first");  // lmt-ephemeris
   std::this_thread::sleep_for(std::chrono::seconds(1));
   EXPECT_EQ(obs.last().mode, "HOLDING");
   EXPECT_LT((obs.last().q - parked_q).cwiseAbs().maxCoeff(), 1.0 / 3600 * kRad);
@@ -405,6 +405,7 @@ TEST(Operator, ParkUnparkOffsetEstopAndResetRefuseWhatIsUnsafeAndChangeNothingTh
   refused({"slew", "--az", "20", "--alt", "30"}, "emergency stop is latched");
   refused({"stop"}, "emergency stop is latched");
   refused({"park"}, "emergency stop is latched");
+  refused({"track", "--star", star}, "the emergency stop is latched; send 'reset' first");  // lmt-ephemeris
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const auto braked_q = obs.last().q;
   ASSERT_EQ(st.lmtctl({"reset"}).status, 0);
