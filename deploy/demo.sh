@@ -36,7 +36,7 @@ LMT_BIN="$PWD/$bin" deploy/stack.sh up --domain "$domain" --mode realtime --star
 trap 'LMT_BIN="$PWD/$bin" deploy/stack.sh down --domain "$domain" --run-dir "$run_dir"' EXIT
 
 ctl track --star Regulus --duration 3600
-ctl --timeout 30 wait on-target
+ctl --timeout 90 wait on-target
 echo "-- on target with the default law:"
 ctl status
 for law in idc nbc-stsm; do

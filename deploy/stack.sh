@@ -6,8 +6,10 @@
 #
 # Executables come from $LMT_BIN (default <repo>/build/release/bin). The run directory (default
 # <repo>/run/domain-N) holds logs/<daemon>.log (the previous run's as .log.prev),
-# pids/<daemon>.pid and telemetry/: lmt-telemetry's record, a new SQLite file per run
-# (lmt-<UTC>-<pid>-NNN.db, see `lmt-telemetry info --db FILE`).
+# pids/<daemon>.pid, telemetry/: lmt-telemetry's record, a new SQLite file per run
+# (lmt-<UTC>-<pid>-NNN.db, see `lmt-telemetry info --db FILE`), and state/: where lmt-plant
+# keeps the axes' position and lmt-ephemeris its current track (--state-file), so that a daemon
+# restarted after a crash carries on (outside a scenario).
 #   up      starts the daemons in the order of DAEMONS, each in its own session (they outlive the
 #           shell), then waits up to 30 s for every log's readiness line (the word "ready") and
 #           for `lmtctl --domain N status --json --timeout 2` to succeed showing the plant's state
@@ -103,6 +105,7 @@ run_dir="${run_dir:-$repo/run/domain-$domain}"
 logs_dir="$run_dir/logs"
 pids_dir="$run_dir/pids"
 telemetry_dir="$run_dir/telemetry"
+state_dir="$run_dir/state"
 
 # ---- processes ---------------------------------------------------------------------------------
 # Milliseconds on the wall clock (for the timeouts; $SECONDS counts whole seconds only).
@@ -238,7 +241,7 @@ do_up() {
       exit 1
     fi
   done
-  mkdir -p "$logs_dir" "$pids_dir" "$telemetry_dir"
+  mkdir -p "$logs_dir" "$pids_dir" "$telemetry_dir" "$state_dir"
   rm -f "$pids_dir"/*.pid  # stale: none of them runs
 
   local -a args=(--domain "$domain" --mode "$mode")
@@ -254,6 +257,10 @@ do_up() {
     local -a extra=()
     [ "$name" = lmt-plant ] && [ -n "$start" ] && extra=(--start "$start")
     [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
+    # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
+    # restart of either (state/).
+    [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
+    [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/lmt-ephemeris.json")
     setsid "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
     echo "$pid" >"$pids_dir/$name.pid"

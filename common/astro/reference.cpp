@@ -91,6 +91,19 @@ ReferenceSample ReferenceStream::next() {
   return s;
 }
 
+void ReferenceStream::resume_at(std::size_t k) {
+  k_ = 0;
+  if (k == 0) return;
+  next();  // sample 0: its azimuth in [0, 2pi)
+  constexpr double kStride_s = 10.0;
+  const double t_k = static_cast<double>(k - 1) * period_s_;  // the branch of sample k - 1
+  for (double t = std::min(kStride_s, t_k);; t = std::min(t + kStride_s, t_k)) {
+    last_az_ = sample_reference(place_, start_, t, last_az_).q.x();
+    if (t >= t_k) break;
+  }
+  k_ = k;
+}
+
 void ReferenceTrajectory::append(const ReferenceSample& s) {
   if (!finite(s)) throw ConfigError("reference: appended sample at t_s " + num(s.t_s) + " is not finite");
   if (samples_.empty()) {

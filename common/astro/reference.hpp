@@ -45,6 +45,11 @@ class ReferenceStream {
  public:
   ReferenceStream(PlaceFunction place, TimeNs start, double period_s);
   ReferenceSample next();
+  /// Makes sample k the next one, on the same azimuth branch as streaming 0 .. k - 1 would give
+  /// (resuming a track after a restart). The branch is followed in steps of at most 10 s, which
+  /// needs the azimuth to change by less than 180 deg in 10 s: outside the zenith keyhole, which
+  /// the ephemeris refuses.
+  void resume_at(std::size_t k);
   std::size_t count() const { return k_; }
   double period_s() const { return period_s_; }
 

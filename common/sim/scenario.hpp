@@ -38,8 +38,8 @@ struct Scenario {
   std::optional<std::string> controller;  ///< the law to run, when the scenario fixes one
   std::optional<double> mirror_focal_length_m;  ///< "mirror": {"focal_length_m"}: spin the mirror up to it
   /// "limits": false runs without the controller's soft limits and the plant's end-stops: the
-  /// paper's disturbance experiment, whose unresisted 5 N m drives the stiff-less laws' altitude
-  /// far past the zenith (the paper reports it so).
+  /// seed's experiment, which drives the laws from rest straight onto the star (up to 33 deg/s)
+  /// and, in the disturbance run, lets the unresisted 5 N m push the altitude far past the zenith.
   bool limits = true;
 
   long steps() const;

@@ -152,6 +152,7 @@ class AxisControllerDaemon {
     model::AxisState x;
     bool fault;
     std::string fault_reason;
+    std::uint64_t commands_received;  ///< by the plant, from any controller
   };
 
   control::ControllersConfig initial_config() const {
@@ -161,7 +162,8 @@ class AxisControllerDaemon {
   }
 
   State copy(const lmt_AxisState& s) const {
-    return {s.t_ns, s.seq, {{s.q[0], s.q[1]}, {s.qd[0], s.qd[1]}}, s.fault, s.fault_reason ? s.fault_reason : ""};
+    return {s.t_ns, s.seq, {{s.q[0], s.q[1]}, {s.qd[0], s.qd[1]}}, s.fault, s.fault_reason ? s.fault_reason : "",
+            s.commands_received};
   }
 
   // ---- references -------------------------------------------------------------------------
@@ -316,7 +318,7 @@ class AxisControllerDaemon {
         const Eigen::Vector2d q = p->q + offset_;
         if (limits_on_ && !limits_.contains(q)) {
           if (q[1] < limits_.lo()[1])
-            events_.warning("target_set", fmt::format("'{}' set below the altitude limit {} deg at {}; track {} "
+            events_.warning("target_set", fmt::format("'{}' set below the altitude limit {:.4f} deg at {}; track {} "
                                                       "ended, stopping",
                                                       target_, env_.telescope.limits.min_altitude_deg,
                                                       format_utc_iso8601(s.t_ns, 1), track_id_));
@@ -438,7 +440,7 @@ class AxisControllerDaemon {
     first_state_ns_ = s.t_ns;
     run_start_ns_ = s.t_ns - seconds_to_ns(static_cast<double>(s.seq) * step_s_);
     if (scenario_) return;
-    started_by_restart_ = s.seq > 0;
+    started_by_restart_ = s.commands_received > 0;  // another controller commanded this plant before
     if (!s.fault) return;
     if (s.fault_reason.rfind(kEstopFault, 0) == 0) {
       estop_ = true;
@@ -479,11 +481,14 @@ class AxisControllerDaemon {
   void watch_plant() {
     const int alive = plant_alive_.load();
     if (alive == plant_alive_seen_) return;
-    if (alive == 0 && plant_alive_seen_ > 0)
+    if (alive == 0 && plant_alive_seen_ > 0) {
+      plant_lost_ = true;
       events_.error("plant_lost", "no AxisState writer alive (500 ms liveliness lease): lmt-plant lost; its "
                                   "brakes hold the mount");
-    else if (alive > 0 && plant_alive_seen_ == 0 && steps_ > 0)
+    } else if (alive > 0 && plant_lost_) {
+      plant_lost_ = false;
       events_.info("plant_back", "an AxisState writer is alive again");
+    }
     plant_alive_seen_ = alive;
   }
 
@@ -759,6 +764,7 @@ class AxisControllerDaemon {
   service::EventPort events_;
   std::atomic<int> plant_alive_{0};  ///< AxisState writers alive (from the listener, a DDS thread)
   int plant_alive_seen_ = 0;
+  bool plant_lost_ = false;  ///< reported lost, not yet back
   std::atomic<std::uint32_t> state_deadline_misses_{0};  ///< from the listener (a DDS thread)
   dds::Listener state_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_AxisState> state_reader_;

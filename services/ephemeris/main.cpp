@@ -31,6 +31,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
 #include <memory>
 #include <numbers>
 #include <optional>
@@ -45,6 +48,7 @@
 #include "service/bus.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
+#include "service/events.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
 
@@ -104,6 +108,7 @@ struct Track {
   Track(std::uint64_t id_, const astro::Star& star, const PlaceModel& m, TimeNs t0_, double duration_s_,
         double az_offset_rad_)
       : id(id_),
+        star(star),
         target(star.name),
         t0(t0_),
         duration_s(duration_s_),
@@ -117,6 +122,7 @@ struct Track {
   TimeNs next_t_ns() const { return t0 + seconds_to_ns(static_cast<double>(stream.count()) * kPeriod_s); }
 
   std::uint64_t id;
+  astro::Star star;
   std::string target;
   TimeNs t0;
   double duration_s;
@@ -211,9 +217,11 @@ Setup load_setup(const service::DaemonOptions& o) {
 
 class EphemerisDaemon {
  public:
-  EphemerisDaemon(const service::DaemonOptions& o, double horizon_s, service::ShutdownSignal& shutdown)
+  EphemerisDaemon(const service::DaemonOptions& o, double horizon_s, std::optional<std::filesystem::path> state_file,
+                  service::ShutdownSignal& shutdown)
       : opts_(o),
         horizon_s_(horizon_s),
+        state_file_(std::move(state_file)),
         shutdown_(shutdown),
         setup_(load_setup(o)),  // ConfigError (exit 2) before any DDS entity exists
         env_(setup_.env),
@@ -230,6 +238,7 @@ class EphemerisDaemon {
         clock_reader_(bus_.participant, bus_.sim_clock, dds::qos::sim_clock()),
         status_reader_(bus_.participant, bus_.controller_status, dds::qos::status()),
         commands_(bus_, "lmt-ephemeris", o.mount_id, clock_),
+        events_(bus_, "lmt-ephemeris", o.mount_id, clock_),
         guard_(bus_.participant),
         waitset_(bus_.participant),
         clock_ready_(clock_reader_),
@@ -254,6 +263,7 @@ class EphemerisDaemon {
                             track_->target, utc(track_->t0), track_->stream.count());
     } else {
       started = "; waiting for SimClock and TRACK commands";
+      load_saved_track();
     }
     spdlog::info(
         "lmt-ephemeris ready: mount '{}', domain {}, horizon {} s, model {}, refraction {}, "
@@ -267,6 +277,7 @@ class EphemerisDaemon {
       if (shutdown_.stop_requested()) break;
       take_sim_clock();
       take_status();
+      if (saved_ && clock_.started()) resume_saved_track();
       commands_.poll();
       backlog = publish_due(now());
     }
@@ -281,6 +292,11 @@ class EphemerisDaemon {
     else
       spdlog::info("lmt-ephemeris stopped: no track was started, 0 samples published; last SimClock {}",
                    clock_.started() ? format_utc_iso8601(clock_.now(), 3) : std::string("none"));
+    // Stopped on purpose (SIGTERM/SIGINT): the track ends with it. Only a crash leaves it to resume.
+    if (track_ && track_->streaming && !scenario_) {
+      track_->streaming = false;
+      save_track();
+    }
     return 0;
   }
 
@@ -467,7 +483,96 @@ class EphemerisDaemon {
     check_keyhole(star, place.f, t0, duration_s);
     const double az_offset = plan_wrap(star, place.f, t0, duration_s);
     start_track(star, t0, duration_s, "operator" + until, az_offset);
+    saved_.reset();  // a new track supersedes one waiting to be resumed
+    save_track();
   }
+
+  // ---- the current track across restarts (--state-file) ------------------------------------
+
+  /// Writes the operator's current track (atomically): what a restart resumes.
+  void save_track() {
+    if (!state_file_ || !track_) return;
+    const auto& st = track_->star;
+    const Json j{{"_doc", "lmt-ephemeris: the current track, resumed by a restart while it lasts"},
+                 {"track_id", track_->id},
+                 {"star",
+                  {{"name", st.name},
+                   {"ra_rad", st.ra_rad},
+                   {"dec_rad", st.dec_rad},
+                   {"pm_ra_rad_per_yr", st.pm_ra_rad_per_yr},
+                   {"pm_dec_rad_per_yr", st.pm_dec_rad_per_yr},
+                   {"parallax_arcsec", st.parallax_arcsec},
+                   {"rv_km_s", st.rv_km_s},
+                   {"vmag", st.vmag}}},
+                 {"t0_ns", track_->t0},
+                 {"duration_s", track_->duration_s},
+                 {"az_offset_rad", track_->az_offset_rad},
+                 {"ended", !track_->streaming}};
+    const auto tmp = std::filesystem::path(state_file_->string() + ".tmp");
+    {
+      std::ofstream out(tmp);
+      out << j.dump(2) << "\n";
+      if (!out.flush()) {
+        spdlog::error("--state-file: cannot write {}", tmp.string());
+        return;
+      }
+    }
+    std::error_code ec;
+    std::filesystem::rename(tmp, *state_file_, ec);
+    if (ec) spdlog::error("--state-file: cannot rename {} to {}: {}", tmp.string(), state_file_->string(), ec.message());
+  }
+
+  /// At start: a saved track that had not ended is resumed once the SimClock tells the time.
+  void load_saved_track() {
+    if (!state_file_ || !std::filesystem::exists(*state_file_)) return;
+    const Json j = load_json_file(*state_file_);
+    ObjectReader r(j, state_file_->filename().string());
+    SavedTrack t;
+    t.id = static_cast<std::uint64_t>(r.integer("track_id", 1, std::numeric_limits<std::int64_t>::max()));
+    ObjectReader sr = r.child("star");
+    t.star.name = sr.string("name");
+    t.star.ra_rad = sr.number("ra_rad", Range::closed(0.0, 2 * std::numbers::pi));
+    t.star.dec_rad = sr.number("dec_rad", Range::closed(-std::numbers::pi / 2, std::numbers::pi / 2));
+    t.star.pm_ra_rad_per_yr = sr.number("pm_ra_rad_per_yr", Range::closed(-1e-3, 1e-3));
+    t.star.pm_dec_rad_per_yr = sr.number("pm_dec_rad_per_yr", Range::closed(-1e-3, 1e-3));
+    t.star.parallax_arcsec = sr.number("parallax_arcsec", Range::closed(0.0, 1.0));
+    t.star.rv_km_s = sr.number("rv_km_s", Range::closed(-1e4, 1e4));
+    t.star.vmag = sr.number("vmag", Range::closed(-30.0, 30.0));
+    sr.finish();
+    t.t0 = r.integer("t0_ns", 1, std::numeric_limits<std::int64_t>::max());
+    t.duration_s = r.number("duration_s", kTrackDurationRange);
+    t.az_offset_rad = r.number("az_offset_rad", Range::closed(-4 * std::numbers::pi, 4 * std::numbers::pi));
+    const bool ended = r.boolean_or("ended", false);
+    r.finish();
+    last_track_id_ = std::max(last_track_id_, t.id);  // ids stay unique across the restart
+    if (ended) {
+      spdlog::info("{}: track {} '{}' had ended; nothing to resume", state_file_->string(), t.id, t.star.name);
+      return;
+    }
+    spdlog::info("{}: track {} '{}' (from {}, {} s) to resume at the first SimClock", state_file_->string(), t.id,
+                 t.star.name, utc(t.t0), t.duration_s);
+    saved_ = t;
+  }
+
+  void resume_saved_track() {
+    const SavedTrack t = *saved_;
+    saved_.reset();
+    const TimeNs now = clock_.now();
+    if (now >= t.t0 + seconds_to_ns(t.duration_s) || now < t.t0) {
+      spdlog::info("saved track {} '{}' is not current at {} (from {}, {} s); not resumed", t.id, t.star.name,
+                   utc(now), utc(t.t0), t.duration_s);
+      return;
+    }
+    track_ = std::make_unique<Track>(t.id, t.star, places_, t.t0, t.duration_s, t.az_offset_rad);
+    // From the sample at or just before now: the controller skips those it holds, and one that
+    // covers now lets it acquire the track again if it had stopped for want of a reference.
+    const auto k = static_cast<std::size_t>(std::floor(static_cast<double>(now - t.t0) * 1e-9 / kPeriod_s));
+    track_->stream.resume_at(k);
+    ++tracks_started_;
+    events_.info("track_resumed", fmt::format("restarted: resuming track {} of '{}' (from {}) at sample {}", t.id,
+                                              t.star.name, utc(t.t0), k));
+  }
+
 
   void start_track(const astro::Star& star, TimeNs t0, double duration_s, const std::string& by,
                    double az_offset_rad) {
@@ -535,10 +640,12 @@ class EphemerisDaemon {
       spdlog::info("track {} '{}' complete: {} s covered, {} samples up to {}; streaming stopped", tr.id, tr.target,
                    tr.duration_s, k + 1, format_utc_iso8601(t_ns, 1));
     }
+    if (!tr.streaming && !scenario_) save_track();
   }
 
   service::DaemonOptions opts_;
   double horizon_s_;
+  std::optional<std::filesystem::path> state_file_;
   service::ShutdownSignal& shutdown_;
   const Setup setup_;
   const sim::Environment& env_;
@@ -553,6 +660,7 @@ class EphemerisDaemon {
   dds::Reader<lmt_SimClock> clock_reader_;
   dds::Reader<lmt_ControllerStatus> status_reader_;
   service::CommandPort commands_;
+  service::EventPort events_;
   dds::GuardCondition guard_;
   dds::WaitSet waitset_;
   dds::ReadCondition clock_ready_;
@@ -566,6 +674,15 @@ class EphemerisDaemon {
   };
   std::optional<MountStatus> status_;
   std::unique_ptr<Track> track_;
+  /// A track saved by the previous run, resumed at the first SimClock.
+  struct SavedTrack {
+    std::uint64_t id = 0;
+    astro::Star star;
+    TimeNs t0 = 0;
+    double duration_s = 0;
+    double az_offset_rad = 0;
+  };
+  std::optional<SavedTrack> saved_;
   std::uint64_t tracks_started_ = 0;
   std::uint64_t last_track_id_ = 0;
   std::uint64_t published_total_ = 0;
@@ -577,10 +694,16 @@ int main(int argc, char** argv) {
   service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
   return service::run_main(
       "lmt-ephemeris", "Owns TRACK; streams the target's TrackReference samples ahead of the SimClock.",
-      {{"horizon", "S", "publish TrackReference samples up to S seconds ahead of now, (0, 600] (default 20)"}}, argc,
-      argv, [&](const CommandLine& cli, const service::DaemonOptions& o) {
+      {{"horizon", "S", "publish TrackReference samples up to S seconds ahead of now, (0, 600] (default 20)"},
+       {"state-file", "FILE", "keep the current track here; a restart resumes it (not with --scenario)"}},
+      argc, argv, [&](const CommandLine& cli, const service::DaemonOptions& o) {
         const double horizon_s = cli.number("horizon", kHorizonRange, kDefaultHorizon_s);
-        EphemerisDaemon d(o, horizon_s, shutdown);
+        std::optional<std::filesystem::path> state_file;
+        if (auto f = cli.str("state-file")) {
+          if (o.scenario) throw ConfigError("--state-file: not with --scenario (the scenario's track is its own)");
+          state_file = *f;
+        }
+        EphemerisDaemon d(o, horizon_s, state_file, shutdown);
         return d.run();
       });
 }

@@ -18,6 +18,7 @@ pids=$(cat "$run_dir"/pids/*.pid)
 [ "$(echo "$pids" | wc -w)" -eq 5 ] || { echo "expected 5 pid files"; exit 1; }
 "$repo/deploy/stack.sh" status --domain "$domain" --run-dir "$run_dir"
 "$bin/lmtctl" --domain "$domain" track --star Regulus
+"$bin/lmtctl" --domain "$domain" --timeout 90 wait on-target || { echo "not on target"; exit 1; }
 "$bin/lmtctl" --domain "$domain" --json status | grep -q '"mode":"TRACKING"' || { echo "not tracking"; exit 1; }
 if "$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" 2>/dev/null; then
   echo "a second 'up' in the same run dir was accepted"; exit 1

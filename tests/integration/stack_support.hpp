@@ -53,6 +53,7 @@ class Observer {
     long n_states = 0;
     std::string target;
     Eigen::Vector2d ref = Eigen::Vector2d::Zero();
+    TimeNs status_t_ns = 0;  ///< of the last ControllerStatus (its AxisState's time)
   };
   struct Event {
     std::string source, code, text;
@@ -137,6 +138,7 @@ class Observer {
         last_.offset_arcsec = {s.offset_arcsec[0], s.offset_arcsec[1]};
         last_.target = s.target ? s.target : "";
         last_.ref = {s.ref[0], s.ref[1]};
+        last_.status_t_ns = s.t_ns;
         max_err_ = std::max({max_err_, std::abs(s.err_arcsec[0]), std::abs(s.err_arcsec[1])});
       });
       events_reader_.take_each([this](const lmt_Event& e) {

@@ -34,6 +34,7 @@ fs::path scenario_from(Stack& st, const std::array<double, 2>& q_deg, const std:
                        double duration_s = 20) {
   Json s = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
   s["name"] = "limits-test";
+  s["limits"] = true;  // the seed's experiment runs without them
   s["duration_s"] = duration_s;
   s["initial_state"] = {{"q_deg", {q_deg[0], q_deg[1]}}, {"qd_deg_s", {qd_deg_s[0], qd_deg_s[1]}}};
   const auto p = st.dir() / "scenario.json";
@@ -197,8 +198,12 @@ TEST(Restarts, AKilledPlantIsReportedAndARestartedOneIsTrackedAgainWithoutAnOper
   st.start("lmt-plant", {"--mode", "realtime", "--state-file", state}, "plant2");
   ASSERT_TRUE(st.wait_log("plant2", "from " + state)) << st.log("plant2");
   ASSERT_TRUE(obs.wait_event("plant_restarted", 10)) << st.log("lmt-axis-controller");
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING" && l.on_target; }, 60))
+  const TimeNs restarted = Clock::wall_now();
+  ASSERT_TRUE(obs.wait(
+      [&](const Observer::Last& l) { return l.status_t_ns > restarted && l.mode == "TRACKING" && l.on_target; }, 60))
       << st.log("lmt-axis-controller");
+  EXPECT_TRUE(obs.event("plant_back"));
+  EXPECT_FALSE(obs.event("track_resumed")) << "the controller itself did not restart";
   std::printf("plant killed at az %.4f alt %.4f deg, restarted from its state file; tracking on target %.2f s after "
               "the restart; events: %s",
               before.q[0] / kRad, before.q[1] / kRad, seconds_since(t0), obs.event_text().c_str());
@@ -226,4 +231,79 @@ TEST(Restarts, AnEmergencyStopOutlivesTheControllerAndOnlyResetClearsIt) {
   ASSERT_EQ(st.lmtctl({"reset"}).status, 0);
   ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return !l.braked && !l.fault && l.mode == "HOLDING"; }, 5));
   std::printf("estop latched in the plant across a controller restart; slew refused; reset released it\n");
+}
+
+TEST(Restarts, AKilledEphemerisResumesItsTrackFromItsStateFileAndTheMountNeverStops) {
+  const std::string star = star_up_now();
+  ASSERT_FALSE(star.empty());
+  Stack st(158, "ephrestart");
+  Observer obs(158);
+  const std::string state = (st.dir() / "ephemeris-state.json").string();
+  st.start("lmt-plant", {"--mode", "realtime"});
+  const std::vector<std::string> eph_args = {"--mode", "realtime", "--horizon", "3", "--state-file", state};
+  const pid_t eph = st.start("lmt-ephemeris", eph_args, "eph1");
+  st.start("lmt-axis-controller", {"--mode", "realtime"});
+  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
+  ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
+  ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
+  st.kill9(eph);
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  st.start("lmt-ephemeris", eph_args, "eph2");
+  ASSERT_TRUE(obs.wait_event("track_resumed", 10)) << st.log("eph2");
+  // Past the 3 s the first ephemeris had published ahead, and the 2.5 s extrapolation: the
+  // track is fed by the restarted one, without a stop.
+  obs.take_max_err();
+  std::this_thread::sleep_for(std::chrono::seconds(7));
+  const auto l = obs.last();
+  const double worst = obs.take_max_err();
+  std::printf("ephemeris killed and restarted: %s; 7 s later mode %s, on target %d, largest error %.3f arcsec\n",
+              obs.event("track_resumed")->text.c_str(), l.mode.c_str(), l.on_target, worst);
+  EXPECT_EQ(l.mode, "TRACKING");
+  EXPECT_TRUE(l.on_target);
+  EXPECT_LT(worst, 1.0);
+  EXPECT_FALSE(obs.event("reference_lost")) << obs.event_text();
+}
+
+TEST(Tracks, ATargetThatSetsEndsItsTrackWithAStopAndAnEvent) {
+  // A star that is descending: the altitude limit is put where it will be 60 s from now, the
+  // mount is slewed to where the star will be in 40 s, and the track (no duration: until it
+  // sets) is joined there, so that the star sets while it is tracked.
+  astro::ErfaObserver eo(env().site);
+  const TimeNs now = Clock::wall_now();
+  std::string name;
+  double min_alt = 0, az40 = 0, alt40 = 0;
+  for (const auto& s : env().catalogue.stars()) {
+    const auto p0 = eo.observe(s, now), p40 = eo.observe(s, now + 40 * kNsPerSecond),
+               p60 = eo.observe(s, now + 60 * kNsPerSecond);
+    if (p0.alt_rad > 25 * kRad && p0.alt_rad < 70 * kRad && p60.alt_rad < p0.alt_rad - 0.05 * kRad) {
+      name = s.name;
+      min_alt = p60.alt_rad / kRad;
+      az40 = p40.az_rad / kRad;
+      alt40 = p40.alt_rad / kRad;
+      break;
+    }
+  }
+  ASSERT_FALSE(name.empty());
+  Stack st(159, "setting");
+  Observer obs(159);
+  const auto cfg = config_with(st, [&](Json& t) {
+    t["limits"]["min_altitude_deg"] = min_alt;
+    t["limits"]["park"] = {{"az_deg", 0.0}, {"alt_deg", 90.0}};
+  });
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "realtime", "--config", cfg.string()});
+  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.n_states > 100; }, 10));
+  // The plant starts at altitude 0, below this limit: at rest there it may hold, and slew up.
+  const std::string az = std::to_string(std::fmod(az40 + 360.0, 360.0)), alt = std::to_string(alt40);
+  ASSERT_EQ(st.lmtctl({"--timeout", "60", "slew", "--az", az, "--alt", alt}).status, 0);
+  ASSERT_EQ(st.lmtctl({"track", "--star", name}).status, 0) << st.log("lmt-ephemeris");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING"; }, 30));
+  ASSERT_TRUE(obs.wait_event("target_set", 60)) << st.log("lmt-axis-controller") << st.log("lmt-ephemeris");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "HOLDING"; }, 5));
+  const auto l = obs.last();
+  std::printf("'%s' set below %.4f deg: %s; holding at altitude %.4f deg\n", name.c_str(), min_alt,
+              obs.event("target_set")->text.c_str(), l.q[1] / kRad);
+  EXPECT_GT(l.q[1] / kRad, min_alt - 0.01);  // stopped at the limit, not below it
+  EXPECT_NE(st.log("lmt-ephemeris").find("below the altitude limit"), std::string::npos);
 }

@@ -71,7 +71,7 @@ TEST(Operator, TrackOnTargetAndSwitchLawsWhileTracking) {
   start_realtime_stack(st);
   auto r = st.lmtctl({"track", "--star", star});
   ASSERT_EQ(r.status, 0) << r.out << r.err;
-  r = st.lmtctl({"--timeout", "30", "wait", "on-target"});
+  r = st.lmtctl({"--timeout", "90", "wait", "on-target"});
   ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-axis-controller");
   ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.on_target && l.mode == "TRACKING"; }, 5));
 
@@ -102,7 +102,7 @@ TEST(Operator, BadCommandsAreRejectedWithAReasonAndChangeNothing) {
   Observer obs(122);
   start_realtime_stack(st);
   ASSERT_EQ(st.lmtctl({"track", "--star", up}).status, 0);
-  ASSERT_EQ(st.lmtctl({"--timeout", "30", "wait", "on-target"}).status, 0);
+  ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
   const auto before = obs.last();
 
   struct Case {
@@ -153,7 +153,8 @@ TEST(Realtime, TenSecondsAtOneKilohertz) {
   Observer obs(123);
   start_realtime_stack(st);
   ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING"; }, 10));
+  // The track is joined by a planned slew first (up to 180 deg at 5 deg/s).
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING"; }, 90));
   const auto a = obs.last();
   const auto t0 = std::chrono::steady_clock::now();
   std::this_thread::sleep_for(std::chrono::seconds(10));
@@ -183,7 +184,7 @@ TEST(Watchdog, KilledControllerBrakesWithinFiftyMillisecondsAndARestartResumesTh
   const pid_t ctrl = st.start("lmt-axis-controller", {"--mode", "realtime"}, "ctrl1");
   ASSERT_TRUE(st.wait_log("ctrl1", "ready"));
   ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
-  ASSERT_EQ(st.lmtctl({"--timeout", "30", "wait", "on-target"}).status, 0);
+  ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
   const auto before = obs.last();
   ASSERT_FALSE(before.braked);
 
@@ -255,7 +256,7 @@ TEST(Operator, ParkUnparkOffsetEstopAndResetRefuseWhatIsUnsafeAndChangeNothingTh
 
   // Track, then a pointing offset: the error jumps by the offset and settles again.
   ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
-  ASSERT_EQ(st.lmtctl({"--timeout", "30", "wait", "on-target"}).status, 0) << st.log("lmt-axis-controller");
+  ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0) << st.log("lmt-axis-controller");
   refused({"offset", "--daz", "4000", "--dalt", "0"}, "daz_arcsec");
   refused({"offset", "--daz", "nan", "--dalt", "0"}, "not a finite number");
   std::this_thread::sleep_for(std::chrono::seconds(2));
@@ -313,7 +314,7 @@ TEST(Faults, AStalledControllerLeavesALatchedFaultUntilTheOperatorActs) {
   const pid_t ctrl = st.start("lmt-axis-controller", {"--mode", "realtime"});
   ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
   ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
-  ASSERT_EQ(st.lmtctl({"--timeout", "30", "wait", "on-target"}).status, 0);
+  ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
   // Pause the controller for 300 ms: the watchdog brakes; when it resumes, the fault stays
   // latched and the mount braked -- the controller reports FAULT, not on target.
   ::kill(ctrl, SIGSTOP);
@@ -368,9 +369,9 @@ TEST(Faults, AnEndedTrackHoldsAndIsNotOnTargetAndARestartedEphemerisIsFollowed) 
   st.start("lmt-ephemeris", {"--mode", "realtime"}, "eph2");
   ASSERT_TRUE(st.wait_log("eph2", "ready"));
   ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING"; }, 5))
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING"; }, 60))
       << st.log("lmt-axis-controller");
-  EXPECT_EQ(st.lmtctl({"--timeout", "30", "wait", "on-target"}).status, 0);
+  EXPECT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
 }
 
 // ---- the liquid mirror ----------------------------------------------------------------------

@@ -567,3 +567,25 @@ TEST(Ephemeris, ModelNames) {
 }
 
 }  // namespace
+
+TEST(ReferenceStream, ResumedAtSampleKGivesExactlyTheSamplesOfAnUnbrokenStream) {
+  // A restarted ephemeris resumes its track at sample k: the same values, the same azimuth branch.
+  const astro::Site site{};
+  const astro::Star star = astro::star_from_radec(150.0, 12.0, "test");
+  astro::ErfaObserver obs(site);
+  const astro::PlaceFunction f = [&](TimeNs t) { return obs.observe(star, t); };
+  const TimeNs t0 = parse_utc_iso8601("2023-03-02T04:00:00Z");
+  for (std::size_t k : {std::size_t{1}, std::size_t{7}, std::size_t{1234}, std::size_t{36000}}) {
+    astro::ReferenceStream whole(f, t0, 0.1), resumed(f, t0, 0.1);
+    for (std::size_t n = 0; n < k; ++n) whole.next();
+    resumed.resume_at(k);
+    ASSERT_EQ(resumed.count(), k);
+    for (int n = 0; n < 3; ++n) {
+      const auto a = whole.next(), b = resumed.next();
+      EXPECT_EQ(a.t_s, b.t_s);
+      EXPECT_EQ(a.q, b.q) << "k " << k;
+      EXPECT_EQ(a.qd, b.qd);
+      EXPECT_EQ(a.qdd, b.qdd);
+    }
+  }
+}
