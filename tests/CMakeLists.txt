@@ -100,7 +100,7 @@ endif()
 # build/fuzz and runs it for a short time; longer runs: tests/fuzz/README.md).
 if(LMT_FUZZ)
   add_executable(fuzz_inputs fuzz/fuzz_inputs.cpp)
-  target_link_libraries(fuzz_inputs PRIVATE lmt_simulation)
+  target_link_libraries(fuzz_inputs PRIVATE lmt_simulation lmt_operator)
   target_link_options(fuzz_inputs PRIVATE -fsanitize=fuzzer)
   # New inputs go to the first directory (the build tree's), never into the seed corpus.
   file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz-corpus)

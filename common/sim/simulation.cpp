@@ -125,6 +125,7 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
       metrics_(scenario.metrics),
       h_(scenario.step_s) {
   if (scenario.mirror_focal_length_m) mirror_.emplace(env.mirror, *scenario.mirror_focal_length_m);
+  if (scenario.limits) limits_.emplace(env.telescope.limits);
 }
 
 const Eigen::Vector2d& ClosedLoop::step() {
@@ -132,8 +133,13 @@ const Eigen::Vector2d& ClosedLoop::step() {
   measured_ = plant_.measure();
   r_ = to_control(reference_.at(t));
   u_ = bank_.update(t, measured_, r_);
+  if (limits_ && !limit_trip_) {
+    if (auto why = limits_->violation(measured_)) limit_trip_ = {t, *why};
+  }
+  if (limit_trip_) u_.setZero();
   metrics_.add(t, r_.q, plant_.true_state().q, u_);
-  plant_.step(u_);  // zero-order hold over [t, t + h]
+  if (limit_trip_) plant_.step_braked();
+  else plant_.step(u_);  // zero-order hold over [t, t + h]
   if (mirror_) mirror_->step(t, h_);
   return u_;
 }
@@ -176,6 +182,7 @@ RunResult run_closed_loop(const Scenario& scenario, const Environment& env, cons
   res.final_error = r_end - res.final_state.q;
   res.switches = loop.bank().switches();
   if (loop.mirror()) res.mirror = loop.mirror()->result();
+  res.limit_trip = loop.limit_trip();
   return res;
 }
 
@@ -246,6 +253,7 @@ Json summary_json(const Scenario& scenario, const std::vector<RunResult>& result
     } else {
       c["mirror"] = nullptr;
     }
+    c["soft_limit"] = r.limit_trip ? Json{{"t_s", r.limit_trip->first}, {"reason", r.limit_trip->second}} : Json(nullptr);
     ctrls[r.controller] = c;
   }
   j["controllers"] = ctrls;

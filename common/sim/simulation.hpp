@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "motion/limits.hpp"
 #include "sim/scenario.hpp"
 
 namespace lmt::sim {
@@ -85,6 +86,8 @@ struct RunResult {
   Eigen::Vector2d final_error = Eigen::Vector2d::Zero();  ///< reference - q at the end, rad
   int switches = 0;
   std::optional<MirrorMetrics> mirror;
+  /// When the soft limits braked the mount ("limits": true): when, and why.
+  std::optional<std::pair<double, std::string>> limit_trip;
 };
 
 /// One law, the plant and the reference wired together; step() is one control period:
@@ -105,12 +108,17 @@ class ClosedLoop {
   const plant::MountPlant& plant() const { return plant_; }
   const TrackingMetrics& metrics() const { return metrics_; }
   const std::optional<MirrorLoop>& mirror() const { return mirror_; }
+  /// As the axis controller: with the scenario's "limits", a state the soft limits refuse
+  /// brakes the mount for the rest of the run (t and the reason).
+  const std::optional<std::pair<double, std::string>>& limit_trip() const { return limit_trip_; }
 
  private:
   const astro::ReferenceTrajectory& reference_;
   model::MountModel controller_model_;
   control::ControllerBank bank_;
   plant::MountPlant plant_;
+  std::optional<motion::SoftLimits> limits_;
+  std::optional<std::pair<double, std::string>> limit_trip_;
   TrackingMetrics metrics_;
   control::Reference r_;
   model::AxisState measured_;

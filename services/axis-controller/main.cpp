@@ -21,6 +21,7 @@
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/operator_args.hpp"
 #include "sim/scenario.hpp"
 
 using namespace lmt;
@@ -559,13 +560,9 @@ class AxisControllerDaemon {
   /// A slew completes when the planned motion has ended; another motion command fails it. The
   /// azimuth is reached at its axis angle inside the cable-wrap range nearest the mount's.
   double do_slew(const std::string& id, const Json& args) {
-    ObjectReader r(args, "slew");
-    const double az = r.number("az_deg", Range{0.0, 360.0, false, true});
-    const auto& lim = env_.telescope.limits;
-    const double alt = r.number("alt_deg", Range::closed(lim.min_altitude_deg, lim.max_altitude_deg));
-    r.finish();
+    const auto a = service::parse_slew(args, env_.telescope.limits);
     require_movable("slew");
-    return start_slew(id, az, alt, "slew");
+    return start_slew(id, a.az_deg, a.alt_deg, "slew");
   }
 
   /// Motion is refused while the emergency stop is latched or the mount is parked; the reason
@@ -603,7 +600,7 @@ class AxisControllerDaemon {
   /// A controlled deceleration: a planned stop from the current velocity to rest, within the
   /// slew limits (hold where it ends); at rest already, hold the current position.
   void do_stop(const Json& args) {
-    ObjectReader(args, "stop").finish();
+    service::parse_no_args(args, "stop");
     require_state();
     if (estop_) throw ConfigError("stop: the emergency stop is latched (the axes are braked); send 'reset' first");
     const auto& s = *last_state_;
@@ -624,7 +621,7 @@ class AxisControllerDaemon {
   /// Immediate brake: the controller asks for nothing (the plant brakes the axes) and latches
   /// the stop until 'reset'.
   void do_estop(const Json& args) {
-    ObjectReader(args, "estop").finish();
+    service::parse_no_args(args, "estop");
     estop_ = true;  // sent to the plant with every command, and latched there
     parking_ = false;
     motion_.reset();
@@ -635,7 +632,7 @@ class AxisControllerDaemon {
 
   /// Clears a latched emergency stop or plant fault; the mount then holds where it is.
   void do_reset(const Json& args) {
-    ObjectReader(args, "reset").finish();
+    service::parse_no_args(args, "reset");
     require_state();
     if (mode_ != lmt_MODE_FAULT)
       throw ConfigError(std::string("reset: nothing to reset (mode ") + mode_name(mode_) + ", no fault latched)");
@@ -649,11 +646,7 @@ class AxisControllerDaemon {
   /// A pointing offset added to the track's reference, az and alt in arcsec (absolute: 0 0
   /// clears it). Only while tracking; cleared by a new track.
   void do_offset(const Json& args) {
-    ObjectReader r(args, "offset");
-    const double lim = env_.telescope.limits.max_offset_arcsec;
-    const double daz = r.number("daz_arcsec", Range::closed(-lim, lim));
-    const double dalt = r.number("dalt_arcsec", Range::closed(-lim, lim));
-    r.finish();
+    const auto [daz, dalt] = service::parse_offset(args, env_.telescope.limits);
     if (mode_ != lmt_MODE_TRACKING)
       throw ConfigError(std::string("offset: only while tracking (mode ") + mode_name(mode_) + "); start a track first");
     if (!track_.samples().empty()) {
@@ -667,7 +660,7 @@ class AxisControllerDaemon {
 
   /// Slews to the park position of telescope.json and stays there, refusing motion until 'unpark'.
   double do_park(const std::string& id, const Json& args) {
-    ObjectReader(args, "park").finish();
+    service::parse_no_args(args, "park");
     require_state();
     if (estop_) throw ConfigError("park: the emergency stop is latched; send 'reset' first");
     if (parked_) throw ConfigError("park: already parked");
@@ -676,7 +669,7 @@ class AxisControllerDaemon {
   }
 
   void do_unpark(const Json& args) {
-    ObjectReader(args, "unpark").finish();
+    service::parse_no_args(args, "unpark");
     if (!parked_) throw ConfigError(parking_ ? "unpark: still slewing to the park position; wait for it, or 'stop'"
                                              : "unpark: the mount is not parked");
     parked_ = false;
@@ -685,23 +678,15 @@ class AxisControllerDaemon {
   }
 
   void do_controller(const Json& args) {
-    ObjectReader r(args, "controller");
-    const std::string name = r.one_of("controller", control::controller_names());
-    r.finish();
+    const std::string name = service::parse_controller(args);
     bank_.request_switch(name);
     spdlog::info("control law {} -> {} at the next control step", bank_.active(), name);
   }
 
   void do_gains(const Json& args) {
-    ObjectReader r(args, "gains");
-    const std::string name = r.one_of("controller", control::controller_names());
-    const Json& g = r.object("gains");
-    r.finish();
-    if (g.contains("delta"))
-      throw ConfigError("gains.delta: the perturbation bound the stability condition is checked against is a design "
-                        "value of controllers.json, not changeable at runtime");
-    bank_.configure(name, g);  // validates all first; ConfigError -> rejected, nothing changed
-    spdlog::info("gains of {} now {}", name, bank_.gains(name).dump());
+    const auto g = service::parse_gains(args);
+    bank_.configure(g.controller, g.gains);  // validates all first; ConfigError -> rejected, nothing changed
+    spdlog::info("gains of {} now {}", g.controller, bank_.gains(g.controller).dump());
   }
 
   /// An operator's command after a plant fault: the next commands ask the plant to clear it.

@@ -49,6 +49,7 @@
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/operator_args.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
 
@@ -71,10 +72,8 @@ constexpr double kKeyholeGap_s = 60.0;     // keyhole windows closer than this a
 constexpr double kKeyholeSearch_s = 600.0; // how far past a window's culmination its end is sought
 
 const Range kHorizonRange{0.0, 600.0, true, false};
-const Range kTrackDurationRange{0.0, 86400.0, true, false};
+using service::kTrackDurationRange;
 const Range kScenarioDurationRange{0.0, 172800.0, true, false};  // as Scenario::from_json and --duration
-const Range kRaRange{0.0, 360.0, false, true};
-const Range kDecRange = Range::closed(-90.0, 90.0);
 
 enum Token : dds_attach_t { kSimClockToken = 1, kCommandToken = 2, kShutdownToken = 3 };
 
@@ -435,29 +434,10 @@ class EphemerisDaemon {
 
   /// The "track" command: validates everything, then replaces the current track (if any).
   void do_track(const Json& args) {
-    ObjectReader r(args, "track");
-    const bool by_name = r.has("star");
-    const bool by_coords = r.has("ra_deg") || r.has("dec_deg");
-    if (by_name && by_coords) throw ConfigError("track: give either \"star\" or \"ra_deg\" and \"dec_deg\", not both");
-    if (!by_name && !by_coords)
-      throw ConfigError("track: give either \"star\" (a catalogue name) or \"ra_deg\" in " + kRaRange.describe() +
-                        " and \"dec_deg\" in " + kDecRange.describe());
-    astro::Star star;
-    if (by_name) {
-      const std::string name = r.string("star");
-      try {
-        star = env_.catalogue.find(name);
-      } catch (const ConfigError& e) {
-        throw ConfigError(r.field("star") + ": " + e.what());
-      }
-    } else {
-      const double ra = r.number("ra_deg", kRaRange);
-      const double dec = r.number("dec_deg", kDecRange);
-      star = astro::star_from_radec(ra, dec, fmt::format("RA {:.4f} Dec {:+.4f}", ra, dec));
-    }
-    const bool explicit_duration = r.has("duration_s");
-    double duration_s = r.number_or("duration_s", kTrackDurationRange, kDefaultTrackDuration_s);
-    r.finish();
+    const service::TrackArgs a = service::parse_track(args, env_.catalogue);
+    const astro::Star& star = a.star;
+    const bool explicit_duration = a.duration_s.has_value();
+    double duration_s = a.duration_s.value_or(kDefaultTrackDuration_s);
     if (!clock_.started())
       throw ConfigError(
           fmt::format("no time yet: no SimClock from lmt-plant on domain {} (mount '{}'); start "

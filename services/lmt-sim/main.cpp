@@ -105,6 +105,10 @@ int main(int argc, char** argv) {
       recording = false;
       spdlog::info("recorded the run of {} into {}", laws.front(), db->string());
     }
+    for (const auto& r : results)
+      if (r.limit_trip)
+        spdlog::warn("{}: braked by the soft limits at t = {:.3f} s: {}", r.controller, r.limit_trip->first,
+                     r.limit_trip->second);
     const Json summary = sim::summary_json(scenario, results);
     std::ofstream(out / "summary.json") << summary.dump(2) << "\n";
     std::fputs(sim::format_table(scenario, results).c_str(), stdout);

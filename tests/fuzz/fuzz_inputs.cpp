@@ -1,8 +1,11 @@
 // libFuzzer over every parser of outside input: the JSON configuration files and scenarios,
-// an operator's `gains` command (what lmt-axis-controller hands the controller bank), and
-// command lines. The first byte picks the target, the rest is its input. What must hold: bad
-// input is a ConfigError (a message naming the field), never another exception, a crash or
-// undefined behaviour (ASan + UBSan), and a rejected `gains` changes nothing.
+// every operator command's arguments (service/operator_args: what lmt-axis-controller and
+// lmt-ephemeris parse; `gains` also applied to a controller bank), and command lines. The first
+// byte picks the target, the rest is its input. What must hold: bad input is a ConfigError (a
+// message naming the field), never another exception, a crash or undefined behaviour (ASan +
+// UBSan); a rejected `gains` changes nothing, and an accepted command's values lie inside the
+// ranges they were checked against.
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -14,6 +17,7 @@
 #include "control/bank.hpp"
 #include "mirror/spin_control.hpp"
 #include "model/params.hpp"
+#include "service/operator_args.hpp"
 #include "sim/scenario.hpp"
 #include "util/cli.hpp"
 #include "util/config.hpp"
@@ -37,16 +41,50 @@ void gains_command(const Json& args) {
   // As lmt-axis-controller's `gains`: {"controller": NAME, "gains": {...}}.
   static const model::MountModel model(model::TelescopeParams{});
   static control::ControllerBank bank(model, shipped_controllers(), Eigen::Vector2d(60.0, 15.0));
-  ObjectReader r(args, "gains");
-  const std::string name = r.one_of("controller", control::controller_names());
-  const Json& g = r.object("gains");
-  r.finish();
-  const Json before = bank.gains(name);
+  const auto g = service::parse_gains(args);
+  const Json before = bank.gains(g.controller);
   try {
-    bank.configure(name, g);
+    bank.configure(g.controller, g.gains);
   } catch (const ConfigError&) {
-    if (bank.gains(name) != before) finding("gains", "a rejected gains command changed the law's gains");
+    if (bank.gains(g.controller) != before) finding("gains", "a rejected gains command changed the law's gains");
     throw;
+  }
+}
+
+const astro::Catalogue& shipped_catalogue() {
+  static const astro::Catalogue c = astro::Catalogue::load_csv(default_deploy_dir() / "catalogue" / "bright_stars.csv");
+  return c;
+}
+
+/// Every other operator command, by the first character of its input: track, slew, offset,
+/// controller, or one without arguments.
+void operator_command(const std::string& text) {
+  if (text.empty()) return;
+  const Json args = parse_json_text(text.substr(1), "fuzz command");
+  const model::MountLimits limits;
+  switch (static_cast<unsigned char>(text[0]) % 5) {
+    case 0: {
+      const auto t = service::parse_track(args, shipped_catalogue());
+      if (t.duration_s && !service::kTrackDurationRange.contains(*t.duration_s))
+        finding("track", "an accepted duration_s outside its range");
+      if (!(t.star.dec_rad >= -1.5707963268 && t.star.dec_rad <= 1.5707963268)) finding("track", "declination out");
+      break;
+    }
+    case 1: {
+      const auto s = service::parse_slew(args, limits);
+      if (!(s.az_deg >= 0 && s.az_deg < 360 && s.alt_deg >= limits.min_altitude_deg &&
+            s.alt_deg <= limits.max_altitude_deg))
+        finding("slew", "an accepted slew outside the limits");
+      break;
+    }
+    case 2: {
+      const auto o = service::parse_offset(args, limits);
+      if (!(std::abs(o.daz_arcsec) <= limits.max_offset_arcsec && std::abs(o.dalt_arcsec) <= limits.max_offset_arcsec))
+        finding("offset", "an accepted offset beyond max_offset_arcsec");
+      break;
+    }
+    case 3: (void)service::parse_controller(args); break;
+    default: service::parse_no_args(args, "stop"); break;
   }
 }
 
@@ -75,13 +113,18 @@ void command_line(const std::string& text) {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
-  const int target = data[0] % 8;
+  const int target = data[0] % 9;
   const std::string text(reinterpret_cast<const char*>(data + 1), size - 1);
   static const char* names[] = {"telescope.json", "controllers.json", "scenario", "mirror.json",
-                                "site.json",      "gains command",    "command line", "limits"};
+                                "site.json",      "gains command",    "command line", "limits",
+                                "operator command"};
   try {
     if (target == 6) {
       command_line(text);
+      return 0;
+    }
+    if (target == 8) {
+      operator_command(text);
       return 0;
     }
     const Json j = parse_json_text(text, "fuzz input");

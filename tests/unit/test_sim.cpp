@@ -279,3 +279,25 @@ TEST(Scenario, RejectsABadMirrorFocalLength) {
   const auto ref = make_reference(s, env());
   expect_config_error([&] { run_closed_loop(s, env(), ref, "idc", {}); }, "above the drive's limit");
 }
+
+TEST(ClosedLoop, WithLimitsASoftLimitBrakesTheMountAsTheAxisControllerDoes) {
+  constexpr double kRad = std::numbers::pi / 180.0;
+  // Altitude 85 deg rising at 6 deg/s: decelerating at 2 deg/s^2 it would stop at 94 deg, beyond
+  // 90. With "limits" the run brakes at its first step and stays there; without, the law is free.
+  Scenario s = Scenario::load(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
+  s.duration_s = 2.0;
+  s.x0.q = {100.0 * kRad, 85.0 * kRad};
+  s.x0.qd = {0.0, 6.0 * kRad};
+  const auto ref = make_reference(s, env());
+  s.limits = true;
+  const RunResult braked = run_closed_loop(s, env(), ref, "idc", {});
+  ASSERT_TRUE(braked.limit_trip);
+  EXPECT_EQ(braked.limit_trip->first, 0.0);
+  EXPECT_NE(braked.limit_trip->second.find("would stop at 94.0000 deg"), std::string::npos) << braked.limit_trip->second;
+  EXPECT_EQ(braked.final_state.q[1], 85.0 * kRad);  // braked where it was
+  EXPECT_FALSE(summary_json(s, {braked})["controllers"]["idc"]["soft_limit"].is_null());
+  s.limits = false;  // the seed's experiment
+  const RunResult free = run_closed_loop(s, env(), ref, "idc", {});
+  EXPECT_FALSE(free.limit_trip);
+  EXPECT_NE(free.final_state.q[1], 85.0 * kRad);
+}

@@ -1,0 +1,81 @@
+#include "service/operator_args.hpp"
+
+#include <fmt/format.h>
+
+#include "control/controller.hpp"
+
+namespace lmt::service {
+namespace {
+const Range kRaRange{0.0, 360.0, false, true};
+const Range kDecRange = Range::closed(-90.0, 90.0);
+}  // namespace
+
+const Range kTrackDurationRange{0.0, 86400.0, true, false};
+
+TrackArgs parse_track(const Json& args, const astro::Catalogue& catalogue) {
+  ObjectReader r(args, "track");
+  const bool by_name = r.has("star");
+  const bool by_coords = r.has("ra_deg") || r.has("dec_deg");
+  if (by_name && by_coords) throw ConfigError("track: give either \"star\" or \"ra_deg\" and \"dec_deg\", not both");
+  if (!by_name && !by_coords)
+    throw ConfigError("track: give either \"star\" (a catalogue name) or \"ra_deg\" in " + kRaRange.describe() +
+                      " and \"dec_deg\" in " + kDecRange.describe());
+  TrackArgs t;
+  if (by_name) {
+    const std::string name = r.string("star");
+    try {
+      t.star = catalogue.find(name);
+    } catch (const ConfigError& e) {
+      throw ConfigError(r.field("star") + ": " + e.what());
+    }
+  } else {
+    const double ra = r.number("ra_deg", kRaRange);
+    const double dec = r.number("dec_deg", kDecRange);
+    t.star = astro::star_from_radec(ra, dec, fmt::format("RA {:.4f} Dec {:+.4f}", ra, dec));
+  }
+  if (r.has("duration_s")) t.duration_s = r.number("duration_s", kTrackDurationRange);
+  r.finish();
+  return t;
+}
+
+SlewArgs parse_slew(const Json& args, const model::MountLimits& limits) {
+  ObjectReader r(args, "slew");
+  SlewArgs s;
+  s.az_deg = r.number("az_deg", Range{0.0, 360.0, false, true});
+  s.alt_deg = r.number("alt_deg", Range::closed(limits.min_altitude_deg, limits.max_altitude_deg));
+  r.finish();
+  return s;
+}
+
+OffsetArgs parse_offset(const Json& args, const model::MountLimits& limits) {
+  ObjectReader r(args, "offset");
+  const double lim = limits.max_offset_arcsec;
+  OffsetArgs o;
+  o.daz_arcsec = r.number("daz_arcsec", Range::closed(-lim, lim));
+  o.dalt_arcsec = r.number("dalt_arcsec", Range::closed(-lim, lim));
+  r.finish();
+  return o;
+}
+
+std::string parse_controller(const Json& args) {
+  ObjectReader r(args, "controller");
+  std::string name = r.one_of("controller", control::controller_names());
+  r.finish();
+  return name;
+}
+
+GainsArgs parse_gains(const Json& args) {
+  ObjectReader r(args, "gains");
+  GainsArgs g;
+  g.controller = r.one_of("controller", control::controller_names());
+  g.gains = r.object("gains");
+  r.finish();
+  if (g.gains.contains("delta"))
+    throw ConfigError("gains.delta: the perturbation bound the stability condition is checked against is a design "
+                      "value of controllers.json, not changeable at runtime");
+  return g;
+}
+
+void parse_no_args(const Json& args, const std::string& command) { ObjectReader(args, command).finish(); }
+
+}  // namespace lmt::service

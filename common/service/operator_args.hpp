@@ -1,0 +1,49 @@
+#pragma once
+// The arguments of every operator command, parsed and validated before anything changes
+// (DESIGN.md §4): a bad field is a ConfigError naming it and its allowed range. The daemons call
+// these in their command handlers; tests/fuzz/fuzz_inputs runs them on arbitrary input. The
+// checks that need the daemon's state (the mount parked, the target below the horizon now) stay
+// with the daemon.
+#include <optional>
+#include <string>
+
+#include "astro/catalogue.hpp"
+#include "model/params.hpp"
+#include "util/config.hpp"
+
+namespace lmt::service {
+
+/// `track`: a catalogue star by name, or ICRS coordinates; an optional duration.
+struct TrackArgs {
+  astro::Star star;
+  std::optional<double> duration_s;  ///< (0, 86400] s; none: until the target sets, at most 3600 s
+};
+TrackArgs parse_track(const Json& args, const astro::Catalogue& catalogue);
+extern const Range kTrackDurationRange;
+
+/// `slew`: az in [0, 360), alt inside the altitude limits.
+struct SlewArgs {
+  double az_deg = 0, alt_deg = 0;
+};
+SlewArgs parse_slew(const Json& args, const model::MountLimits& limits);
+
+/// `offset`: absolute, per axis within max_offset_arcsec.
+struct OffsetArgs {
+  double daz_arcsec = 0, dalt_arcsec = 0;
+};
+OffsetArgs parse_offset(const Json& args, const model::MountLimits& limits);
+
+/// `controller`: one of the laws' names.
+std::string parse_controller(const Json& args);
+
+/// `gains`: a law and a JSON object of its gains (the law validates them; delta is refused).
+struct GainsArgs {
+  std::string controller;
+  Json gains;
+};
+GainsArgs parse_gains(const Json& args);
+
+/// Commands without arguments (stop, estop, reset, park, unpark): args must be {}.
+void parse_no_args(const Json& args, const std::string& command);
+
+}  // namespace lmt::service
