@@ -49,6 +49,8 @@ echo "-- the liquid mirror: spin-up to f = 1.0 m started (the full spin-up takes
 ctl mirror focal-length 1.0
 sleep 3
 ctl status
+echo "-- what the daemons did by themselves (Events):"
+ctl events
 
 echo
 echo "== 3. Reports of the telemetry records (lmt-report) =="

@@ -1,7 +1,7 @@
 // Safe operations with real daemons (issue 6): the plant's hard end-stops, the controller's soft
 // limits, the cable-wrap choice of a slew, the slew figures, a lost reference, and daemons
 // killed with SIGKILL and restarted mid-track (the controller's restart is in test_stack's
-// Watchdog test). DDS domains 150-159, one per test.
+// Watchdog test). DDS domains 150-159 and 162, one per test.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -91,6 +91,25 @@ TEST(Limits, TheControllersSoftLimitBrakesBeforeTheMountCanReachIt) {
   EXPECT_NE(e.text.find("would stop at 94"), std::string::npos) << e.text;
   EXPECT_EQ(e.source, "lmt-axis-controller");
   EXPECT_FALSE(obs.event("end_stop"));
+}
+
+TEST(Limits, TheAzimuthSoftLimitOfTheCableWrapBrakesToo) {
+  // Lockstep, a cable wrap of [-250, 110] deg: the azimuth axis at 104 deg turning at +5 deg/s
+  // towards +110 needs 6.25 deg to stop at 2 deg/s^2 and has 6: braked at once.
+  Stack st(162, "azlimit");
+  Observer obs(162);
+  const auto cfg = config_with(st, [](Json& t) { t["limits"]["azimuth_range_deg"] = {-250.0, 110.0}; });
+  const auto scenario = scenario_from(st, {104.0, 55.5}, {5.0, 0.0}, 20);
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "lockstep", "--scenario", scenario.string(), "--config", cfg.string()});
+  ASSERT_TRUE(obs.wait_event("soft_limit", 20)) << st.log("lmt-axis-controller");
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "FAULT" && l.braked; }, 5));
+  const auto l = obs.last();
+  const auto e = *obs.event("soft_limit");
+  std::printf("azimuth soft limit: braked at %.4f deg: %s\n", l.q[0] / kRad, e.text.c_str());
+  EXPECT_NE(e.text.find("azimuth axis"), std::string::npos) << e.text;
+  EXPECT_NE(e.text.find("would stop at 110.2500 deg, beyond its soft limit 110.0000 deg"), std::string::npos) << e.text;
+  EXPECT_NEAR(l.q[0] / kRad, 104.0, 0.01);
 }
 
 TEST(Limits, SlewsOutsideTheSoftLimitsAreRejectedAndTheWrapIsTheNearestTurnInside) {
