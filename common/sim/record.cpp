@@ -412,6 +412,17 @@ void Record::read_statuses() {
   }
 }
 
+std::vector<EventRow> Record::events() const {
+  std::vector<EventRow> v;
+  if (!db_->has_table("Event")) return v;
+  Statement s = db_->prepare("SELECT t_ns, source, severity, code, text FROM Event WHERE mount_id = ? ORDER BY rowid");
+  bind_text(s, 1, mount_id_);
+  while (s.step())
+    v.push_back({integer(s.get(), 0), text(s.get(), 1), static_cast<int>(integer(s.get(), 2)), text(s.get(), 3),
+                 text(s.get(), 4)});
+  return v;
+}
+
 std::optional<bool> Record::complete() const {
   if (!meta_.contains("complete") || !meta_["complete"].is_boolean()) return std::nullopt;
   return meta_["complete"].get<bool>();

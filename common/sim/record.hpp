@@ -114,6 +114,14 @@ struct StatusRow {
   std::string controller;
 };
 
+/// One Event row: what a daemon did by itself.
+struct EventRow {
+  TimeNs t_ns = 0;
+  std::string source;
+  int severity = 0;  ///< lmt_EventSeverity
+  std::string code, text;
+};
+
 /// One MirrorStatus row.
 struct MirrorStatusRow {
   TimeNs t_ns = 0;
@@ -194,6 +202,8 @@ class Record {
   StepScan for_each_step(const std::function<void(const RecordedStep&)>& each) const;
   /// Streams the mount's MirrorState rows in order.
   void for_each_mirror_state(const std::function<void(const MirrorStateRow&)>& each) const;
+  /// The mount's Events in the order recorded (none in a record without the Event table).
+  std::vector<EventRow> events() const;
 
   /// Seconds on the selected track's time axis (the plots' and metrics' t) of instant t_ns.
   double track_time(TimeNs t_ns) const;

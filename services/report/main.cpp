@@ -604,6 +604,23 @@ int main(int argc, char** argv) {
       md << "| depth of focus (± µm) | " << fmt_opt(m["depth_of_focus_um"]) << " |\n";
       md << "| largest \\|voltage\\| (V) | " << fmt_opt(m["max_abs_voltage_v"]) << " |\n\n";
     }
+    if (const auto events = r.events(); !events.empty()) {
+      constexpr std::size_t kMaxEvents = 100;
+      static const char* severities[] = {"info", "warning", "error"};
+      md << "## Events\n\nWhat the daemons did by themselves (the Event topic), in the order recorded"
+         << (events.size() > kMaxEvents ? fmt::format(": the first {} of {}", kMaxEvents, events.size()) : "")
+         << ".\n\n| UTC | source | severity | code | what |\n|---|---|---|---|---|\n";
+      for (std::size_t i = 0; i < std::min(events.size(), kMaxEvents); ++i) {
+        const auto& e = events[i];
+        std::string what = e.text;
+        for (auto& c : what)
+          if (c == '|' || c == '\n') c = ' ';
+        md << "| " << (e.t_ns > 0 ? utc(e.t_ns) : "-") << " | " << e.source << " | "
+           << (e.severity >= 0 && e.severity <= 2 ? severities[e.severity] : "?") << " | " << e.code << " | " << what
+           << " |\n";
+      }
+      md << "\n";
+    }
     md << "## Figures\n\nLaw switches are dashed orange lines, the disturbance a shaded band. Long runs are "
           "decimated for plotting to an envelope (minimum and maximum of each bucket of steps), at most "
        << max_points << " points per curve; the metrics use every step. SVG versions beside each PNG.\n\n";

@@ -277,9 +277,12 @@ TEST(Report, DistributedLockstepRecordGivesLmtSimsMetrics) {
   // before its controller answers, so the recorder holds every state (see test_telemetry_stack).
   st.start("lmt-plant", {"--mode", "lockstep", "--scenario", scf.string()});
   ASSERT_TRUE(st.wait_log("lmt-telemetry", "AxisState: 1 writer matched")) << st.log("lmt-telemetry");
-  for (const char* d : {"lmt-ephemeris", "lmt-axis-controller"})
-    st.start(d, {"--mode", "lockstep", "--scenario", scf.string()});
+  st.start("lmt-ephemeris", {"--mode", "lockstep", "--scenario", scf.string()});
+  const pid_t ctrl = st.start("lmt-axis-controller", {"--mode", "lockstep", "--scenario", scf.string()});
   ASSERT_TRUE(st.wait_log("lmt-plant", "run complete", 120)) << st.log("lmt-plant");
+  // After the run, the controller is killed: the plant reports it lost (an Event, in the record).
+  st.kill9(ctrl);
+  ASSERT_TRUE(st.wait_log("lmt-plant", "event controller_lost", 5)) << st.log("lmt-plant");
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the last samples in flight
   EXPECT_EQ(st.stop(rec), 0) << st.log("lmt-telemetry");
 
@@ -293,6 +296,9 @@ TEST(Report, DistributedLockstepRecordGivesLmtSimsMetrics) {
   for (const char* q : {"q1", "q2"}) expect_same(metrics["axes"][q], summary["axes"][q], std::string("axes.") + q);
   expect_same(metrics["final_error_arcsec"], summary["final_error_arcsec"], "final_error_arcsec");
   EXPECT_TRUE(metrics["wall_time_s"].is_null());  // a distributed record has no batch wall time
+  const std::string md = lmt::testing::read_file(st.dir() / "rep" / "report.md");
+  EXPECT_NE(md.find("## Events"), std::string::npos);
+  EXPECT_NE(md.find("| lmt-plant | warning | controller_lost |"), std::string::npos) << md;
   std::printf(
       "lockstep record: q1 RMS %.6e deg (lmt-sim %.6e), q2 RMS %.6e deg (lmt-sim %.6e); largest |report - "
       "lmt-sim| over the per-axis metrics and the final error: %g\n",
