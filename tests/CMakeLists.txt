@@ -54,6 +54,13 @@ if(NOT LMT_SANITIZE)
   add_dependencies(test_stack lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
   gtest_discover_tests(test_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 
+  # lmt-mirror-controller killed and restarted with --state-file (domain 160).
+  add_executable(test_mirror_restart integration/test_mirror_restart.cpp)
+  target_link_libraries(test_mirror_restart PRIVATE lmt_simulation lmt_service GTest::gtest_main)
+  target_compile_definitions(test_mirror_restart PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_mirror_restart lmt-plant lmt-axis-controller lmt-mirror-controller lmtctl)
+  gtest_discover_tests(test_mirror_restart PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+
   # Safe pointing with real daemons: keyhole, parked / estop, cable wrap, default duration
   # (domains 140-149).
   add_executable(test_pointing_stack integration/test_pointing.cpp)

@@ -128,6 +128,11 @@ class SpinController {
   /// integral at 0. update() calls it on its first call.
   void activate(double t, const MirrorMeasurement& m);
   bool active() const { return phase_ != Phase::kInactive; }
+  /// The drive was not this law's for a while (the plant latched a fault and held 0 V, the fluid
+  /// coasting): its reference, fluid model and integral no longer describe the mirror. Back to
+  /// inactive, the target kept: the next update seeds from the measured state (activate), so a
+  /// target set now is planned from the measured rate, not from the stale reference.
+  void release() { phase_ = Phase::kInactive; }
 
   /// New focal length f (m): the target rate is w = sqrt(g / (2 f)) (eq. 82). Rejects a
   /// non-finite or non-positive f and one whose rate exceeds limits.rate_max_rad_s, with a

@@ -219,15 +219,18 @@ class PlantDaemon {
     c.step = s.seq;
     c.step_s = scenario_.step_s;
     clock_writer_.write(c);
+    publish_mirror_state();
+  }
 
+  void publish_mirror_state() {
     if (mirror_measured_step_ != plant_.steps()) {
       mirror_measured_ = mirror_.measure();
       mirror_measured_step_ = plant_.steps();
     }
     lmt_MirrorState ms{};
-    ms.mount_id = s.mount_id;
-    ms.t_ns = s.t_ns;
-    ms.seq = s.seq;
+    ms.mount_id = service::c_str(opts_.mount_id);
+    ms.t_ns = now_ns();
+    ms.seq = static_cast<std::uint64_t>(plant_.steps());
     ms.omega_rad_s = mirror_measured_.w_c_rad_s;
     ms.current_a = mirror_measured_.i_a;
     ms.voltage_applied = mirror_.applied_voltage();
@@ -266,11 +269,28 @@ class PlantDaemon {
   }
 
   void mirror_watchdog() {
-    if (mirror_seen_ && mirror_fault_.empty() && Clock::monotonic_ns() - mirror_last_valid_ns_ > kWatchdogNs) {
-      mirror_fault_ = "watchdog: no valid MirrorCommand for 50 ms; drive voltage 0 (coasting)";
-      mirror_v_ = 0;
-      spdlog::error("{}", mirror_fault_);
-    }
+    if (mirror_seen_ && mirror_fault_.empty() && Clock::monotonic_ns() - mirror_last_valid_ns_ > kWatchdogNs)
+      latch_mirror_watchdog();
+  }
+  /// Lockstep: the same 50 ms, of simulated time -- the steps taken since the last valid
+  /// MirrorCommand (the plant steps without one only while no mirror controller is alive).
+  void mirror_watchdog_lockstep(std::uint64_t k) {
+    if (mirror_seen_ && mirror_fault_.empty() &&
+        static_cast<double>(k - mirror_applied_seq_) * scenario_.step_s > static_cast<double>(kWatchdogNs) * 1e-9)
+      latch_mirror_watchdog();
+  }
+  void latch_mirror_watchdog() {
+    mirror_fault_ = "watchdog: no valid MirrorCommand for 50 ms; drive voltage 0 (coasting)";
+    mirror_v_ = 0;
+    spdlog::error("{}", mirror_fault_);
+  }
+  /// Lockstep waits for the mirror controller's answer only while one is matched and alive: a
+  /// killed one loses its writer's 500 ms liveliness long before its participant's lease ends.
+  bool mirror_controller_alive() const {
+    if (mirror_reader_.matched() == 0) return false;
+    dds_liveliness_changed_status_t st{};
+    if (dds_get_liveliness_changed_status(mirror_reader_.handle(), &st) < 0) return true;
+    return st.alive_count > 0;
   }
 
   void apply(const lmt_AxisCommand& c) {
@@ -344,7 +364,7 @@ class PlantDaemon {
       const auto k = static_cast<std::uint64_t>(plant_.steps());
       publish_state();
       bool answered = false;
-      bool mirror_answered = mirror_reader_.matched() == 0;  // no mirror controller: nothing to wait for
+      bool mirror_answered = !mirror_controller_alive();  // no mirror controller: nothing to wait for
       auto last_publish = Clock::monotonic_ns();
       while (!(answered && mirror_answered) && !shutdown_.stop_requested()) {
         waitset_.wait(std::chrono::milliseconds(200));
@@ -354,13 +374,17 @@ class PlantDaemon {
           if (valid(c)) apply(c);
           answered = true;
         });
-        if (take_mirror_commands(k) || mirror_reader_.matched() == 0) mirror_answered = true;
-        if (!answered && Clock::monotonic_ns() - last_publish > 500'000'000) {
-          publish_state();  // e.g. a controller restarted and missed it
+        if (take_mirror_commands(k) || !mirror_controller_alive()) mirror_answered = true;
+        if (!(answered && mirror_answered) && Clock::monotonic_ns() - last_publish > 500'000'000) {
+          if (answered) publish_mirror_state();  // a mirror controller restarted and missed it
+          else publish_state();                  // e.g. a controller restarted and missed it
           last_publish = Clock::monotonic_ns();
         }
       }
-      if (answered && mirror_answered) step();
+      if (answered && mirror_answered) {
+        mirror_watchdog_lockstep(k);
+        step();
+      }
     }
     report_until_stopped();
   }

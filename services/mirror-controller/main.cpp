@@ -1,15 +1,26 @@
 // lmt-mirror-controller: the liquid mirror's spin law (common/mirror) on DDS. Answers every
 // MirrorState with a MirrorCommand (motor voltage), publishes MirrorStatus, and owns the operator
 // commands mirror-focal-length and mirror-stop.
+//
+// --state-file FILE keeps the operator's current target (a focal length, or stopped) across a
+// crash: written (atomically) whenever it changes, marked ended by a clean stop (SIGTERM/SIGINT).
+// A restarted controller that finds a target not ended and whose first MirrorState shows the
+// plant's mirror WATCHDOG fault (its predecessor stopped answering; the fluid coasts) re-arms,
+// sets the target again -- planned from the measured rate -- and publishes the Event
+// "recovered". Any other fault, or no fault, or no saved target: nothing by itself.
 #include <spdlog/spdlog.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
 #include <optional>
 
 #include "mirror/spin_control.hpp"
 #include "service/bus.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
+#include "service/events.hpp"
 #include "sim/scenario.hpp"
 
 using namespace lmt;
@@ -30,12 +41,25 @@ const char* mode_name(lmt_MirrorMode m) {
 
 constexpr double kAverage_s = 1.0;  // averaging time of the reported focal error
 constexpr double kFlatRate = 0.1;   // rad/s: slower, the surface is reported flat (f > 490 m)
+// The plant's mirror watchdog fault (plant/daemon): the only fault a restart recovers by itself.
+constexpr std::string_view kWatchdogFault = "watchdog:";
+
+/// The operator's target: a focal length, or stopped (a controlled spin-down to rest).
+struct Target {
+  bool stopped = false;
+  double focal_length_m = 0;
+  std::string describe() const {
+    return stopped ? std::string("stopped (spin-down to rest)") : fmt::format("focal length {} m", focal_length_m);
+  }
+};
 
 class MirrorControllerDaemon {
  public:
-  MirrorControllerDaemon(const service::DaemonOptions& o, double ready_hold_s, service::ShutdownSignal& shutdown)
+  MirrorControllerDaemon(const service::DaemonOptions& o, double ready_hold_s,
+                         std::optional<std::filesystem::path> state_file, service::ShutdownSignal& shutdown)
       : opts_(o),
         shutdown_(shutdown),
+        state_file_(std::move(state_file)),
         env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
         law_(env_.mirror.params, env_.mirror.control),
         ready_hold_s_(ready_hold_s),
@@ -46,6 +70,7 @@ class MirrorControllerDaemon {
         command_writer_(bus_.participant, bus_.mirror_command, dds::qos::axis_command_writer()),
         status_writer_(bus_.participant, bus_.mirror_status, dds::qos::status()),
         commands_(bus_, "lmt-mirror-controller", o.mount_id, clock_),
+        events_(bus_, "lmt-mirror-controller", o.mount_id, clock_),
         guard_(bus_.participant),
         waitset_(bus_.participant),
         state_ready_(state_reader_),
@@ -60,8 +85,10 @@ class MirrorControllerDaemon {
   ~MirrorControllerDaemon() { shutdown_.on_signal(nullptr); }  // the signal thread outlives this object
 
   int run() {
-    spdlog::info("lmt-mirror-controller ready: mount '{}', domain {}, mode {}, default focal length {} m", opts_.mount_id,
-                 opts_.domain, opts_.mode, env_.mirror.params.focal_length_m);
+    load_saved_target();
+    spdlog::info("lmt-mirror-controller ready: mount '{}', domain {}, mode {}, default focal length {} m{}", opts_.mount_id,
+                 opts_.domain, opts_.mode, env_.mirror.params.focal_length_m,
+                 saved_ ? "; saved target " + saved_->describe() + " to resume if the plant's watchdog latched" : "");
     while (!shutdown_.stop_requested()) {
       waitset_.wait(std::chrono::milliseconds(100));
       commands_.poll();
@@ -81,6 +108,9 @@ class MirrorControllerDaemon {
       for (const auto& s : states) answer(s.t_ns, s.seq, s.m, s.fault, s.reason);
     }
     publish_status();
+    // Stopped on purpose (SIGTERM/SIGINT): the saved target ends with it. Only a crash leaves it.
+    if (saved_ && !target_) target_ = saved_;
+    if (target_) save_target(true);
     spdlog::info("lmt-mirror-controller stopped after {} control steps", steps_);
     return 0;
   }
@@ -92,6 +122,7 @@ class MirrorControllerDaemon {
       return;
     }
     clock_.set_sim_time(t_ns);
+    if (saved_) resume_saved_target(m, fault, why);
     const double t = static_cast<double>(seq) * env_.mirror.params.step_s;
     const double V = law_.update(t, m);
     lmt_MirrorCommand c{};
@@ -172,15 +203,105 @@ class MirrorControllerDaemon {
     if (!v.is_number())
       throw ConfigError("focal_length_m: expected a number of metres, got " + std::string(v.type_name()));
     law_.set_target_focal_length(v.get<double>());  // rejects non-finite, <= 0, beyond the drive
-    if (mode_ == lmt_MIRROR_FAULT) rearmed_ = true;
+    if (mode_ == lmt_MIRROR_FAULT) rearm();
     spdlog::info("mirror: focal length target {} m ({:.6f} rad/s)", v.get<double>(), law_.target_rate());
+    operator_target({false, v.get<double>()});
   }
 
   void do_stop(const Json& args) {
     ObjectReader(args, "mirror-stop").finish();
     law_.stop();
-    if (mode_ == lmt_MIRROR_FAULT) rearmed_ = true;
+    if (mode_ == lmt_MIRROR_FAULT) rearm();
     spdlog::info("mirror: controlled spin-down");
+    operator_target({true, 0.0});
+  }
+
+  /// Re-armed after the plant's fault: the drive was held at 0 V, so the law's reference, fluid
+  /// model and integral are stale; the next update seeds them from the measured state (the
+  /// target kept), so the new target is planned from the measured rate, without a voltage jump.
+  void rearm() {
+    law_.release();
+    rearmed_ = true;
+  }
+
+  // ---- the operator's target across a crash (--state-file) ----------------------------------
+
+  void operator_target(const Target& t) {
+    if (saved_) spdlog::info("saved target {} superseded by the operator", saved_->describe());
+    saved_.reset();
+    target_ = t;
+    save_target(false);
+  }
+
+  /// Writes the current target (atomically: FILE.tmp, then renamed over FILE).
+  void save_target(bool ended) {
+    if (!state_file_ || !target_) return;
+    Json j{{"_doc", "lmt-mirror-controller: the operator's mirror target; a restart after a crash resumes it when the "
+                    "plant's mirror watchdog latched (--state-file)"},
+           {"target", target_->stopped ? "stopped" : "focal-length"},
+           {"ended", ended},
+           {"t_ns", clock_.now()}};
+    if (!target_->stopped) j["focal_length_m"] = target_->focal_length_m;
+    const auto tmp = std::filesystem::path(state_file_->string() + ".tmp");
+    {
+      std::ofstream out(tmp);
+      out << j.dump(2) << "\n";
+      if (!out.flush()) {
+        spdlog::error("--state-file: cannot write {}", tmp.string());
+        return;
+      }
+    }
+    std::error_code ec;
+    std::filesystem::rename(tmp, *state_file_, ec);
+    if (ec) spdlog::error("--state-file: cannot rename {} to {}: {}", tmp.string(), state_file_->string(), ec.message());
+  }
+
+  /// At start: a saved target that had not ended waits for the first MirrorState.
+  void load_saved_target() {
+    if (!state_file_ || !std::filesystem::exists(*state_file_)) return;
+    const Json j = load_json_file(*state_file_);
+    ObjectReader r(j, state_file_->filename().string());
+    Target t;
+    t.stopped = r.one_of("target", {"focal-length", "stopped"}) == "stopped";
+    if (!t.stopped) t.focal_length_m = r.number("focal_length_m", Range::positive());
+    const bool ended = r.boolean_or("ended", false);
+    (void)r.integer_or("t_ns", 0, std::numeric_limits<std::int64_t>::max(), 0);
+    r.finish();
+    if (ended) {
+      spdlog::info("{}: target {} had ended (a clean stop); nothing to resume", state_file_->string(), t.describe());
+      return;
+    }
+    saved_ = t;
+  }
+
+  /// The first MirrorState after a restart with a saved target: resumed only when the plant's
+  /// mirror latched its watchdog fault (the previous controller stopped answering, the fluid
+  /// coasts). Anything else is the operator's to act on; the saved target is then ended.
+  void resume_saved_target(const mirror::MirrorMeasurement& m, bool fault, const std::string& why) {
+    const Target t = *saved_;
+    saved_.reset();
+    if (!fault || why.rfind(kWatchdogFault, 0) != 0) {
+      spdlog::info("saved target {} not resumed: the plant's mirror shows {} (rate {:.6f} rad/s); the operator acts",
+                   t.describe(), fault ? "the fault '" + why + "'" : std::string("no fault"), m.w_c_rad_s);
+      target_ = t;
+      save_target(true);
+      target_.reset();
+      return;
+    }
+    try {
+      if (t.stopped) law_.stop();
+      else law_.set_target_focal_length(t.focal_length_m);
+    } catch (const ConfigError& e) {
+      spdlog::error("saved target {} not resumed: {}; the operator acts", t.describe(), e.what());
+      return;
+    }
+    rearm();
+    target_ = t;
+    save_target(false);
+    events_.info("recovered",
+                 fmt::format("restarted after a crash: the plant's mirror had latched '{}' (container at {:.4f} rad/s); "
+                             "re-armed and set the saved target {} again ({:.6f} rad/s), planned from the measured rate",
+                             why, m.w_c_rad_s, t.describe(), law_.target_rate()));
   }
 
   void publish_status() {
@@ -203,6 +324,7 @@ class MirrorControllerDaemon {
 
   service::DaemonOptions opts_;
   service::ShutdownSignal& shutdown_;
+  std::optional<std::filesystem::path> state_file_;
   sim::Environment env_;
   mirror::SpinController law_;
   double ready_hold_s_;
@@ -213,6 +335,7 @@ class MirrorControllerDaemon {
   dds::Writer<lmt_MirrorCommand> command_writer_;
   dds::Writer<lmt_MirrorStatus> status_writer_;
   service::CommandPort commands_;
+  service::EventPort events_;
   dds::GuardCondition guard_;
   dds::WaitSet waitset_;
   dds::ReadCondition state_ready_, command_ready_;
@@ -224,6 +347,8 @@ class MirrorControllerDaemon {
   bool fault_ = false, rearmed_ = false;
   std::string fault_reason_;
   std::uint64_t steps_ = 0, bad_ = 0;
+  std::optional<Target> target_;  ///< the operator's current target (what --state-file keeps)
+  std::optional<Target> saved_;   ///< a saved target not ended, until the first MirrorState
 };
 
 }  // namespace
@@ -232,10 +357,18 @@ int main(int argc, char** argv) {
   service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
   return service::run_main(
       "lmt-mirror-controller", "The liquid mirror's spin controller (feedback linearisation of its DC motor).",
-      {{"ready-hold", "S", "READY once the focal error stayed inside the depth of focus this long (default 5)"}}, argc,
-      argv, [&](const CommandLine& cli, const service::DaemonOptions& o) {
+      {{"ready-hold", "S", "READY once the focal error stayed inside the depth of focus this long (default 5)"},
+       {"state-file", "FILE",
+        "keep the operator's target here; a restart after a crash resumes it if the plant's mirror watchdog latched "
+        "(not with --scenario)"}},
+      argc, argv, [&](const CommandLine& cli, const service::DaemonOptions& o) {
         const double hold = cli.number("ready-hold", Range{0.0, 3600.0, false, false}, 5.0);
-        MirrorControllerDaemon d(o, hold, shutdown);
+        std::optional<std::filesystem::path> state_file;
+        if (auto f = cli.str("state-file")) {
+          if (o.scenario) throw ConfigError("--state-file: not with --scenario");
+          state_file = *f;
+        }
+        MirrorControllerDaemon d(o, hold, state_file, shutdown);
         return d.run();
       });
 }

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <random>
 #include <string>
@@ -724,6 +725,63 @@ TEST(SpinControl, ActivationIsBumplessAndStopBeforeActivation) {
   const double z = re.ctl.integral();
   EXPECT_EQ(re.ctl.update(re.drive.t(), MirrorMeasurement{kNaN, 0.0}), 0.0);
   EXPECT_EQ(re.ctl.integral(), z);
+}
+
+TEST(SpinControl, RearmAfterCoastingReplansFromTheMeasuredRate) {
+  // On rate at f = 1 m, then the plant's watchdog holds 0 V for 2 s (the fluid coasts, the
+  // shorted armature brakes) while the law keeps running on its reference, as the controller
+  // does while the plant reports the fault. Re-arming with the same target:
+  const MirrorConfig c = deployed();
+  const MirrorParams p = ideal(c.params);
+  const double w_t = p.default_rate_rad_s();
+  auto coasted = [&] {
+    auto loop = std::make_unique<Loop>(p, p, c.control, steady(p, w_t));
+    loop->ctl.set_target_focal_length(1.0);
+    for (int k = 0; k < 2000; ++k) {
+      (void)loop->ctl.update(loop->drive.t(), loop->drive.measure());
+      loop->drive.step(0.0);
+    }
+    return loop;
+  };
+  // Re-targeted without release(): planned from the stale reference (still at w_t), so the first
+  // step sees the whole lost rate as an error and the drive saturates.
+  auto stale = coasted();
+  const double lost = w_t - stale->drive.state().w_c;
+  ASSERT_GT(lost, 0.1) << "the coast should lose rate";
+  stale->ctl.set_target_focal_length(1.0);
+  stale->step();
+  EXPECT_TRUE(stale->ctl.saturated()) << "V " << stale->V;
+  // release() first: the next update seeds from the measured state, so the reference starts at
+  // the measured rate and the voltage rises from the 0 V the drive held, never saturating.
+  auto re = coasted();
+  const double w_meas = re->drive.measure().w_c_rad_s;
+  re->ctl.release();
+  EXPECT_FALSE(re->ctl.active());
+  re->ctl.set_target_focal_length(1.0);
+  EXPECT_EQ(re->ctl.phase(), SpinController::Phase::kInactive);
+  re->step();
+  EXPECT_EQ(re->ctl.phase(), SpinController::Phase::kSlewing);
+  EXPECT_DOUBLE_EQ(re->ctl.reference().w, w_meas);
+  const double V1 = re->V;
+  EXPECT_LT(std::abs(V1), 0.5) << "voltage jump at re-arm";
+  double V_max = std::abs(V1), dV_max = 0, V_prev = V1;
+  bool saturated = false;
+  int k = 0;
+  for (; k < 120000 && re->ctl.phase() != SpinController::Phase::kOnRate; ++k) {
+    re->step();
+    V_max = std::max(V_max, std::abs(re->V));
+    dV_max = std::max(dV_max, std::abs(re->V - V_prev));
+    V_prev = re->V;
+    saturated = saturated || re->ctl.saturated();
+  }
+  ASSERT_EQ(re->ctl.phase(), SpinController::Phase::kOnRate);
+  for (int j = 0; j < 60000; ++j) re->step();  // 60 s: 12 fluid time constants
+  std::printf("re-arm after a 2 s coast: %.4f rad/s lost; first V %.3f V, max |V| %.3f V, max step %.3f V; "
+              "back on rate after %.1f s, 60 s later |w_f - w_t| = %.2g rad/s\n",
+              lost, V1, V_max, dV_max, k * p.step_s, std::abs(re->drive.state().w_f - w_t));
+  EXPECT_FALSE(saturated);
+  EXPECT_LT(V_max, 0.25 * p.V_max_v);
+  EXPECT_LT(std::abs(re->drive.state().w_f - w_t), 1e-5);
 }
 
 TEST(SpinControl, MessagesReadForAPerson) {
