@@ -8,8 +8,8 @@
 # <repo>/run/domain-N) holds logs/<daemon>.log (the previous run's as .log.prev),
 # pids/<daemon>.pid, telemetry/: lmt-telemetry's record, a new SQLite file per run
 # (lmt-<UTC>-<pid>-NNN.db, see `lmt-telemetry info --db FILE`), and state/: where lmt-plant
-# keeps the axes' position and lmt-ephemeris its current track (--state-file), so that a daemon
-# restarted after a crash carries on (outside a scenario).
+# keeps the axes' position, lmt-ephemeris its current track and lmt-mirror-controller its target
+# (--state-file), so that a daemon restarted after a crash carries on (outside a scenario).
 #   up      starts the daemons in the order of DAEMONS, each in its own session (they outlive the
 #           shell), then waits up to 30 s for every log's readiness line (the word "ready") and
 #           for `lmtctl --domain N status --json --timeout 2` to succeed showing the plant's state
@@ -261,6 +261,8 @@ do_up() {
     # restart of either (state/).
     [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
     [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/lmt-ephemeris.json")
+    [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
+      extra+=(--state-file "$state_dir/lmt-mirror-controller.json")
     setsid "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
     echo "$pid" >"$pids_dir/$name.pid"

@@ -51,7 +51,7 @@ if(NOT LMT_SANITIZE)
   add_executable(test_stack integration/test_stack.cpp)
   target_link_libraries(test_stack PRIVATE lmt_simulation lmt_service GTest::gtest_main)
   target_compile_definitions(test_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-  add_dependencies(test_stack lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
+  add_dependencies(test_stack lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmtctl)
   gtest_discover_tests(test_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 
   # lmt-mirror-controller killed and restarted with --state-file (domain 160).

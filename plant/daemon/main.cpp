@@ -282,7 +282,8 @@ class PlantDaemon {
   void latch_mirror_watchdog() {
     mirror_fault_ = "watchdog: no valid MirrorCommand for 50 ms; drive voltage 0 (coasting)";
     mirror_v_ = 0;
-    spdlog::error("{}", mirror_fault_);
+    event_clock_.set_sim_time(now_ns());
+    events_.error("mirror_watchdog", "liquid mirror " + mirror_fault_ + "; latched until a re-armed mirror controller");
   }
   /// Lockstep waits for the mirror controller's answer only while one is matched and alive: a
   /// killed one loses its writer's 500 ms liveliness long before its participant's lease ends.
