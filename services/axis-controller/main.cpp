@@ -341,6 +341,11 @@ class AxisControllerDaemon {
           target = track_point(track_time(s, t_law));
           if (!target) {  // the track's reference is gone (or ended) before the join completed
             motion_.reset();
+            ref_lost_ = !track_ended_;  // acquired again if it returns
+            if (ref_lost_)
+              events_.warning("reference_lost", fmt::format("track {} of '{}': no reference for {} s past the last "
+                                                            "sample while acquiring it; stopped",
+                                                            track_id_, target_, kReferenceTimeout_s));
             return begin_stop(s, t_law, "the track's reference ended during its acquisition");
           }
           target->q += offset_;
