@@ -167,4 +167,17 @@ void ObjectReader::finish() const {
   if (!unknown.empty()) throw ConfigError(context_ + ": unknown field(s): " + unknown);
 }
 
+std::string save_json_file_atomically(const std::filesystem::path& path, const Json& j) {
+  const auto tmp = std::filesystem::path(path.string() + ".tmp");
+  {
+    std::ofstream out(tmp);
+    out << j.dump(2) << "\n";
+    if (!out.flush()) return "cannot write " + tmp.string();
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) return "cannot rename " + tmp.string() + " to " + path.string() + ": " + ec.message();
+  return "";
+}
+
 }  // namespace lmt

@@ -27,6 +27,11 @@ std::string format_number(double x, int digits = 6);
 /// Reads a JSON file; a missing file or a syntax error becomes a ConfigError naming the file.
 Json load_json_file(const std::filesystem::path& path);
 
+/// Writes `j` to `path` atomically (to path.tmp, flushed, then renamed over it): a reader, or
+/// the daemon restarting after a crash, sees the old file or the new one, never a part. Returns
+/// an empty string, or what failed (for the caller to log: a state file must not stop a daemon).
+std::string save_json_file_atomically(const std::filesystem::path& path, const Json& j);
+
 /// Parses JSON text (e.g. an operator's gains); syntax errors become ConfigError naming `what`.
 Json parse_json_text(std::string_view text, std::string_view what);
 

@@ -10,7 +10,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <numbers>
 #include <thread>
@@ -159,18 +158,8 @@ class PlantDaemon {
     const Json j{{"_doc", "lmt-plant: the axes' position when last saved (every 100 ms); read at start"},
                  {"q_rad", {x.q[0], x.q[1]}},
                  {"t_ns", now_ns()}};
-    const auto tmp = std::filesystem::path(state_file_->string() + ".tmp");
-    {
-      std::ofstream out(tmp);
-      out << j.dump() << "\n";
-      if (!out.flush()) {
-        spdlog::error("--state-file: cannot write {}", tmp.string());
-        return;
-      }
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, *state_file_, ec);
-    if (ec) spdlog::error("--state-file: cannot rename {} to {}: {}", tmp.string(), state_file_->string(), ec.message());
+    if (const std::string err = save_json_file_atomically(*state_file_, j); !err.empty())
+      spdlog::error("--state-file: {}", err);
   }
 
   TimeNs now_ns() const { return scenario_.start + seconds_to_ns(plant_.t()); }

@@ -32,7 +32,6 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <memory>
 #include <numbers>
@@ -488,18 +487,8 @@ class EphemerisDaemon {
                  {"duration_s", track_->duration_s},
                  {"az_offset_rad", track_->az_offset_rad},
                  {"ended", !track_->streaming}};
-    const auto tmp = std::filesystem::path(state_file_->string() + ".tmp");
-    {
-      std::ofstream out(tmp);
-      out << j.dump(2) << "\n";
-      if (!out.flush()) {
-        spdlog::error("--state-file: cannot write {}", tmp.string());
-        return;
-      }
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, *state_file_, ec);
-    if (ec) spdlog::error("--state-file: cannot rename {} to {}: {}", tmp.string(), state_file_->string(), ec.message());
+    if (const std::string err = save_json_file_atomically(*state_file_, j); !err.empty())
+      spdlog::error("--state-file: {}", err);
   }
 
   /// At start: a saved track that had not ended is resumed once the SimClock tells the time.

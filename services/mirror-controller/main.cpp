@@ -12,7 +12,6 @@
 
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <optional>
 
@@ -242,18 +241,8 @@ class MirrorControllerDaemon {
            {"ended", ended},
            {"t_ns", clock_.now()}};
     if (!target_->stopped) j["focal_length_m"] = target_->focal_length_m;
-    const auto tmp = std::filesystem::path(state_file_->string() + ".tmp");
-    {
-      std::ofstream out(tmp);
-      out << j.dump(2) << "\n";
-      if (!out.flush()) {
-        spdlog::error("--state-file: cannot write {}", tmp.string());
-        return;
-      }
-    }
-    std::error_code ec;
-    std::filesystem::rename(tmp, *state_file_, ec);
-    if (ec) spdlog::error("--state-file: cannot rename {} to {}: {}", tmp.string(), state_file_->string(), ec.message());
+    if (const std::string err = save_json_file_atomically(*state_file_, j); !err.empty())
+      spdlog::error("--state-file: {}", err);
   }
 
   /// At start: a saved target that had not ended waits for the first MirrorState.

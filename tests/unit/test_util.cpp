@@ -560,3 +560,18 @@ TEST(UtcTimeRangeEnds, RejectsInstantsOutsideTheRepresentableRange) {
     EXPECT_NE(time_error_of(text), "") << "accepted; parsed to " << format_utc_iso8601(parse_utc_iso8601(text), 9);
   }
 }
+
+TEST(Config, SaveJsonFileAtomicallyReplacesTheFileWholeOrSaysWhy) {
+  const auto dir = std::filesystem::temp_directory_path() / ("lmt-save-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto f = dir / "state.json";
+  EXPECT_EQ(save_json_file_atomically(f, Json{{"a", 1}}), "");
+  EXPECT_EQ(load_json_file(f)["a"], 1);
+  EXPECT_EQ(save_json_file_atomically(f, Json{{"a", 2}}), "");
+  EXPECT_EQ(load_json_file(f)["a"], 2);
+  EXPECT_FALSE(std::filesystem::exists(dir / "state.json.tmp"));
+  const std::string err = save_json_file_atomically(dir / "missing" / "state.json", Json{{"a", 3}});
+  EXPECT_NE(err.find("cannot write"), std::string::npos) << err;
+  EXPECT_EQ(load_json_file(f)["a"], 2);  // nothing changed
+  std::filesystem::remove_all(dir);
+}
