@@ -10,6 +10,7 @@
 #include <spdlog/spdlog.h>
 
 #include <atomic>
+#include <deque>
 #include <cmath>
 #include <numbers>
 #include <optional>
@@ -34,7 +35,9 @@ constexpr double kTrackPeriod_s = 0.1;
 // The Rubin auxiliary telescope mount's tracking timeout: past the last reference sample the
 // controller extrapolates it this long, then stops and reports.
 constexpr double kReferenceTimeout_s = 2.5;
-constexpr double kLatePastSample_s = 1.0;  // a track's samples older than this at first sight are history
+constexpr double kLatePastSample_s = 1.0;
+constexpr std::size_t kStallRecoveries = 3;  // automatic recoveries from a stall ...
+constexpr double kStallWindow_s = 600.0;     // ... within this much wall time  // a track's samples older than this at first sight are history
 constexpr const char* kEstopFault = "emergency stop";  // the plant's latched estop fault starts so
 constexpr const char* kWatchdogFault = "watchdog:";    // the plant's command watchdog fault starts so
 
@@ -433,8 +436,11 @@ class AxisControllerDaemon {
     if (s.fault && !plant_fault_) spdlog::warn("plant reports a fault: {}", s.fault_reason);
     plant_fault_ = s.fault;
     if (!s.fault) rearmed_ = false;  // the plant has cleared it (or never had one)
-    if (s.fault && !rearmed_ && mode_ != lmt_MODE_FAULT)
-      set_mode(lmt_MODE_FAULT, "plant fault: " + s.fault_reason + "; waiting for an operator command (reset, track, slew, stop)");
+    if (s.fault && !rearmed_ && mode_ != lmt_MODE_FAULT) {
+      if (!recover_from_stall(s))
+        set_mode(lmt_MODE_FAULT, "plant fault: " + s.fault_reason +
+                                     "; waiting for an operator command (reset, track, slew, stop)");
+    }
     if (steps_ % 100 == 0) publish_status();
   }
 
@@ -461,6 +467,33 @@ class AxisControllerDaemon {
     }
   }
 
+  /// The plant's watchdog braked the axes while this controller was in charge: it gave no valid
+  /// command for 50 ms (stalled: a loaded host, a swap storm), and answers again now. Once it
+  /// runs again that is safe to resume from the braked state, at most kStallRecoveries times in
+  /// kStallWindow_s of wall time; beyond that, or for any other fault, the fault stays latched
+  /// for the operator. Returns whether it re-armed.
+  bool recover_from_stall(const State& s) {
+    if (scenario_ || estop_ || mode_ == lmt_MODE_IDLE || s.fault_reason.rfind(kWatchdogFault, 0) != 0) return false;
+    const std::int64_t now = Clock::monotonic_ns();
+    while (!stall_recoveries_.empty() && now - stall_recoveries_.front() > seconds_to_ns(kStallWindow_s))
+      stall_recoveries_.pop_front();
+    if (stall_recoveries_.size() >= kStallRecoveries) {
+      events_.error("stall_fault", fmt::format("the plant's watchdog braked the axes again ({} recoveries within {} s "
+                                               "already): latched until an operator's command",
+                                               stall_recoveries_.size(), kStallWindow_s));
+      return false;
+    }
+    stall_recoveries_.push_back(now);
+    rearmed_ = true;
+    events_.warning("recovered",
+                    fmt::format("the plant's watchdog braked the axes (this controller gave no valid command for 50 ms: "
+                                "stalled); running again, re-armed ({} of {} within {} s) and re-planning the {} "
+                                "from the braked state",
+                                stall_recoveries_.size(), kStallRecoveries, kStallWindow_s, mode_name(mode_)));
+    replan(s, "recovered from a stall");
+    return true;
+  }
+
   /// The plant's step count went back: lmt-plant restarted (its state may differ from before).
   /// What was being followed is re-planned from the state it reports now.
   void plant_restarted(const State& s) {
@@ -468,17 +501,22 @@ class AxisControllerDaemon {
                     fmt::format("lmt-plant restarted (step {} after {}); re-planning the {} from its state",
                                 s.seq, last_state_->seq, mode_name(mode_)));
     last_state_ = s;
+    run_start_ns_ = s.t_ns - seconds_to_ns(static_cast<double>(s.seq) * step_s_);
+    if (!scenario_) replan(s, "lmt-plant restarted");
+  }
+
+  /// Re-plans what was being followed from state s (the mount braked, or elsewhere than the
+  /// plan assumed): a track is acquired again, a slew or a hold slews to its position.
+  void replan(const State& s, const std::string& why) {
     const double t_law = static_cast<double>(s.seq) * step_s_;
-    run_start_ns_ = s.t_ns - seconds_to_ns(t_law);
-    if (scenario_) return;
     if (mode_ == lmt_MODE_TRACKING || (mode_ == lmt_MODE_SLEWING && (!motion_ || motion_->onto_track))) {
-      begin_acquire("lmt-plant restarted");
+      begin_acquire(why);
     } else if (mode_ == lmt_MODE_SLEWING || mode_ == lmt_MODE_HOLDING) {
       const Eigen::Vector2d to = mode_ == lmt_MODE_SLEWING ? motion_->plan.at(motion_->plan.end_s()).q : hold_;
       const std::string purpose = mode_ == lmt_MODE_SLEWING ? motion_->purpose : "restore";
       plan_fixed(s, t_law, to, purpose);
-      set_mode(lmt_MODE_SLEWING, fmt::format("{} to {:.4f} {:.4f} deg re-planned ({:.1f} s)", purpose, to[0] / kRad,
-                                             to[1] / kRad, motion_->plan.duration_s()));
+      set_mode(lmt_MODE_SLEWING, fmt::format("{}: {} to {:.4f} {:.4f} deg re-planned ({:.1f} s)", why, purpose,
+                                             to[0] / kRad, to[1] / kRad, motion_->plan.duration_s()));
     }
   }
 
@@ -754,6 +792,7 @@ class AxisControllerDaemon {
   service::EventPort events_;
   std::atomic<int> plant_alive_{0};  ///< AxisState writers alive (from the listener, a DDS thread)
   int plant_alive_seen_ = 0;
+  std::deque<std::int64_t> stall_recoveries_;  ///< monotonic ns of each recovery from a stall
   bool plant_lost_ = false;  ///< reported lost, not yet back
   std::atomic<std::uint32_t> state_deadline_misses_{0};  ///< from the listener (a DDS thread)
   dds::Listener state_listener_;  ///< before the reader it is attached to

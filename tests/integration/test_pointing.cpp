@@ -310,7 +310,8 @@ TEST(Pointing, ATrackIsRefusedWhileParkedAndWhileTheEmergencyStopIsLatched) {
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the ephemeris has it too
   r = st.lmtctl(track_args(star, 300.0));
   ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-ephemeris");
-  ASSERT_TRUE(w.wait([](Watch& x) { return x.status().mode == "TRACKING"; }, 5));
+  // The track is joined by a planned slew first (from the park position at the zenith).
+  ASSERT_TRUE(w.wait([](Watch& x) { return x.status().mode == "TRACKING"; }, 90));
 
   ASSERT_EQ(st.lmtctl({"estop"}).status, 0);
   ASSERT_TRUE(w.wait([](Watch& x) { return x.status().estop; }, 5));
@@ -328,7 +329,8 @@ TEST(Pointing, ATrackIsRefusedWhileParkedAndWhileTheEmergencyStopIsLatched) {
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the ephemeris has it too
   r = st.lmtctl(track_args(star, 300.0));
   ASSERT_EQ(r.status, 0) << r.out << r.err;
-  ASSERT_TRUE(w.wait([](Watch& x) { return x.status().mode == "TRACKING"; }, 5)) << st.log("lmt-axis-controller");
+  ASSERT_TRUE(w.wait([](Watch& x) { return x.status().mode == "SLEWING" || x.status().mode == "TRACKING"; }, 5))
+      << st.log("lmt-axis-controller");
   std::printf("after reset: track accepted, controller %s, %zu tracks streamed\n", w.status().mode.c_str(),
               w.track_ids().size());
   EXPECT_EQ(w.track_ids().size(), ids.size() + 1);

@@ -35,6 +35,7 @@ fs::path scenario_from(Stack& st, const std::array<double, 2>& q_deg, const std:
   Json s = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
   s["name"] = "limits-test";
   s["limits"] = true;  // the seed's experiment runs without them
+  s["_doc"] = "test_safety: the seed's Regulus run from a given state, with the soft limits and end-stops";
   s["duration_s"] = duration_s;
   s["initial_state"] = {{"q_deg", {q_deg[0], q_deg[1]}}, {"qd_deg_s", {qd_deg_s[0], qd_deg_s[1]}}};
   const auto p = st.dir() / "scenario.json";
@@ -58,7 +59,8 @@ TEST(Limits, ThePlantsHardEndStopBrakesAndLatchesAFault) {
   const auto scenario = scenario_from(st, {100.0, 90.9}, {0.0, 10.0});
   st.start("lmt-plant", {"--mode", "realtime", "--scenario", scenario.string()});
   ASSERT_TRUE(obs.wait_event("end_stop", 10)) << st.log("lmt-plant");
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.braked && l.fault; }, 2));
+  // The state of the step the stop was reached in still moves; the next ones are braked at rest.
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.braked && l.fault && l.qd[1] == 0.0; }, 2));
   const auto l = obs.last();
   const double q2 = l.q[1] / kRad;
   std::printf("end-stop: altitude braked at %.4f deg (stop at 91 deg), event: %s\n", q2,

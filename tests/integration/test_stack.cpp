@@ -304,7 +304,7 @@ TEST(Operator, ParkUnparkOffsetEstopAndResetRefuseWhatIsUnsafeAndChangeNothingTh
 
 // ---- faults and restarts --------------------------------------------------------------------
 
-TEST(Faults, AStalledControllerLeavesALatchedFaultUntilTheOperatorActs) {
+TEST(Faults, AStalledControllerRecoversByItselfThreeTimesThenTheFaultStaysLatched) {
   const std::string star = star_up_now();
   ASSERT_FALSE(star.empty());
   Stack st(127, "stall");
@@ -315,11 +315,33 @@ TEST(Faults, AStalledControllerLeavesALatchedFaultUntilTheOperatorActs) {
   ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
   ASSERT_EQ(st.lmtctl({"track", "--star", star}).status, 0);
   ASSERT_EQ(st.lmtctl({"--timeout", "90", "wait", "on-target"}).status, 0);
-  // Pause the controller for 300 ms: the watchdog brakes; when it resumes, the fault stays
-  // latched and the mount braked -- the controller reports FAULT, not on target.
-  ::kill(ctrl, SIGSTOP);
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  ::kill(ctrl, SIGCONT);
+  // Pause the controller for 300 ms: the watchdog brakes. When it runs again it re-arms by
+  // itself, says so, and joins the track again from the braked state -- three times in 10 min.
+  const auto stall = [&] {
+    ::kill(ctrl, SIGSTOP);
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    ::kill(ctrl, SIGCONT);
+  };
+  for (int n = 1; n <= 3; ++n) {
+    const auto before = obs.events().size();
+    stall();
+    ASSERT_TRUE(obs.wait([&](const Observer::Last&) {
+      const auto ev = obs.events();
+      for (std::size_t i = before; i < ev.size(); ++i)
+        if (ev[i].code == "recovered") return true;
+      return false;
+    }, 5)) << st.log("lmt-axis-controller");
+    const auto t0 = std::chrono::steady_clock::now();
+    const TimeNs after = obs.last().t_ns;
+    ASSERT_TRUE(obs.wait([&](const Observer::Last& l) {
+      return l.status_t_ns > after && l.mode == "TRACKING" && l.on_target && !l.braked;
+    }, 30)) << st.log("lmt-axis-controller");
+    std::printf("stall %d: recovered by itself, on target again %.2f s later\n", n,
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  // A fourth within 10 minutes: latched, the mount braked, FAULT, not on target.
+  stall();
+  ASSERT_TRUE(obs.wait_event("stall_fault", 5)) << st.log("lmt-axis-controller");
   ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "FAULT"; }, 3)) << st.log("lmt-axis-controller");
   std::this_thread::sleep_for(std::chrono::seconds(1));
   auto l = obs.last();
