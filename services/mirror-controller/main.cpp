@@ -8,9 +8,12 @@
 // plant's mirror WATCHDOG fault (its predecessor stopped answering; the fluid coasts) re-arms,
 // sets the target again -- planned from the measured rate -- and publishes the Event
 // "recovered". Any other fault, or no fault, or no saved target: nothing by itself.
+// A watchdog fault while this controller was answering (it stalled) is recovered by itself too,
+// at most 3 times in 10 minutes (Event "recovered"; then "stall_fault" and the operator acts).
 #include <spdlog/spdlog.h>
 
 #include <cmath>
+#include <deque>
 #include <filesystem>
 #include <limits>
 #include <optional>
@@ -42,6 +45,8 @@ constexpr double kAverage_s = 1.0;  // averaging time of the reported focal erro
 constexpr double kFlatRate = 0.1;   // rad/s: slower, the surface is reported flat (f > 490 m)
 // The plant's mirror watchdog fault (plant/daemon): the only fault a restart recovers by itself.
 constexpr std::string_view kWatchdogFault = "watchdog:";
+constexpr std::size_t kStallRecoveries = 3;  // automatic recoveries from a stall ...
+constexpr double kStallWindow_s = 600.0;     // ... within this much wall time
 
 /// The operator's target: a focal length, or stopped (a controlled spin-down to rest).
 struct Target {
@@ -122,6 +127,7 @@ class MirrorControllerDaemon {
     }
     clock_.set_sim_time(t_ns);
     if (saved_) resume_saved_target(m, fault, why);
+    else if (fault && !fault_ && !rearmed_ && steps_ > 0) recover_from_stall(m, why);
     const double t = static_cast<double>(seq) * env_.mirror.params.step_s;
     const double V = law_.update(t, m);
     lmt_MirrorCommand c{};
@@ -213,6 +219,28 @@ class MirrorControllerDaemon {
     if (mode_ == lmt_MIRROR_FAULT) rearm();
     spdlog::info("mirror: controlled spin-down");
     operator_target({true, 0.0});
+  }
+
+  /// The plant's mirror watchdog latched while this controller was answering: it stalled for
+  /// 50 ms (a loaded host) and runs again. As the axis controller: re-armed by itself, at most
+  /// kStallRecoveries times in kStallWindow_s; any other fault stays the operator's.
+  void recover_from_stall(const mirror::MirrorMeasurement& m, const std::string& why) {
+    if (why.rfind(kWatchdogFault, 0) != 0) return;
+    const std::int64_t now = Clock::monotonic_ns();
+    while (!stall_recoveries_.empty() && now - stall_recoveries_.front() > seconds_to_ns(kStallWindow_s))
+      stall_recoveries_.pop_front();
+    if (stall_recoveries_.size() >= kStallRecoveries) {
+      events_.error("stall_fault", fmt::format("the plant's mirror watchdog latched again ({} recoveries within {} s "
+                                               "already): latched until an operator's command",
+                                               stall_recoveries_.size(), kStallWindow_s));
+      return;
+    }
+    stall_recoveries_.push_back(now);
+    rearm();
+    events_.warning("recovered", fmt::format("the plant's mirror watchdog latched (this controller gave no valid "
+                                             "command for 50 ms: stalled); running again, re-armed ({} of {} within {} "
+                                             "s), the target planned again from the measured rate {:.4f} rad/s",
+                                             stall_recoveries_.size(), kStallRecoveries, kStallWindow_s, m.w_c_rad_s));
   }
 
   /// Re-armed after the plant's fault: the drive was held at 0 V, so the law's reference, fluid
@@ -334,6 +362,7 @@ class MirrorControllerDaemon {
   double focal_error_avg_um_ = 0;
   bool was_on_rate_ = false;
   bool fault_ = false, rearmed_ = false;
+  std::deque<std::int64_t> stall_recoveries_;  ///< monotonic ns of each recovery from a stall
   std::string fault_reason_;
   std::uint64_t steps_ = 0, bad_ = 0;
   std::optional<Target> target_;  ///< the operator's current target (what --state-file keeps)

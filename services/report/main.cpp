@@ -310,8 +310,9 @@ int main(int argc, char** argv) {
     Decimator run_series(data / "run.dat", step_columns, t_lo, t_hi, h, max_points);
     Decimator sky_series(data / "sky.dat", {"ref1_deg", "ref2_deg", "q1_deg", "q2_deg"}, t_lo, t_hi, h, max_points,
                          Decimator::Mode::Sample);
-    const double start_end = std::min(t_hi, t_lo + kStartWindow_s);
-    Decimator start_series(data / "start.dat", step_columns, t_lo, start_end, h, max_points);
+    // The first seconds of tracking: from the first step measured (after a planned join onto the
+    // track, the track's own start is not tracking yet).
+    std::optional<Decimator> start_series;
     std::optional<std::pair<double, double>> dwin;
     std::unique_ptr<Decimator> dist_series;
     if (markers.disturbance && markers.disturbance->first < t_hi && markers.disturbance->second > t_lo) {
@@ -330,7 +331,10 @@ int main(int argc, char** argv) {
                           s.tau_applied[1]};
       run_series.add(s.t_s, v);
       sky_series.add(s.t_s, std::span(v, 4));
-      start_series.add(s.t_s, v);
+      if (!start_series)
+        start_series.emplace(data / "start.dat", step_columns, s.t_s, std::min(t_hi, s.t_s + kStartWindow_s), h,
+                             max_points);
+      start_series->add(s.t_s, v);
       if (dist_series) dist_series->add(s.t_s, v);
       error_seen[0] = error_seen[0] || e[0] != 0;
       error_seen[1] = error_seen[1] || e[1] != 0;
@@ -339,7 +343,7 @@ int main(int argc, char** argv) {
     });
     run_series.finish(data / "run.dat");
     sky_series.finish(data / "sky.dat");
-    start_series.finish(data / "start.dat");
+    if (start_series) start_series->finish(data / "start.dat");
     if (dist_series) {
       dist_series->finish(data / "disturbance.dat");
       if (dist_series->rows() == 0) dwin.reset();  // no step in the window: no figure (gnuplot cannot draw nothing)

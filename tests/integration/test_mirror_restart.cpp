@@ -2,7 +2,8 @@
 // --state-file, a controller killed with SIGKILL leaves the plant's mirror coasting under its
 // watchdog fault; a new one with the same state file re-arms, sets the saved focal length again
 // and returns to READY without an operator (Event "recovered"). A clean SIGTERM stop ends the
-// saved target: the next restart leaves the fault to the operator.
+// saved target: the next restart leaves the fault to the operator. A controller that only
+// stalled past the watchdog recovers by itself (domain 161).
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -235,4 +236,52 @@ TEST(MirrorRestart, AKilledControllerResumesItsFocalLengthAndACleanStopDoesNot) 
   std::printf("after a clean SIGTERM stop the next controller did not resume (plant fault '%s', controller FAULT, "
               "rate %.6f rad/s)\n",
               mw.plant().reason.c_str(), mw.plant().omega);
+}
+
+TEST(MirrorRestart, AStalledControllerRecoversByItself) {
+  // SIGSTOP for 1.5 s, beyond the 500 ms liveliness lease: the lockstep plant steps on without
+  // it and latches its mirror watchdog. Running again, the controller re-arms by itself.
+  Stack st(161, "mirrorstall");
+  const auto cfg = st.dir() / "config";
+  fs::create_directories(cfg);
+  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
+    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  Json m = load_json_file(cfg / "mirror.json");
+  m["params"]["mirror"]["spin_up_time_constant_s"] = 0.5;
+  m["params"]["limits"]["acceleration_max_rad_s2"] = 0.25;
+  m["control"]["acceleration_rad_s2"] = 0.2;
+  m["control"]["jerk_rad_s3"] = 0.5;
+  std::ofstream(cfg / "mirror.json") << m.dump(2);
+  Observer obs(161);
+  MirrorWatch mw(161);
+  const std::vector<std::string> common = {"--mode", "lockstep", "--config", cfg.string()};
+  std::vector<std::string> plant_args = common;
+  plant_args.insert(plant_args.end(), {"--start", "2023-03-02T04:00:00Z"});
+  st.start("lmt-plant", plant_args);
+  st.start("lmt-axis-controller", common);
+  std::vector<std::string> mirror_args = common;
+  mirror_args.insert(mirror_args.end(), {"--ready-hold", "1"});
+  const pid_t mc = st.start("lmt-mirror-controller", mirror_args);
+  ASSERT_TRUE(st.wait_log("lmt-mirror-controller", "ready"));
+  ASSERT_TRUE(mw.wait_plant([](const MirrorWatch::Plant& p) { return p.seq > 100; }, 20)) << st.log("lmt-plant");
+  ASSERT_EQ(st.lmtctl({"mirror", "focal-length", "1.0"}).status, 0);
+  ASSERT_TRUE(wait_status(mw, "READY", 120)) << st.log("lmt-mirror-controller");
+
+  ::kill(mc, SIGSTOP);
+  const bool faulted = mw.wait_plant(
+      [](const MirrorWatch::Plant& p) { return p.fault && p.reason.rfind("watchdog:", 0) == 0; }, 20);
+  ::kill(mc, SIGCONT);
+  ASSERT_TRUE(faulted) << st.log("lmt-plant");
+  (void)mw.take_status();
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(obs.wait_event("recovered", 10)) << st.log("lmt-mirror-controller");
+  const auto ready = wait_status(mw, "READY", 120);
+  ASSERT_TRUE(ready) << st.log("lmt-mirror-controller");
+  EXPECT_DOUBLE_EQ(ready->target, 1.0);
+  EXPECT_FALSE(mw.plant().fault);
+  const auto e = *obs.event("recovered");
+  EXPECT_NE(e.text.find("stalled"), std::string::npos) << e.text;
+  std::printf("mirror controller stalled past the watchdog; recovered by itself and READY again %.2f s (wall) "
+              "later: %s\n",
+              seconds_since(t0), e.text.c_str());
 }
