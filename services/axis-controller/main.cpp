@@ -193,6 +193,12 @@ class AxisControllerDaemon {
     s.q = {r.q[0], r.q[1]};
     s.qd = {r.qd[0], r.qd[1]};
     s.qdd = {r.qdd[0], r.qdd[1]};
+    if (!(s.q.allFinite() && s.qd.allFinite() && s.qdd.allFinite())) {  // before it can start anything
+      if (++bad_references_ < 10 || bad_references_ % 1000 == 0)
+        spdlog::warn("TrackReference seq {} of track {}: q/qd/qdd not finite; ignored ({} so far)", r.seq, r.track_id,
+                     bad_references_);
+      return;
+    }
     if (r.track_id != track_id_) {
       if (ignored_tracks_.count(r.track_id)) return;
       if (r.track_id < track_id_) {
@@ -825,7 +831,7 @@ class AxisControllerDaemon {
   std::string slew_command_;  ///< the slew command in progress (answered COMPLETE when it ends)
   std::optional<State> last_state_;
   std::vector<State> pending_;
-  std::uint64_t steps_ = 0, bad_states_ = 0;
+  std::uint64_t steps_ = 0, bad_states_ = 0, bad_references_ = 0;
   bool plant_fault_ = false;
   bool rearmed_ = false;     ///< an operator command after a fault: ask the plant to clear it
   bool ref_valid_ = false;   ///< the last answer followed a real reference (not a stand-in hold)

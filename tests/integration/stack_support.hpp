@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <fstream>
 #include <cmath>
 #include <mutex>
 #include <numbers>
@@ -180,6 +181,23 @@ inline std::string star_down_now() {
   for (const auto& s : env().catalogue.stars())
     if (obs.observe(s, now).alt_rad < -20 * kRad) return s.name;
   return "";
+}
+
+/// A copy of deploy/config in the test's directory with a quicker mirror than the prototype's
+/// (fluid spin-up lag 0.5 s instead of 5 s, acceleration limit 0.25 rad/s^2), so that a mirror
+/// test takes seconds; the shipped mirror's figures come from lmt-sim and test_mirror.
+inline std::filesystem::path quick_mirror_config(Stack& st) {
+  const auto cfg = st.dir() / "config";
+  std::filesystem::create_directories(cfg);
+  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
+    std::filesystem::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  Json m = load_json_file(cfg / "mirror.json");
+  m["params"]["mirror"]["spin_up_time_constant_s"] = 0.5;
+  m["params"]["limits"]["acceleration_max_rad_s2"] = 0.25;
+  m["control"]["acceleration_rad_s2"] = 0.2;
+  m["control"]["jerk_rad_s3"] = 0.5;
+  std::ofstream(cfg / "mirror.json") << m.dump(2);
+  return cfg;
 }
 
 inline void start_realtime_stack(Stack& st) {

@@ -138,16 +138,7 @@ TEST(MirrorRestart, AKilledControllerResumesItsFocalLengthAndACleanStopDoesNot) 
   // The quicker mirror of test_stack's Mirror test (fluid lag 0.5 s, acceleration limit
   // 0.25 rad/s^2), lockstep: the run takes seconds.
   Stack st(kDomain, "mirrorrestart");
-  const auto cfg = st.dir() / "config";
-  fs::create_directories(cfg);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
-  Json m = load_json_file(cfg / "mirror.json");
-  m["params"]["mirror"]["spin_up_time_constant_s"] = 0.5;
-  m["params"]["limits"]["acceleration_max_rad_s2"] = 0.25;
-  m["control"]["acceleration_rad_s2"] = 0.2;
-  m["control"]["jerk_rad_s3"] = 0.5;
-  std::ofstream(cfg / "mirror.json") << m.dump(2);
+  const auto cfg = quick_mirror_config(st);
   const fs::path state = st.dir() / "mirror-state.json";
 
   Observer obs(kDomain);
@@ -242,16 +233,7 @@ TEST(MirrorRestart, AStalledControllerRecoversByItself) {
   // SIGSTOP for 1.5 s, beyond the 500 ms liveliness lease: the lockstep plant steps on without
   // it and latches its mirror watchdog. Running again, the controller re-arms by itself.
   Stack st(161, "mirrorstall");
-  const auto cfg = st.dir() / "config";
-  fs::create_directories(cfg);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
-  Json m = load_json_file(cfg / "mirror.json");
-  m["params"]["mirror"]["spin_up_time_constant_s"] = 0.5;
-  m["params"]["limits"]["acceleration_max_rad_s2"] = 0.25;
-  m["control"]["acceleration_rad_s2"] = 0.2;
-  m["control"]["jerk_rad_s3"] = 0.5;
-  std::ofstream(cfg / "mirror.json") << m.dump(2);
+  const auto cfg = quick_mirror_config(st);
   Observer obs(161);
   MirrorWatch mw(161);
   const std::vector<std::string> common = {"--mode", "lockstep", "--config", cfg.string()};

@@ -1,7 +1,7 @@
 // Safe operations with real daemons (issue 6): the plant's hard end-stops, the controller's soft
 // limits, the cable-wrap choice of a slew, the slew figures, a lost reference, and daemons
 // killed with SIGKILL and restarted mid-track (the controller's restart is in test_stack's
-// Watchdog test). DDS domains 150-159 and 162, one per test.
+// Watchdog test), and a TrackReference with NaN. DDS domains 150-159, 162 and 163, one per test.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -327,4 +327,27 @@ TEST(Tracks, ATargetThatSetsEndsItsTrackWithAStopAndAnEvent) {
               obs.event("target_set")->text.c_str(), l.q[1] / kRad);
   EXPECT_GT(l.q[1] / kRad, min_alt - 0.01);  // stopped at the limit, not below it
   EXPECT_NE(st.log("lmt-ephemeris").find("below the altitude limit"), std::string::npos);
+}
+
+TEST(Inputs, ATrackReferenceWithNaNIsIgnoredWithAMessageAndStartsNothing) {
+  Stack st(163, "nanref");
+  Observer obs(163);
+  start_realtime_stack(st);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.n_states > 100 && !l.mode.empty(); }, 10));
+  service::Bus bus(163, false);
+  dds::Writer<lmt_TrackReference> w(bus.participant, bus.track_reference, dds::qos::track_reference());
+  ASSERT_TRUE(obs.wait([&](const Observer::Last&) { return w.matched() >= 1; }, 10));  // the controller reads it
+  const std::string mount = "lmt1", target = "nan";
+  lmt_TrackReference r{};
+  r.mount_id = service::c_str(mount);
+  r.target = service::c_str(target);
+  r.t_ns = obs.last().t_ns;
+  r.track_id = static_cast<std::uint64_t>(r.t_ns);
+  r.q[0] = std::nan("");
+  r.q[1] = 0.5;
+  w.write(r);
+  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "not finite; ignored", 5)) << st.log("lmt-axis-controller");
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(obs.last().mode, "IDLE");  // nothing started
+  std::printf("a TrackReference with q[0] = NaN: ignored, logged, mode %s\n", obs.last().mode.c_str());
 }

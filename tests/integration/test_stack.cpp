@@ -443,16 +443,7 @@ TEST(Mirror, SpinUpToReadyRefocusAndSpinDownThroughLmtctl) {
   // (fluid spin-up lag 0.5 s instead of 5 s, acceleration limit 0.25 rad/s^2) so that the test
   // takes seconds; the shipped mirror's figures come from lmt-sim and test_mirror.
   Stack st(129, "mirror");
-  const auto cfg = st.dir() / "config";
-  fs::create_directories(cfg);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
-  Json m = load_json_file(cfg / "mirror.json");
-  m["params"]["mirror"]["spin_up_time_constant_s"] = 0.5;
-  m["params"]["limits"]["acceleration_max_rad_s2"] = 0.25;
-  m["control"]["acceleration_rad_s2"] = 0.2;
-  m["control"]["jerk_rad_s3"] = 0.5;
-  std::ofstream(cfg / "mirror.json") << m.dump(2);
+  const auto cfg = quick_mirror_config(st);
 
   MirrorObserver obs(129);
   const std::vector<std::string> common = {"--mode", "lockstep", "--config", cfg.string()};
