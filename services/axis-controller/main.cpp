@@ -10,7 +10,6 @@
 #include <spdlog/spdlog.h>
 
 #include <atomic>
-#include <deque>
 #include <cmath>
 #include <numbers>
 #include <optional>
@@ -22,6 +21,7 @@
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/recovery.hpp"
 #include "service/operator_args.hpp"
 #include "sim/scenario.hpp"
 
@@ -480,22 +480,19 @@ class AxisControllerDaemon {
   /// for the operator. Returns whether it re-armed.
   bool recover_from_stall(const State& s) {
     if (scenario_ || estop_ || mode_ == lmt_MODE_IDLE || s.fault_reason.rfind(kWatchdogFault, 0) != 0) return false;
-    const std::int64_t now = Clock::monotonic_ns();
-    while (!stall_recoveries_.empty() && now - stall_recoveries_.front() > seconds_to_ns(kStallWindow_s))
-      stall_recoveries_.pop_front();
-    if (stall_recoveries_.size() >= kStallRecoveries) {
+    if (!stall_budget_.take()) {
       events_.error("stall_fault", fmt::format("the plant's watchdog braked the axes again ({} recoveries within {} s "
                                                "already): latched until an operator's command",
-                                               stall_recoveries_.size(), kStallWindow_s));
+                                               stall_budget_.used(), stall_budget_.window_s()));
       return false;
     }
-    stall_recoveries_.push_back(now);
     rearmed_ = true;
     events_.warning("recovered",
                     fmt::format("the plant's watchdog braked the axes (this controller gave no valid command for 50 ms: "
                                 "stalled); running again, re-armed ({} of {} within {} s) and re-planning the {} "
                                 "from the braked state",
-                                stall_recoveries_.size(), kStallRecoveries, kStallWindow_s, mode_name(mode_)));
+                                stall_budget_.used(), stall_budget_.count(), stall_budget_.window_s(),
+                                mode_name(mode_)));
     replan(s, "recovered from a stall");
     return true;
   }
@@ -798,7 +795,7 @@ class AxisControllerDaemon {
   service::EventPort events_;
   std::atomic<int> plant_alive_{0};  ///< AxisState writers alive (from the listener, a DDS thread)
   int plant_alive_seen_ = 0;
-  std::deque<std::int64_t> stall_recoveries_;  ///< monotonic ns of each recovery from a stall
+  service::RecoveryBudget stall_budget_{kStallRecoveries, kStallWindow_s};  ///< recoveries from a stall
   bool plant_lost_ = false;  ///< reported lost, not yet back
   std::atomic<std::uint32_t> state_deadline_misses_{0};  ///< from the listener (a DDS thread)
   dds::Listener state_listener_;  ///< before the reader it is attached to

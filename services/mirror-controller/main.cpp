@@ -13,7 +13,6 @@
 #include <spdlog/spdlog.h>
 
 #include <cmath>
-#include <deque>
 #include <filesystem>
 #include <limits>
 #include <optional>
@@ -23,6 +22,7 @@
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/recovery.hpp"
 #include "sim/scenario.hpp"
 
 using namespace lmt;
@@ -226,21 +226,18 @@ class MirrorControllerDaemon {
   /// kStallRecoveries times in kStallWindow_s; any other fault stays the operator's.
   void recover_from_stall(const mirror::MirrorMeasurement& m, const std::string& why) {
     if (why.rfind(kWatchdogFault, 0) != 0) return;
-    const std::int64_t now = Clock::monotonic_ns();
-    while (!stall_recoveries_.empty() && now - stall_recoveries_.front() > seconds_to_ns(kStallWindow_s))
-      stall_recoveries_.pop_front();
-    if (stall_recoveries_.size() >= kStallRecoveries) {
+    if (!stall_budget_.take()) {
       events_.error("stall_fault", fmt::format("the plant's mirror watchdog latched again ({} recoveries within {} s "
                                                "already): latched until an operator's command",
-                                               stall_recoveries_.size(), kStallWindow_s));
+                                               stall_budget_.used(), stall_budget_.window_s()));
       return;
     }
-    stall_recoveries_.push_back(now);
     rearm();
     events_.warning("recovered", fmt::format("the plant's mirror watchdog latched (this controller gave no valid "
                                              "command for 50 ms: stalled); running again, re-armed ({} of {} within {} "
                                              "s), the target planned again from the measured rate {:.4f} rad/s",
-                                             stall_recoveries_.size(), kStallRecoveries, kStallWindow_s, m.w_c_rad_s));
+                                             stall_budget_.used(), stall_budget_.count(), stall_budget_.window_s(),
+                                             m.w_c_rad_s));
   }
 
   /// Re-armed after the plant's fault: the drive was held at 0 V, so the law's reference, fluid
@@ -362,7 +359,7 @@ class MirrorControllerDaemon {
   double focal_error_avg_um_ = 0;
   bool was_on_rate_ = false;
   bool fault_ = false, rearmed_ = false;
-  std::deque<std::int64_t> stall_recoveries_;  ///< monotonic ns of each recovery from a stall
+  service::RecoveryBudget stall_budget_{kStallRecoveries, kStallWindow_s};  ///< recoveries from a stall
   std::string fault_reason_;
   std::uint64_t steps_ = 0, bad_ = 0;
   std::optional<Target> target_;  ///< the operator's current target (what --state-file keeps)

@@ -16,8 +16,10 @@
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "service/recovery.hpp"
 #include "util/config.hpp"
 #include "util/log.hpp"
 #include "util/time.hpp"
@@ -574,4 +576,15 @@ TEST(Config, SaveJsonFileAtomicallyReplacesTheFileWholeOrSaysWhy) {
   EXPECT_NE(err.find("cannot write"), std::string::npos) << err;
   EXPECT_EQ(load_json_file(f)["a"], 2);  // nothing changed
   std::filesystem::remove_all(dir);
+}
+
+TEST(RecoveryBudget, AllowsCountRecoveriesPerWindowThenNoneUntilTheOldestLeavesIt) {
+  service::RecoveryBudget b(2, 0.05);
+  EXPECT_TRUE(b.take());
+  EXPECT_TRUE(b.take());
+  EXPECT_FALSE(b.take());
+  EXPECT_EQ(b.used(), 2u);  // a refused take takes nothing
+  std::this_thread::sleep_for(std::chrono::milliseconds(120));
+  EXPECT_TRUE(b.take());
+  EXPECT_EQ(b.used(), 1u);
 }
