@@ -19,8 +19,8 @@ SoftLimits::SoftLimits(const model::MountLimits& l)
       a_max_(l.a_max_deg_s2 * kRad),
       margin_(l.end_stop_margin_deg * kRad) {}
 
-bool SoftLimits::contains(const Eigen::Vector2d& q, double tolerance_rad) const {
-  return (q.array() >= lo_.array() - tolerance_rad).all() && (q.array() <= hi_.array() + tolerance_rad).all();
+bool SoftLimits::contains(const Eigen::Vector2d& q) const {
+  return (q.array() >= lo_.array()).all() && (q.array() <= hi_.array()).all();
 }
 
 double SoftLimits::stopping_point(int axis, double q, double qd) const {

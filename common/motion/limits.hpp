@@ -25,8 +25,9 @@ class SoftLimits {
 
   explicit SoftLimits(const model::MountLimits& limits);
 
-  /// q (rad) inside [lo, hi] on both axes, widened by `tolerance_rad`.
-  bool contains(const Eigen::Vector2d& q, double tolerance_rad = 0) const;
+  /// q (rad) inside [lo, hi] on both axes (what outside() explains, without the message: the
+  /// controller asks it every step).
+  bool contains(const Eigen::Vector2d& q) const;
   /// Empty when the state is safe; otherwise which limit and why, for a person. Trips on motion
   /// outwards only: beyond a limit (by more than kOvertravel_deg), or inside it with a stopping
   /// point beyond it.

@@ -105,6 +105,12 @@ TEST(SoftLimits, OutsideNamesTheAxisAndItsRange) {
   ASSERT_TRUE(o);
   EXPECT_NE(o->find("altitude axis"), std::string::npos);
   EXPECT_NE(o->find("[0.0000, 90.0000]"), std::string::npos) << *o;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> q1(-300, 300), q2(-10, 100);
+  for (int n = 0; n < 10000; ++n) {  // contains() is outside() without the message
+    const Eigen::Vector2d q(q1(rng) * kRad, q2(rng) * kRad);
+    ASSERT_EQ(l.contains(q), !l.outside(q).has_value()) << q.transpose() / kRad;
+  }
   EXPECT_EQ(l.end_stop_hi()[1] / kRad, 91.0);
   EXPECT_EQ(l.end_stop_lo()[0] / kRad, -271.0);
 }
