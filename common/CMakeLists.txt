@@ -22,7 +22,7 @@ target_link_libraries(lmt_astro PUBLIC lmt_util Eigen3::Eigen PkgConfig::ERFA)
 # sim: scenarios, the closed loop plant + controller bank + reference, and the Table 2 metrics.
 # lmt-sim runs it in one process; the daemons run the same pieces across DDS.
 add_library(lmt_simulation sim/scenario.cpp sim/simulation.cpp sim/metrics.cpp sim/record.cpp)
-target_link_libraries(lmt_simulation PUBLIC lmt_control lmt_astro lmt_plant lmt_mirror lmt_telemetry lmt_motion Threads::Threads)
+target_link_libraries(lmt_simulation PUBLIC lmt_control lmt_astro lmt_plant lmt_mirror lmt_telemetry lmt_motion lmt_supervisor Threads::Threads)
 
 # dds: RAII over the Cyclone DDS C API and every QoS profile (the only DDS code in common/).
 add_library(lmt_dds dds/dds.cpp dds/qos.cpp)
@@ -32,13 +32,22 @@ target_link_libraries(lmt_dds PUBLIC lmt_util lmt_idl CycloneDDS::ddsc)
 add_library(lmt_operator service/operator_args.cpp)
 target_link_libraries(lmt_operator PUBLIC lmt_control lmt_astro)
 
+# The acknowledgement model of operator commands, without transport (the daemons and lmt-sim).
+add_library(lmt_commands supervisor/command_desk.cpp)
+target_link_libraries(lmt_commands PUBLIC lmt_util)
+
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
 add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp)
-target_link_libraries(lmt_service PUBLIC lmt_dds Threads::Threads)
+target_link_libraries(lmt_service PUBLIC lmt_dds lmt_commands Threads::Threads)
 
 # motion: planned motion (jerk-limited profiles, joining a moving target), the soft limits.
 add_library(lmt_motion motion/profile.cpp motion/limits.cpp)
 target_link_libraries(lmt_motion PUBLIC lmt_astro lmt_model)
+
+# supervisor: the mount's supervisory state machine without transport (lmt-axis-controller
+# carries it on DDS, lmt-sim runs it in one process).
+add_library(lmt_supervisor supervisor/axis_supervisor.cpp supervisor/track.cpp)
+target_link_libraries(lmt_supervisor PUBLIC lmt_commands lmt_control lmt_motion lmt_operator)
 
 # mirror: the liquid mirror's spin drive (DC motor + rotating fluid) and its speed control.
 add_library(lmt_mirror mirror/drive.cpp mirror/spin_control.cpp)

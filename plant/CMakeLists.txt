@@ -1,7 +1,7 @@
 # The simulated mount: RK4 at 1 ms on the model, disturbances, friction, mismatch, encoders.
-add_library(lmt_plant plant.cpp)
+add_library(lmt_plant plant.cpp interlock.cpp)
 target_include_directories(lmt_plant PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(lmt_plant PUBLIC lmt_model)
+target_link_libraries(lmt_plant PUBLIC lmt_model spdlog::spdlog)
 
 # The lmt-plant daemon.
 add_executable(lmt-plant daemon/main.cpp)

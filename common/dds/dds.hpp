@@ -124,6 +124,9 @@ class Writer : public Entity {
     h_ = check(dds_create_writer(p.handle(), t.handle(), qos.get(), l ? l->get() : nullptr), t.name().c_str());
   }
   void write(const T& sample) { check(dds_write(h_, &sample), "dds_write"); }
+  /// Disposes the instance of `key` (only its key fields are read): readers see it
+  /// NOT_ALIVE_DISPOSED. A daemon that stops cleanly says so this way; a crash does not.
+  void dispose(const T& key) { check(dds_dispose(h_, &key), "dds_dispose"); }
   std::uint32_t matched() const {
     dds_publication_matched_status_t st{};
     check(dds_get_publication_matched_status(h_, &st), "publication matched status");
@@ -141,6 +144,12 @@ class Reader : public Entity {
   /// Returns the number of valid samples.
   template <class F>
   std::size_t take_each(F&& f) {
+    return take_each(std::forward<F>(f), [](const auto&) {});
+  }
+  /// The same, and disposed(const T& key) for each instance its writer disposed (only the key
+  /// fields of `key` are set).
+  template <class F, class G>
+  std::size_t take_each(F&& f, G&& disposed) {
     constexpr int kBatch = 64;
     std::size_t n_valid = 0;
     for (;;) {
@@ -155,12 +164,15 @@ class Reader : public Entity {
           if (n > 0) dds_return_loan(reader, buf, n);
         }
       } loan{h_, buf, n};
-      for (dds_return_t i = 0; i < n; ++i)
+      for (dds_return_t i = 0; i < n; ++i) {
         if (info[i].valid_data) {
           ++n_valid;
           if constexpr (std::is_void_v<T>) f(static_cast<const void*>(buf[i]));  // untyped: the C struct
           else f(*static_cast<const T*>(buf[i]));
+        } else if constexpr (!std::is_void_v<T>) {
+          if (info[i].instance_state == DDS_IST_NOT_ALIVE_DISPOSED) disposed(*static_cast<const T*>(buf[i]));
         }
+      }
       if (n < kBatch) return n_valid;
     }
   }

@@ -1,14 +1,11 @@
 #pragma once
-// Operator commands on the owner's side, in Rubin's acknowledgement model (DESIGN.md §4): every
-// command has a unique id; its owner answers ACCEPTED then COMPLETE, or REJECTED / FAILED with a
-// reason a person can act on. A handler validates everything before it changes anything, so a
-// rejected command changes nothing.
-#include <functional>
-#include <map>
-#include <set>
+// Operator commands on the owner's side, carried on DDS: OperatorCommand samples for this mount
+// go to a supervisor::CommandDesk (the acknowledgement model, without transport), whose acks
+// are written as CommandAck.
 #include <string>
 
 #include "service/bus.hpp"
+#include "supervisor/command_desk.hpp"
 #include "util/clock.hpp"
 #include "util/config.hpp"
 
@@ -16,31 +13,28 @@ namespace lmt::service {
 
 class CommandPort {
  public:
-  /// A handler gets the command's JSON args; throwing ConfigError rejects the command (nothing
-  /// changed), any other exception fails it.
-  using Handler = std::function<void(const Json& args)>;
-
-  /// A long command: the handler validates and starts it, returns its expected duration (s); the
-  /// port answers ACCEPTED and IN_PROGRESS, and the owner answers COMPLETE or FAILED later with
-  /// ack(id, ...).
-  using LongHandler = std::function<double(const std::string& id, const Json& args)>;
+  using Handler = supervisor::CommandDesk::Handler;
+  using LongHandler = supervisor::CommandDesk::LongHandler;
 
   CommandPort(Bus& bus, std::string owner, std::string mount_id, const Clock& clock);
-  void own(const std::string& name, Handler h);
-  void own_long(const std::string& name, LongHandler h);
-  /// Takes every pending command; handles those this daemon owns. Returns how many it handled.
+  void own(const std::string& name, Handler h) { desk_.own(name, std::move(h)); }
+  void own_long(const std::string& name, LongHandler h) { desk_.own_long(name, std::move(h)); }
+  /// The desk a transport-free supervisor owns its commands on.
+  supervisor::CommandDesk& desk() { return desk_; }
+  /// Takes every pending command; hands those of this mount that the desk owns to it. Returns
+  /// how many it handled.
   std::size_t poll();
   const dds::Entity& reader() const { return reader_; }
   void ack(const std::string& id, lmt_AckState state, const std::string& reason, double expected_s = 0);
 
  private:
+  void write(const supervisor::Ack& a);
+
   std::string owner_, mount_id_;
   const Clock& clock_;
   dds::Reader<lmt_OperatorCommand> reader_;
   dds::Writer<lmt_CommandAck> writer_;
-  std::map<std::string, Handler> handlers_;
-  std::map<std::string, LongHandler> long_handlers_;
-  std::set<std::string> seen_ids_;
+  supervisor::CommandDesk desk_;
 };
 
 }  // namespace lmt::service

@@ -13,6 +13,42 @@ Json Target::to_json() const {
   return Json{{"ra_deg", ra_deg}, {"dec_deg", dec_deg}};
 }
 
+const std::vector<std::string>& timeline_command_names() {
+  static const std::vector<std::string> names{"track",  "slew",   "stop",   "estop",      "reset",
+                                              "park",   "unpark", "offset", "controller", "gains"};
+  return names;
+}
+
+namespace {
+
+std::vector<TimelineCommand> parse_timeline(const Json& list, const std::string& context, double duration_s) {
+  if (!list.is_array()) throw ConfigError(context + ": expected an array of {\"t_s\", \"name\", \"args\"}");
+  std::vector<TimelineCommand> out;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string ctx = context + "[" + std::to_string(i) + "]";
+    ObjectReader c(list[i], ctx);
+    TimelineCommand t;
+    t.t_s = c.number("t_s", Range::closed(0.0, duration_s));
+    if (!out.empty() && t.t_s < out.back().t_s)
+      throw ConfigError(c.field("t_s") + ": " + format_number(t.t_s) + " is before the previous command's " +
+                        format_number(out.back().t_s) + " s; list the timeline in time order");
+    t.name = c.one_of("name", timeline_command_names());
+    if (c.has("args")) {
+      t.args = c.raw("args");
+      if (!t.args.is_object()) throw ConfigError(c.field("args") + ": expected a JSON object");
+    }
+    t.id = c.string_or("id", "timeline-" + std::to_string(i) + "-" + t.name);
+    if (t.id.empty()) throw ConfigError(c.field("id") + ": empty; every command needs a unique id");
+    for (const auto& o : out)
+      if (o.id == t.id) throw ConfigError(c.field("id") + ": '" + t.id + "' is used twice");
+    c.finish();
+    out.push_back(std::move(t));
+  }
+  return out;
+}
+
+}  // namespace
+
 long Scenario::steps() const { return std::lround(duration_s / step_s); }
 
 Scenario Scenario::from_json(const Json& j, const std::string& context) {
@@ -27,7 +63,8 @@ Scenario Scenario::from_json(const Json& j, const std::string& context) {
   }
   s.duration_s = r.number("duration_s", Range{0.0, 172800.0, true, false});
   s.step_s = r.number_or("step_s", Range{1e-5, 0.1, false, false}, 0.001);
-  {
+  if (r.has("commands")) s.commands = parse_timeline(r.raw("commands"), r.field("commands"), s.duration_s);
+  if (r.has("target") || s.commands.empty()) {
     ObjectReader t = r.child("target");
     if (t.has("star")) {
       s.target.star = t.string("star");

@@ -24,12 +24,23 @@ struct Target {
   Json to_json() const;
 };
 
+/// An operator command of a scenario's timeline: the name and JSON arguments lmtctl sends,
+/// given to its owner at the first control step at or after t_s.
+struct TimelineCommand {
+  double t_s = 0;
+  std::string id;    ///< the command id (default "timeline-<index>-<name>")
+  std::string name;  ///< one of timeline_command_names()
+  Json args = Json::object();
+};
+/// track, slew, stop, estop, reset, park, unpark, offset, controller, gains.
+const std::vector<std::string>& timeline_command_names();
+
 struct Scenario {
   std::string name;
   TimeNs start = 0;          ///< UTC instant of t = 0
   double duration_s = 0;
   double step_s = 0.001;     ///< RK4 step and control period
-  Target target;
+  Target target;  ///< the paper's experiment's star; may be absent with a timeline
   astro::EphemerisModel ephemeris = astro::EphemerisModel::erfa;
   std::optional<bool> refraction;   ///< overrides site.json when given
   model::AxisState x0;              ///< mount state at t = 0
@@ -41,6 +52,11 @@ struct Scenario {
   /// seed's experiment, which drives the laws from rest straight onto the star (up to 33 deg/s)
   /// and, in the disturbance run, lets the unresisted 5 N m push the altitude far past the zenith.
   bool limits = true;
+  /// "commands": an operator timeline. Without one the scenario is the paper's experiment: the
+  /// law tracks `target` from t = 0, driven straight onto it. With one, the mount starts idle
+  /// and does what the timeline commands.
+  std::vector<TimelineCommand> commands;
+  bool direct_track() const { return commands.empty(); }
 
   long steps() const;
   static Scenario load(const std::filesystem::path& path);

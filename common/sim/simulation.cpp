@@ -18,12 +18,6 @@ namespace {
 
 constexpr double kDeg = 180.0 / std::numbers::pi;
 
-control::Reference to_control(const astro::ReferencePoint& p) { return {p.q, p.qd, p.qdd}; }
-
-control::ControllersConfig with_initial(control::ControllersConfig c, std::string_view controller) {
-  c.initial = std::string(controller);
-  return c;
-}
 
 class CsvWriter {
  public:
@@ -116,30 +110,114 @@ MirrorMetrics MirrorLoop::result() const {
   return m;
 }
 
+supervisor::SupervisorConfig supervisor_config(const Environment& env, const Scenario* scenario) {
+  supervisor::SupervisorConfig c;
+  c.telescope = env.telescope;
+  c.controllers = env.controllers;
+  if (scenario) {
+    if (scenario->controller) c.controllers.initial = *scenario->controller;
+    c.step_s = scenario->step_s;
+    c.direct_track = scenario->direct_track();
+    c.limits = scenario->limits;
+  }
+  return c;
+}
+
+void ClosedLoop::Log::event(TimeNs, supervisor::Severity severity, const std::string& code, const std::string& text) {
+  events.push_back({t_s, "lmt-axis-controller", severity, code, text});
+}
+
+void ClosedLoop::Log::plant_event(const std::optional<plant::InterlockEvent>& e) {
+  if (e)
+    events.push_back(
+        {t_s, "lmt-plant", e->error ? supervisor::Severity::error : supervisor::Severity::info, e->code, e->text});
+}
+
 ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const astro::ReferenceTrajectory& reference,
                        std::string_view controller)
-    : reference_(reference),
+    : scenario_(scenario),
+      env_(env),
+      desk_([this](const supervisor::Ack& a) {
+        std::string name;
+        for (const auto& c : scenario_.commands)
+          if (c.id == a.command_id) name = c.name;
+        log_.acks.push_back({log_.t_s, a.command_id, name, a.state, a.reason});
+      }),
       controller_model_(env.telescope.params),
-      bank_(controller_model_, with_initial(env.controllers, controller), env.telescope.limits.u_max),
+      supervisor_(
+          [&] {
+            supervisor::SupervisorConfig c = supervisor_config(env, &scenario);
+            c.controllers.initial = std::string(controller);
+            return c;
+          }(),
+          controller_model_, desk_, log_),
       plant_(env.telescope.params, scenario.plant, scenario.x0),
+      interlock_(false),
       metrics_(scenario.metrics),
       h_(scenario.step_s) {
+  log_.start = scenario.start;
   if (scenario.mirror_focal_length_m) mirror_.emplace(env.mirror, *scenario.mirror_focal_length_m);
-  if (scenario.limits) limits_.emplace(env.telescope.limits);
+  if (scenario.limits) {
+    const motion::SoftLimits limits(env.telescope.limits);
+    interlock_.set_end_stops(limits.end_stop_lo(), limits.end_stop_hi());
+  }
+  if (scenario.direct_track()) {
+    // The paper's experiment: the scenario's whole track, as lmt-ephemeris streams it.
+    const auto& v = reference.samples();
+    for (std::size_t k = 0; k < v.size(); ++k) {
+      supervisor::TrackSample t;
+      t.track_id = static_cast<std::uint64_t>(scenario.start);
+      t.seq = k;
+      t.t_ns = scenario.start + seconds_to_ns(static_cast<double>(k) * supervisor::Track::kPeriod_s);
+      t.q = v[k].q;
+      t.qd = v[k].qd;
+      t.qdd = v[k].qdd;
+      t.target = "scenario";
+      t.last = k + 1 == v.size();
+      supervisor_.reference(t);
+    }
+  }
+}
+
+/// The timeline's commands due at this step (t_s <= k h), as lmt-axis-controller feeds them.
+void ClosedLoop::feed_timeline() {
+  const auto& cmds = scenario_.commands;
+  while (next_command_ < cmds.size() && cmds[next_command_].t_s <= plant_.t()) {
+    const auto& c = cmds[next_command_++];
+    desk_.handle(c.id, c.name, c.args.dump());
+  }
 }
 
 const Eigen::Vector2d& ClosedLoop::step() {
   const double t = plant_.t();
-  measured_ = plant_.measure();
-  r_ = to_control(reference_.at(t));
-  u_ = bank_.update(t, measured_, r_);
-  if (limits_ && !limit_trip_) {
-    if (auto why = limits_->violation(measured_)) limit_trip_ = {t, *why};
+  log_.t_s = t;
+  measured_.t_ns = scenario_.start + seconds_to_ns(t);
+  measured_.seq = static_cast<std::uint64_t>(plant_.steps());
+  measured_.x = plant_.measure();
+  measured_.fault = interlock_.fault().latched();
+  measured_.fault_code = interlock_.fault().code;
+  measured_.fault_reason = interlock_.fault().reason;
+  measured_.commands_received = measured_.seq;
+  feed_timeline();
+  const std::size_t n_events = log_.events.size();
+  const auto answer = supervisor_.step(measured_, true);
+  if (answer.outcome == supervisor::AxisSupervisor::Outcome::answered) {
+    const auto& d = answer.drive;
+    log_.plant_event(interlock_.apply({d.tau, d.enable, d.clear_fault, d.estop}));
   }
-  if (limit_trip_) u_.setZero();
-  metrics_.add(t, r_.q, plant_.true_state().q, u_);
-  if (limit_trip_) plant_.step_braked();
-  else plant_.step(u_);  // zero-order hold over [t, t + h]
+  if (!limit_trip_)
+    for (std::size_t i = n_events; i < log_.events.size(); ++i)
+      if (log_.events[i].code == "soft_limit" && log_.events[i].severity == supervisor::Severity::error)
+        limit_trip_ = {t, log_.events[i].text};
+  u_ = interlock_.torque();
+  metrics_.add(t, supervisor_.last_reference().q, plant_.true_state().q, u_);
+  if (interlock_.braked()) {
+    plant_.step_braked();
+  } else {
+    plant_.step(u_);  // zero-order hold over [t, t + h]
+    const model::AxisState& x = plant_.true_state();
+    log_.plant_event(interlock_.check_end_stops(x.q, x.qd));
+  }
   if (mirror_) mirror_->step(t, h_);
   return u_;
 }
@@ -183,6 +261,8 @@ RunResult run_closed_loop(const Scenario& scenario, const Environment& env, cons
   res.switches = loop.bank().switches();
   if (loop.mirror()) res.mirror = loop.mirror()->result();
   res.limit_trip = loop.limit_trip();
+  res.acks = loop.acks();
+  res.events = loop.events();
   return res;
 }
 

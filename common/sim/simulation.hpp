@@ -9,7 +9,9 @@
 #include <vector>
 
 #include "motion/limits.hpp"
+#include "plant/interlock.hpp"
 #include "sim/scenario.hpp"
+#include "supervisor/axis_supervisor.hpp"
 
 namespace lmt::sim {
 
@@ -54,6 +56,20 @@ struct ScheduledSwitch {
 
 class ClosedLoop;
 
+/// An acknowledgement or an Event of a run, as the daemons publish them.
+struct AckRecord {
+  double t_s = 0;
+  std::string command_id, name;
+  supervisor::AckState state = supervisor::AckState::accepted;
+  std::string reason;
+};
+struct EventRecord {
+  double t_s = 0;
+  std::string source;  ///< lmt-axis-controller, lmt-plant
+  supervisor::Severity severity = supervisor::Severity::info;
+  std::string code, text;
+};
+
 /// Sees every control step of one run (lmt-sim --db records them as the daemons publish them).
 class StepObserver {
  public:
@@ -88,44 +104,74 @@ struct RunResult {
   std::optional<MirrorMetrics> mirror;
   /// When the soft limits braked the mount ("limits": true): when, and why.
   std::optional<std::pair<double, std::string>> limit_trip;
+  std::vector<AckRecord> acks;  ///< a timeline's commands, acknowledged
+  std::vector<EventRecord> events;
 };
 
-/// One law, the plant and the reference wired together; step() is one control period:
-/// measure -> reference -> control law -> metrics -> integrate with the torque held.
+/// One law, the plant and the reference wired together through the mount's supervisor, as the
+/// daemons are (DESIGN.md §1): step() is one control period: measure -> supervisor (reference,
+/// control law, soft limits) -> the plant's interlock -> integrate with the torque held. A
+/// scenario without a timeline tracks `reference` from t = 0 (the paper's experiment); with one,
+/// its commands reach the supervisor at the step where their t_s falls.
 class ClosedLoop {
  public:
   ClosedLoop(const Scenario& scenario, const Environment& env, const astro::ReferenceTrajectory& reference,
              std::string_view controller);
+  ClosedLoop(const ClosedLoop&) = delete;
+  ClosedLoop& operator=(const ClosedLoop&) = delete;
   /// Advances one step; returns the torque applied over it.
   const Eigen::Vector2d& step();
   double t() const { return plant_.t(); }
   long k() const { return plant_.steps(); }
-  const control::Reference& last_reference() const { return r_; }
+  const control::Reference& last_reference() const { return supervisor_.last_reference(); }
   /// What the encoders reported to the law at the last step (the true state when they are ideal).
-  const model::AxisState& last_measured() const { return measured_; }
-  control::ControllerBank& bank() { return bank_; }
-  const control::ControllerBank& bank() const { return bank_; }
+  const model::AxisState& last_measured() const { return measured_.x; }
+  control::ControllerBank& bank() { return supervisor_.bank(); }
+  const control::ControllerBank& bank() const { return supervisor_.bank(); }
+  supervisor::AxisSupervisor& supervisor() { return supervisor_; }
   const plant::MountPlant& plant() const { return plant_; }
   const TrackingMetrics& metrics() const { return metrics_; }
   const std::optional<MirrorLoop>& mirror() const { return mirror_; }
   /// As the axis controller: with the scenario's "limits", a state the soft limits refuse
-  /// brakes the mount for the rest of the run (t and the reason).
+  /// brakes the mount (t and the reason); without a timeline, for the rest of the run.
   const std::optional<std::pair<double, std::string>>& limit_trip() const { return limit_trip_; }
+  /// Every acknowledgement and Event so far, in order.
+  const std::vector<AckRecord>& acks() const { return log_.acks; }
+  const std::vector<EventRecord>& events() const { return log_.events; }
 
  private:
-  const astro::ReferenceTrajectory& reference_;
+  struct Log : supervisor::Outputs {
+    TimeNs start = 0;
+    double t_s = 0;  ///< of the step in progress
+    std::vector<AckRecord> acks;
+    std::vector<EventRecord> events;
+    void event(TimeNs, supervisor::Severity severity, const std::string& code, const std::string& text) override;
+    void status(const supervisor::Status&) override {}
+    void plant_event(const std::optional<plant::InterlockEvent>& e);
+  };
+  void feed_timeline();
+
+  const Scenario& scenario_;
+  const Environment& env_;
+  Log log_;
+  supervisor::CommandDesk desk_;
   model::MountModel controller_model_;
-  control::ControllerBank bank_;
+  supervisor::AxisSupervisor supervisor_;
   plant::MountPlant plant_;
-  std::optional<motion::SoftLimits> limits_;
+  plant::Interlock interlock_;
   std::optional<std::pair<double, std::string>> limit_trip_;
   TrackingMetrics metrics_;
-  control::Reference r_;
-  model::AxisState measured_;
+  supervisor::Measured measured_;
   Eigen::Vector2d u_ = Eigen::Vector2d::Zero();
   std::optional<MirrorLoop> mirror_;
+  std::size_t next_command_ = 0;
+  std::uint64_t next_track_id_ = 0;
   double h_;
 };
+
+/// The supervisor's configuration for a run: telescope.json, controllers.json and, when given,
+/// the scenario's law, step, limits and whether it drives the law straight onto its target.
+supervisor::SupervisorConfig supervisor_config(const Environment& env, const Scenario* scenario);
 
 /// Runs one law (its gains from env.controllers) through the whole scenario.
 RunResult run_closed_loop(const Scenario& scenario, const Environment& env, const astro::ReferenceTrajectory& reference,

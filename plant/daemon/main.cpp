@@ -16,6 +16,7 @@
 
 #include "mirror/drive.hpp"
 #include "motion/limits.hpp"
+#include "plant/interlock.hpp"
 #include "plant/plant.hpp"
 #include "service/bus.hpp"
 #include "service/daemon.hpp"
@@ -29,7 +30,18 @@ namespace {
 
 constexpr std::int64_t kWatchdogNs = 50'000'000;  // 50 ms without a valid command -> brake
 constexpr std::uint64_t kStaleSteps = 10;          // realtime: older answers are not applied
-constexpr const char* kEstopFault = "emergency stop (latched in the plant until 'reset')";
+
+/// The mirror drive's latched fault: its code for machines (idl FaultCode), its reason for people.
+struct MirrorFault {
+  lmt_FaultCode code = lmt_FAULT_NONE;
+  std::string reason;
+  bool latched() const { return code != lmt_FAULT_NONE; }
+  void latch(lmt_FaultCode c, std::string why) {
+    code = c;
+    reason = std::move(why);
+  }
+  void clear() { latch(lmt_FAULT_NONE, ""); }
+};
 
 /// Latency from publishing state k to receiving its command, over a sliding window.
 class LatencyStats {
@@ -107,7 +119,7 @@ class PlantDaemon {
     shutdown_.on_signal([this] { guard_.trigger(); });
     steps_limit_ = o.duration_s ? std::lround(*o.duration_s / scenario_.step_s)
                                 : (o.scenario ? scenario_.steps() : -1);
-    braked_ = !o.scenario;  // a scenario run starts moving at once; otherwise brakes on until commanded
+    if (scenario_.limits) interlock_.set_end_stops(limits_.end_stop_lo(), limits_.end_stop_hi());
   }
 
   ~PlantDaemon() { shutdown_.on_signal(nullptr); }  // the signal thread outlives this object
@@ -192,11 +204,12 @@ class PlantDaemon {
     for (int i = 0; i < 2; ++i) {
       s.q[i] = m.q[i];
       s.qd[i] = m.qd[i];
-      s.tau_applied[i] = u_[i];
+      s.tau_applied[i] = interlock_.torque()[i];
     }
-    s.braked = braked_;
-    s.fault = !fault_.empty();
-    s.fault_reason = service::c_str(fault_);
+    s.braked = interlock_.braked();
+    s.fault = interlock_.fault().latched();
+    s.fault_reason = service::c_str(interlock_.fault().reason);
+    s.fault_code = static_cast<lmt_FaultCode>(interlock_.fault().code);
     s.commands_received = commands_;
     s.deadline_misses = deadline_misses_;
     s.latency_us_p50 = latency_.p50();
@@ -223,8 +236,9 @@ class PlantDaemon {
     ms.omega_rad_s = mirror_measured_.w_c_rad_s;
     ms.current_a = mirror_measured_.i_a;
     ms.voltage_applied = mirror_.applied_voltage();
-    ms.fault = !mirror_fault_.empty();
-    ms.fault_reason = service::c_str(mirror_fault_);
+    ms.fault = mirror_fault_.latched();
+    ms.fault_reason = service::c_str(mirror_fault_.reason);
+    ms.fault_code = mirror_fault_.code;
     mirror_writer_.write(ms);
   }
 
@@ -247,32 +261,39 @@ class PlantDaemon {
       mirror_last_valid_ns_ = Clock::monotonic_ns();
       mirror_seen_ = true;
       answered = answered || c.seq == k;
-      if (!mirror_fault_.empty()) {
+      if (mirror_fault_.latched()) {
         if (!c.clear_fault) return;
-        spdlog::info("mirror fault '{}' cleared by a re-armed mirror controller", mirror_fault_);
+        spdlog::info("mirror fault '{}' cleared by a re-armed mirror controller", mirror_fault_.reason);
         mirror_fault_.clear();
       }
       mirror_v_ = c.voltage_v;
+    }, [&](const lmt_MirrorCommand& key) {
+      if (key.mount_id == nullptr || opts_.mount_id != key.mount_id || !mirror_seen_) return;
+      mirror_seen_ = false;  // no watchdog: nobody is expected to answer
+      mirror_v_ = 0;
+      event_clock_.set_sim_time(now_ns());
+      events_.info("mirror_controller_stopped",
+                   "the mirror controller stopped in order (its command instance disposed): drive voltage 0, coasting");
     });
     return answered;
   }
 
   void mirror_watchdog() {
-    if (mirror_seen_ && mirror_fault_.empty() && Clock::monotonic_ns() - mirror_last_valid_ns_ > kWatchdogNs)
+    if (mirror_seen_ && !mirror_fault_.latched() && Clock::monotonic_ns() - mirror_last_valid_ns_ > kWatchdogNs)
       latch_mirror_watchdog();
   }
   /// Lockstep: the same 50 ms, of simulated time -- the steps taken since the last valid
   /// MirrorCommand (the plant steps without one only while no mirror controller is alive).
   void mirror_watchdog_lockstep(std::uint64_t k) {
-    if (mirror_seen_ && mirror_fault_.empty() &&
+    if (mirror_seen_ && !mirror_fault_.latched() &&
         static_cast<double>(k - mirror_applied_seq_) * scenario_.step_s > static_cast<double>(kWatchdogNs) * 1e-9)
       latch_mirror_watchdog();
   }
   void latch_mirror_watchdog() {
-    mirror_fault_ = "watchdog: no valid MirrorCommand for 50 ms; drive voltage 0 (coasting)";
+    mirror_fault_.latch(lmt_FAULT_WATCHDOG, "watchdog: no valid MirrorCommand for 50 ms; drive voltage 0 (coasting)");
     mirror_v_ = 0;
     event_clock_.set_sim_time(now_ns());
-    events_.error("mirror_watchdog", "liquid mirror " + mirror_fault_ + "; latched until a re-armed mirror controller");
+    events_.error("mirror_watchdog", "liquid mirror " + mirror_fault_.reason + "; latched until a re-armed mirror controller");
   }
   /// Lockstep waits for the mirror controller's answer only while one is matched and alive: a
   /// killed one loses its writer's 500 ms liveliness long before its participant's lease ends.
@@ -284,59 +305,30 @@ class PlantDaemon {
   }
 
   void apply(const lmt_AxisCommand& c) {
-    if (c.estop && fault_ != kEstopFault) {  // latched here, so that it outlives the controller
-      braked_ = true;
-      u_.setZero();
-      fault_ = kEstopFault;
-      event_clock_.set_sim_time(now_ns());
-      events_.error("estop", "emergency stop: axes braked; latched until the operator's 'reset'");
-      return;
-    }
-    if (!c.enable) {  // the controller asks for nothing: brakes on
-      braked_ = true;
-      u_.setZero();
-      return;
-    }
-    if (!fault_.empty()) {
-      if (!c.clear_fault || c.estop) return;  // a latched fault needs a re-armed controller (an operator's command)
-      spdlog::info("fault '{}' cleared by a re-armed controller (command seq {})", fault_, c.seq);
-      fault_.clear();
-    }
-    if (braked_) spdlog::info("brake released (command seq {})", c.seq);
-    braked_ = false;
-    u_ = {c.tau[0], c.tau[1]};
+    report(interlock_.apply({{c.tau[0], c.tau[1]}, c.enable, c.clear_fault, c.estop}));
+  }
+
+  /// The axis controller disposed its instance: it stopped in order, and says so.
+  void controller_stopped(const lmt_AxisCommand& key) {
+    if (key.mount_id != nullptr && opts_.mount_id == key.mount_id) report(interlock_.controller_stopped());
+  }
+
+  /// An Event of the interlock, stamped with the plant's sim time.
+  void report(const std::optional<plant::InterlockEvent>& e) {
+    if (!e) return;
+    event_clock_.set_sim_time(now_ns());
+    if (e->error) events_.error(e->code, e->text + fmt::format(" (step {})", plant_.steps()));
+    else events_.info(e->code, e->text + fmt::format(" (step {})", plant_.steps()));
   }
 
   void step() {
-    mirror_.step(mirror_fault_.empty() ? mirror_v_ : 0.0, scenario_.step_s);
-    if (braked_) {
+    mirror_.step(!mirror_fault_.latched() ? mirror_v_ : 0.0, scenario_.step_s);
+    if (interlock_.braked()) {
       plant_.step_braked();
     } else {
-      plant_.step(u_);
-      check_end_stops();
-    }
-  }
-
-  /// The hard end-stops, end_stop_margin_deg beyond the controller's soft limits: an axis at or
-  /// beyond one and still moving outwards is braked, and the fault latches until a re-armed
-  /// controller clears it. Driving back inwards from beyond a stop is allowed.
-  void check_end_stops() {
-    if (!scenario_.limits) return;
-    const model::AxisState& x = plant_.true_state();
-    const Eigen::Vector2d lo = limits_.end_stop_lo(), hi = limits_.end_stop_hi();
-    for (int i = 0; i < 2; ++i) {
-      const bool low = x.q[i] <= lo[i] && x.qd[i] < 0, high = x.q[i] >= hi[i] && x.qd[i] > 0;
-      if (!low && !high) continue;
-      braked_ = true;
-      u_.setZero();
-      fault_ = fmt::format("end-stop: {} axis at {:.4f} deg reached its hard end-stop {:.4f} deg; axes braked",
-                           motion::axis_name(i), x.q[i] * 180 / std::numbers::pi,
-                           (low ? lo[i] : hi[i]) * 180 / std::numbers::pi);
-      event_clock_.set_sim_time(now_ns());
-      events_.error("end_stop", fault_ + fmt::format(" (step {}); a re-armed controller clears it, and the axis may "
-                                                    "then only drive back inwards",
-                                                    plant_.steps()));
-      return;
+      plant_.step(interlock_.torque());
+      const model::AxisState& x = plant_.true_state();
+      report(interlock_.check_end_stops(x.q, x.qd));
     }
   }
 
@@ -363,7 +355,7 @@ class PlantDaemon {
           ++commands_;
           if (valid(c)) apply(c);
           answered = true;
-        });
+        }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
         if (take_mirror_commands(k) || !mirror_controller_alive()) mirror_answered = true;
         if (!(answered && mirror_answered) && Clock::monotonic_ns() - last_publish > 500'000'000) {
           if (answered) publish_mirror_state();  // a mirror controller restarted and missed it
@@ -406,19 +398,15 @@ class PlantDaemon {
           applied_seq = c.seq;
           answered = answered || c.seq == k;
           apply(c);
-        });
+        }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
         take_mirror_commands(k);
         const std::int64_t left = t_pub + budget_ns - Clock::monotonic_ns();
         if (answered || left <= 0 || shutdown_.stop_requested()) break;
         waitset_.wait(std::chrono::nanoseconds(left));
       }
       if (!answered) ++deadline_misses_;
-      if (!braked_ && Clock::monotonic_ns() - last_valid_ns > kWatchdogNs) {
-        braked_ = true;
-        fault_ = "watchdog: no valid AxisCommand for 50 ms; axes braked";
-        event_clock_.set_sim_time(now_ns());
-        events_.error("watchdog", fmt::format("{} (step {}, last applied seq {})", fault_, k, applied_seq));
-      }
+      if (!interlock_.braked() && Clock::monotonic_ns() - last_valid_ns > kWatchdogNs)
+        report(interlock_.watchdog(fmt::format("no valid AxisCommand for 50 ms (last applied seq {})", applied_seq)));
       mirror_watchdog();
       if (k % 100 == 0) {
         latency_.update_percentiles();
@@ -473,16 +461,14 @@ class PlantDaemon {
   dds::WaitSet waitset_;
   dds::ReadCondition command_ready_, mirror_ready_;
   double mirror_v_ = 0;
-  std::string mirror_fault_;
+  MirrorFault mirror_fault_;
   std::uint64_t mirror_applied_seq_ = 0, mirror_rejected_ = 0;
   std::int64_t mirror_last_valid_ns_ = 0;
   bool mirror_seen_ = false;
   mirror::MirrorMeasurement mirror_measured_;
   long mirror_measured_step_ = -1;
   long steps_limit_ = -1;
-  bool braked_ = true;
-  std::string fault_;
-  Eigen::Vector2d u_ = Eigen::Vector2d::Zero();
+  plant::Interlock interlock_{!opts_.scenario};  ///< a scenario run starts moving at once; otherwise brakes on until commanded
   std::uint64_t commands_ = 0, rejected_ = 0, deadline_misses_ = 0;
   LatencyStats latency_;
   model::AxisState measured_;

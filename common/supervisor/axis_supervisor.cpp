@@ -1,0 +1,673 @@
+#include "supervisor/axis_supervisor.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "service/operator_args.hpp"
+
+namespace lmt::supervisor {
+namespace {
+
+constexpr double kRad = std::numbers::pi / 180.0;
+constexpr double kArcsec = kRad / 3600.0;
+/// A track's samples older than this at first sight are history (a restart receives the
+/// stream's durable samples): a track is adopted only near now.
+constexpr double kLatePastSample_s = 1.0;
+/// Status is published on every change and every this many steps (10 Hz at 1 kHz).
+constexpr std::uint64_t kStatusEvery = 100;
+
+/// Logs the first 10 occurrences of a kind, then every 1000th.
+bool rate_limited(std::uint64_t n) { return n < 10 || n % 1000 == 0; }
+
+}  // namespace
+
+const char* fault_code_name(FaultCode c) {
+  switch (c) {
+    case FaultCode::none: return "NONE";
+    case FaultCode::watchdog: return "WATCHDOG";
+    case FaultCode::estop: return "ESTOP";
+    case FaultCode::end_stop: return "END_STOP";
+    case FaultCode::soft_limit: return "SOFT_LIMIT";
+    case FaultCode::stall: return "STALL";
+  }
+  return "?";
+}
+
+const char* state_name(State s) {
+  switch (s) {
+    case State::idle: return "idle";
+    case State::slewing: return "slewing";
+    case State::parking: return "parking";
+    case State::parked: return "parked";
+    case State::stopping: return "stopping";
+    case State::acquiring: return "acquiring";
+    case State::tracking: return "tracking";
+    case State::holding: return "holding";
+    case State::reference_lost: return "reference_lost";
+    case State::fault: return "fault";
+    case State::estop: return "estop";
+  }
+  return "?";
+}
+
+const char* mode_name(Mode m) {
+  switch (m) {
+    case Mode::idle: return "IDLE";
+    case Mode::slewing: return "SLEWING";
+    case Mode::tracking: return "TRACKING";
+    case Mode::holding: return "HOLDING";
+    case Mode::fault: return "FAULT";
+  }
+  return "?";
+}
+
+Mode AxisSupervisor::mode_of(State s) {
+  switch (s) {
+    case State::idle: return Mode::idle;
+    case State::slewing:
+    case State::parking:
+    case State::stopping:
+    case State::acquiring: return Mode::slewing;
+    case State::tracking: return Mode::tracking;
+    case State::parked:
+    case State::holding:
+    case State::reference_lost: return Mode::holding;
+    case State::fault:
+    case State::estop: return Mode::fault;
+  }
+  return Mode::fault;
+}
+
+AxisSupervisor::AxisSupervisor(const SupervisorConfig& config, const model::MountModel& model, CommandDesk& desk,
+                               Outputs& out)
+    : config_(config),
+      bank_(model, config.controllers, config.telescope.limits.u_max),
+      limits_(config.telescope.limits),
+      limits_plan_(motion::axis_limits(config.telescope.limits)),
+      desk_(desk),
+      out_(out),
+      stall_budget_(config.stall_recoveries, config.stall_window_s) {
+  if (config_.direct_track) state_ = State::tracking;  // the scenario's track, from t = 0, without an operator
+  desk_.own_long("slew", [this](const std::string& id, const Json& a) { return do_slew(id, a); });
+  desk_.own("stop", [this](const Json& a) { do_stop(a); });
+  desk_.own("estop", [this](const Json& a) { do_estop(a); });
+  desk_.own("reset", [this](const Json& a) { do_reset(a); });
+  desk_.own("offset", [this](const Json& a) { do_offset(a); });
+  desk_.own_long("park", [this](const std::string& id, const Json& a) { return do_park(id, a); });
+  desk_.own("unpark", [this](const Json& a) { do_unpark(a); });
+  desk_.own("controller", [this](const Json& a) { do_controller(a); });
+  desk_.own("gains", [this](const Json& a) { do_gains(a); });
+}
+
+// ---- references -----------------------------------------------------------------------------
+
+void AxisSupervisor::reference(const TrackSample& r) {
+  if (!(r.q.allFinite() && r.qd.allFinite() && r.qdd.allFinite())) {  // before it can start anything
+    if (rate_limited(++bad_references_))
+      spdlog::warn("TrackReference seq {} of track {}: q/qd/qdd not finite; ignored ({} so far)", r.seq, r.track_id,
+                   bad_references_);
+    return;
+  }
+  if (r.track_id != track_.id()) {
+    if (ignored_tracks_.count(r.track_id)) return;
+    if (r.track_id < track_.id()) {
+      if (rate_limited(++old_samples_))
+        spdlog::warn("TrackReference of track {} ignored: an older track than the current {}", r.track_id, track_.id());
+      return;
+    }
+    const TimeNs now = last_ ? last_->t_ns : 0;
+    // History: a track is adopted at its first sample near now, and only if it is still streamed.
+    if (!config_.direct_track && r.t_ns < now - seconds_to_ns(kLatePastSample_s)) {
+      if (r.last) ignored_tracks_.insert(r.track_id);  // it ended before now
+      return;
+    }
+    if (state_ == State::estop || state_ == State::parked) {
+      spdlog::warn("track {} of '{}' not followed: {}", r.track_id, r.target,
+                   state_ == State::estop ? "the emergency stop is latched (reset first)"
+                                          : "the mount is parked (unpark first)");
+      ignored_tracks_.insert(r.track_id);
+      return;
+    }
+    const bool resumed = !config_.direct_track && steps_ > 0 && track_.id() == 0 && started_by_restart_;
+    track_.start(r);
+    offset_.setZero();  // an offset belongs to the track it was set on
+    target_ = r.target;
+    logged_extrapolation_ = false;
+    if (state_ == State::fault) rearm("track");
+    const std::string what = fmt::format("track {} of '{}'", track_.id(), target_);
+    if (config_.direct_track) {
+      // The paper's experiment: the law is driven straight onto the star from the mount's
+      // initial state, as in the batch simulator.
+      enter(State::tracking, "new " + what);
+    } else {
+      begin_acquire((resumed ? "resuming " : "new ") + what);
+      if (resumed)
+        event(Severity::info, "track_resumed",
+              "restarted: resuming " + what + " found streaming; joining it from the mount's state");
+    }
+  }
+  std::string why;
+  if (!track_.add(r, why)) spdlog::warn("TrackReference seq {} of track {} ignored: {}", r.seq, r.track_id, why);
+}
+
+double AxisSupervisor::track_time(const Measured& s) const {
+  return config_.direct_track ? t_law(s) - static_cast<double>(track_.t0_ns() - run_start_ns_) * 1e-9
+                              : static_cast<double>(s.t_ns - track_.t0_ns()) * 1e-9;
+}
+
+std::optional<astro::ReferencePoint> AxisSupervisor::track_point(const Measured& s) {
+  bool extrapolated = false;
+  auto p = track_.at(track_time(s), &extrapolated);
+  if (extrapolated && !logged_extrapolation_)
+    spdlog::warn("track {}: no reference past {:.1f} s; extrapolating the last sample", track_.id(), track_.last_t_s());
+  logged_extrapolation_ = extrapolated;
+  return p;
+}
+
+void AxisSupervisor::plant_liveliness(int alive) {
+  if (alive == plant_alive_seen_) return;
+  if (alive == 0 && plant_alive_seen_ > 0) {
+    plant_lost_ = true;
+    event(Severity::error, "plant_lost",
+          "no AxisState writer alive (500 ms liveliness lease): lmt-plant lost; its brakes hold the mount");
+  } else if (alive > 0 && plant_lost_) {
+    plant_lost_ = false;
+    event(Severity::info, "plant_back", "an AxisState writer is alive again");
+  }
+  plant_alive_seen_ = alive;
+}
+
+// ---- the control step -------------------------------------------------------------------------
+
+AxisSupervisor::Step AxisSupervisor::step(const Measured& s, bool hold_without_reference) {
+  if (!(s.x.q.allFinite() && s.x.qd.allFinite())) {
+    if (rate_limited(++bad_states_))
+      spdlog::warn("AxisState seq {}: q/qd not finite; not answered ({} so far)", s.seq, bad_states_);
+    return {Outcome::invalid, {}};
+  }
+  if (last_ && s.seq + 1 < last_->seq) plant_restarted(s);
+  if (!first_state_ns_) first_state(s);
+  last_ = s;
+  std::optional<control::Reference> r = follow(s);
+  if (!r && !hold_without_reference) return {Outcome::no_reference, {}};
+  ref_valid_ = r.has_value() && enabled();
+  // Realtime, the reference not here yet: hold where the mount is (not on target).
+  if (!r) r = control::Reference{s.x.q, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+  bool enable = enabled();
+  Eigen::Vector2d u = enable ? bank_.update(t_law(s), s.x, *r) : Eigen::Vector2d::Zero();
+  // The soft limits, last, after whichever law: brake rather than go on.
+  if (enable && config_.limits) {
+    if (const auto why = limits_.violation(s.x)) {
+      enable = false;
+      u.setZero();
+      event(Severity::error, "soft_limit", "soft limit: " + *why + "; axes braked. 'reset', then slew back inside");
+      latch_fault(FaultCode::soft_limit, "soft limit: " + *why);
+    }
+  }
+  Drive d;
+  d.t_ns = s.t_ns;
+  d.seq = s.seq;
+  d.tau = u;
+  d.enable = enable;
+  d.clear_fault = enable && rearm_pending_;
+  d.estop = state_ == State::estop;
+  ++steps_;
+  r_ = *r;
+  err_ = r->q - s.x.q;
+  if (s.fault && !plant_fault_seen_) spdlog::warn("plant reports a fault: {}", s.fault_reason);
+  plant_fault_seen_ = s.fault;
+  if (!s.fault) rearm_pending_ = false;  // the plant has cleared it (or never had one)
+  if (s.fault && !rearm_pending_ && state_ != State::fault && state_ != State::estop && !recover_from_stall(s))
+    latch_fault(s.fault_code, "plant fault: " + s.fault_reason +
+                                  "; waiting for an operator command (reset, track, slew, stop)");
+  if (steps_ % kStatusEvery == 0) publish_status();
+  return {Outcome::answered, d};
+}
+
+std::optional<control::Reference> AxisSupervisor::follow(const Measured& s) {
+  switch (state_) {
+    case State::tracking: {
+      const auto p = track_point(s);
+      if (!p) {
+        if (!track_.has_samples() || track_time(s) <= track_.last_t_s()) return std::nullopt;  // not here yet
+        if (track_.ended()) {
+          event(Severity::info, "track_complete",
+                fmt::format("track {} of '{}' complete; stopping", track_.id(), target_));
+          return begin_stop(s, State::holding, "track of '" + target_ + "' ended");
+        }
+        event(Severity::warning, "reference_lost",
+              fmt::format("track {} of '{}': no reference for {} s past the last sample; stopped (the track is "
+                          "acquired again when its reference returns)",
+                          track_.id(), target_, Track::kReferenceTimeout_s));
+        return begin_stop(s, State::reference_lost, "reference lost");
+      }
+      const Eigen::Vector2d q = p->q + offset_;
+      if (config_.limits && !limits_.contains(q)) {
+        if (q[1] < limits_.lo()[1])
+          event(Severity::warning, "target_set",
+                fmt::format("'{}' set below the altitude limit {:.4f} deg at {}; track {} ended, stopping", target_,
+                            config_.telescope.limits.min_altitude_deg, format_utc_iso8601(s.t_ns, 1), track_.id()));
+        else
+          event(Severity::warning, "soft_limit",
+                fmt::format("track {} of '{}' leaves the soft limits: {}; stopping", track_.id(), target_,
+                            *limits_.outside(q)));
+        track_.end();
+        return begin_stop(s, State::holding, "the track left the soft limits");
+      }
+      return control::Reference{q, p->qd, p->qdd};
+    }
+    case State::acquiring:
+      // The join is planned at the first state the track's reference covers.
+      if (!motion_ && !start_acquire(s)) return state_ == State::acquiring ? std::nullopt : follow(s);
+      return follow_motion(s);
+    case State::slewing:
+    case State::parking:
+    case State::stopping:
+      return follow_motion(s);
+    case State::reference_lost:
+      if (!track_.ended() && track_point(s)) {
+        event(Severity::info, "reference_back",
+              fmt::format("track {} of '{}': its reference is back; acquiring it again", track_.id(), target_));
+        begin_acquire("reference back");
+        return follow(s);
+      }
+      if (motion_) return follow_motion(s);
+      return control::Reference{hold_, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+    case State::holding:
+    case State::parked:
+      return control::Reference{hold_, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+    case State::idle:
+    case State::fault:
+    case State::estop:
+      return control::Reference{s.x.q, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
+  }
+  return std::nullopt;
+}
+
+/// The planned motion of slewing, parking, stopping, acquiring (once planned) and the stop of
+/// reference_lost; at its end, the state it leads to.
+std::optional<control::Reference> AxisSupervisor::follow_motion(const Measured& s) {
+  const double t = t_law(s);
+  std::optional<astro::ReferencePoint> target;
+  if (motion_->onto_track) {
+    target = track_point(s);
+    if (!target) {  // the track's reference is gone (or ended) before the join completed
+      motion_.reset();
+      if (track_.ended()) return begin_stop(s, State::holding, "the track's reference ended during its acquisition");
+      event(Severity::warning, "reference_lost",
+            fmt::format("track {} of '{}': no reference for {} s past the last sample while acquiring it; stopped",
+                        track_.id(), target_, Track::kReferenceTimeout_s));
+      return begin_stop(s, State::reference_lost, "the track's reference ended during its acquisition");
+    }
+    target->q += offset_;
+  }
+  const auto p = target ? motion_->plan.at(t, *target) : motion_->plan.at(t);
+  if (t >= motion_->plan.end_s()) {
+    if (motion_->onto_track) {
+      motion_.reset();
+      enter(State::tracking, fmt::format("on track {} of '{}'", track_.id(), target_));
+    } else {
+      hold_ = motion_->plan.at(motion_->plan.end_s()).q;
+      const std::string purpose = motion_->purpose;
+      motion_.reset();
+      if (state_ == State::reference_lost) {
+        spdlog::info("stopped; waiting for the reference of track {}", track_.id());
+      } else {
+        end_slew_command(AckState::complete, "");
+        enter(state_ == State::parking ? State::parked : State::holding,
+              state_ == State::parking ? "parked" : purpose + " complete");
+      }
+    }
+  }
+  return control::Reference{p.q, p.qd, p.qdd};
+}
+
+/// The first state this supervisor sees. After a restart of the controller it tells what the
+/// plant holds: a latched emergency stop stays latched here; a watchdog fault (the previous
+/// controller stopped answering) is cleared, since this start is its remedy, and a track still
+/// streaming is resumed.
+void AxisSupervisor::first_state(const Measured& s) {
+  first_state_ns_ = s.t_ns;
+  run_start_ns_ = s.t_ns - seconds_to_ns(t_law(s));
+  if (config_.direct_track) return;
+  started_by_restart_ = s.commands_received > 0;  // another controller commanded this plant before
+  if (!s.fault) return;
+  if (s.fault_code == FaultCode::estop) {
+    state_ = State::estop;
+    fault_code_ = FaultCode::estop;
+    event(Severity::warning, "estop_latched", "started with the plant's emergency stop latched; it stays until 'reset'");
+  } else if (s.fault_code == FaultCode::watchdog) {
+    rearm_pending_ = true;
+    hold_ = s.x.q;
+    state_ = State::holding;
+    event(Severity::info, "recovered",
+          "started with the plant braked by its watchdog (the previous controller stopped answering): cleared; "
+          "holding the current position, resuming any track streaming");
+  }
+}
+
+/// The plant's watchdog braked the axes while this supervisor was in charge: it gave no valid
+/// command for 50 ms (stalled: a loaded host, a swap storm), and answers again now. That is
+/// safe to resume from the braked state, at most stall_recoveries times in stall_window_s;
+/// beyond that, or for any other fault, the fault stays latched for the operator. Returns
+/// whether it re-armed.
+bool AxisSupervisor::recover_from_stall(const Measured& s) {
+  if (config_.direct_track || state_ == State::idle || s.fault_code != FaultCode::watchdog) return false;
+  if (!stall_budget_.take(s.t_ns)) {
+    event(Severity::error, "stall_fault",
+          fmt::format("the plant's watchdog braked the axes again ({} recoveries within {} s already): latched until "
+                      "an operator's command",
+                      stall_budget_.used(), stall_budget_.window_s()));
+    latch_fault(FaultCode::stall, "stalled: the plant's watchdog braked the axes " +
+                                      std::to_string(stall_budget_.used() + 1) + " times within " +
+                                      format_number(stall_budget_.window_s()) + " s");
+    return true;  // latched here, as STALL
+  }
+  rearm_pending_ = true;
+  event(Severity::warning, "recovered",
+        fmt::format("the plant's watchdog braked the axes (this controller gave no valid command for 50 ms: stalled); "
+                    "running again, re-armed ({} of {} within {} s) and re-planning the {} from the braked state",
+                    stall_budget_.used(), stall_budget_.count(), stall_budget_.window_s(), mode_name(mode())));
+  replan(s, "recovered from a stall");
+  return true;
+}
+
+/// The plant's step count went back: lmt-plant restarted (its state may differ from before).
+void AxisSupervisor::plant_restarted(const Measured& s) {
+  event(Severity::warning, "plant_restarted",
+        fmt::format("lmt-plant restarted (step {} after {}); re-planning the {} from its state", s.seq, last_->seq,
+                    mode_name(mode())));
+  last_ = s;
+  run_start_ns_ = s.t_ns - seconds_to_ns(t_law(s));
+  if (!config_.direct_track) replan(s, "lmt-plant restarted");
+}
+
+void AxisSupervisor::replan(const Measured& s, const std::string& why) {
+  switch (state_) {
+    case State::tracking:
+    case State::acquiring:
+      begin_acquire(why);
+      return;
+    case State::slewing:
+    case State::parking:
+    case State::stopping:
+    case State::holding:
+    case State::parked: {
+      const bool moving = motion_.has_value();
+      const Eigen::Vector2d to = moving ? motion_->plan.at(motion_->plan.end_s()).q : hold_;
+      const std::string purpose = moving ? motion_->purpose : "restore";
+      plan_fixed(s, to, purpose);
+      const State next = state_ == State::parked ? State::parking : state_ == State::holding ? State::stopping : state_;
+      enter(next, fmt::format("{}: {} to {:.4f} {:.4f} deg re-planned ({:.1f} s)", why, purpose, to[0] / kRad,
+                              to[1] / kRad, motion_->plan.duration_s()));
+      return;
+    }
+    case State::reference_lost:
+      if (motion_) plan_fixed(s, motion_->plan.at(motion_->plan.end_s()).q, "stop");
+      else plan_fixed(s, hold_, "restore");
+      return;
+    case State::idle:
+    case State::fault:
+    case State::estop:
+      return;
+  }
+}
+
+// ---- planned motion ---------------------------------------------------------------------------
+
+/// Acquiring the current track: planned at the first state its reference covers.
+void AxisSupervisor::begin_acquire(const std::string& why) {
+  motion_.reset();
+  end_slew_command(AckState::failed, "superseded: " + why);
+  enter(State::acquiring, why + ": acquiring the track");
+}
+
+bool AxisSupervisor::start_acquire(const Measured& s) {
+  const double tt = track_time(s);
+  const auto target = track_point(s);
+  if (!target || !track_.known_ahead(tt)) return false;
+  astro::ReferencePoint t = *target;
+  t.q += offset_;
+  try {
+    const motion::TargetBounds b = track_.bounds(config_.telescope.limits, tt);
+    Eigen::Vector2d qd = s.x.qd;
+    for (int i = 0; i < 2; ++i) {  // inside the velocity room the target leaves
+      const double room = (1 - 1e-9) * (limits_plan_[i].v - b.v[i]);
+      qd[i] = t.qd[i] + std::clamp(qd[i] - t.qd[i], -room, room);
+    }
+    motion_.emplace(Motion{motion::JoinPlan(t_law(s), s.x.q, qd, t, limits_plan_, b), true, "acquire"});
+  } catch (const ConfigError& e) {
+    event(Severity::error, "acquire_failed",
+          fmt::format("track {} of '{}' cannot be joined: {}", track_.id(), target_, e.what()));
+    begin_stop(s, State::holding, "the track cannot be joined");
+    return false;
+  }
+  spdlog::info("acquiring track {} of '{}': join planned over {:.2f} s", track_.id(), target_,
+               motion_->plan.duration_s());
+  return true;
+}
+
+void AxisSupervisor::plan_fixed(const Measured& s, const Eigen::Vector2d& to, const std::string& purpose) {
+  Eigen::Vector2d qd = s.x.qd;
+  for (int i = 0; i < 2; ++i) {  // a law may exceed the planner's velocity by a hair
+    const double room = (1 - 1e-9) * limits_plan_[i].v;
+    qd[i] = std::clamp(qd[i], -room, room);
+  }
+  motion_.emplace(Motion{motion::JoinPlan::to_fixed(t_law(s), s.x.q, qd, to, limits_plan_), false, purpose});
+}
+
+/// A controlled deceleration from the state to rest within the planner's limits, then `then`
+/// (holding, or reference_lost) where it ends. Returns the reference at this instant.
+control::Reference AxisSupervisor::begin_stop(const Measured& s, State then, const std::string& why) {
+  end_slew_command(AckState::failed, "interrupted: " + why);
+  Eigen::Vector2d to = s.x.q;
+  for (int i = 0; i < 2; ++i) {
+    const double v = std::clamp(s.x.qd[i], -limits_plan_[i].v, limits_plan_[i].v);
+    to[i] += motion::stopping_distance(v, limits_plan_[i]);
+  }
+  plan_fixed(s, to, "stop");
+  hold_ = to;
+  enter(then == State::reference_lost ? State::reference_lost : State::stopping,
+        fmt::format("{}: decelerating to rest in {:.2f} s", why, motion_->plan.duration_s()));
+  const auto p = motion_->plan.at(t_law(s));
+  return control::Reference{p.q, p.qd, p.qdd};
+}
+
+// ---- operator commands ------------------------------------------------------------------------
+
+const Measured& AxisSupervisor::require_state() const {
+  if (!last_) throw ConfigError("no AxisState received yet (is lmt-plant running?)");
+  return *last_;
+}
+
+/// Motion is refused while the emergency stop is latched or the mount is parked; the reason
+/// says what would work.
+void AxisSupervisor::require_movable(const std::string& what) const {
+  require_state();
+  if (state_ == State::estop) throw ConfigError(what + ": the emergency stop is latched; send 'reset' first");
+  if (state_ == State::parked) throw ConfigError(what + ": the mount is parked; send 'unpark' first");
+}
+
+/// A slew completes when the planned motion has ended; another motion command fails it. The
+/// azimuth is reached at its axis angle inside the cable-wrap range nearest the mount's.
+double AxisSupervisor::do_slew(const std::string& id, const Json& args) {
+  const auto a = service::parse_slew(args, config_.telescope.limits);
+  require_movable("slew");
+  return start_slew(id, a.az_deg, a.alt_deg, State::slewing);
+}
+
+/// Slews to the park position of telescope.json and stays there, refusing motion until 'unpark'.
+double AxisSupervisor::do_park(const std::string& id, const Json& args) {
+  service::parse_no_args(args, "park");
+  require_state();
+  if (state_ == State::estop) throw ConfigError("park: the emergency stop is latched; send 'reset' first");
+  if (state_ == State::parked) throw ConfigError("park: already parked");
+  const auto& park = config_.telescope.limits.park_deg;
+  return start_slew(id, park[0], park[1], State::parking);
+}
+
+double AxisSupervisor::start_slew(const std::string& id, double az, double alt, State to_state) {
+  const Measured& s = *last_;
+  const std::string purpose = to_state == State::parking ? "park" : "slew";
+  const Eigen::Vector2d to(limits_.azimuth_axis_angle(az * kRad, s.x.q[0]), alt * kRad);
+  plan_fixed(s, to, purpose);
+  target_ = to_state == State::parking ? "park" : fmt::format("az {:.4f} alt {:.4f}", az, alt);
+  track_.end();  // a slew leaves the track
+  if (state_ == State::fault) rearm(purpose);
+  end_slew_command(AckState::failed, "superseded by " + purpose + " " + id);
+  slew_command_ = id;
+  enter(to_state, fmt::format("{} to {} (axis angles {:.4f} {:.4f} deg, {:.1f} s)", purpose, target_, to[0] / kRad,
+                              to[1] / kRad, motion_->plan.duration_s()));
+  return motion_->plan.duration_s();
+}
+
+void AxisSupervisor::end_slew_command(AckState state, const std::string& reason) {
+  if (slew_command_.empty()) return;
+  const std::string id = std::exchange(slew_command_, std::string());
+  desk_.ack(id, state, reason);
+  spdlog::info("slew {}: {}{}", id, state == AckState::complete ? "complete" : "failed: ", reason);
+}
+
+/// A controlled deceleration: a planned stop from the current velocity to rest, within the slew
+/// limits (hold where it ends); at rest already, hold the current position.
+void AxisSupervisor::do_stop(const Json& args) {
+  service::parse_no_args(args, "stop");
+  const Measured& s = require_state();
+  if (state_ == State::estop)
+    throw ConfigError("stop: the emergency stop is latched (the axes are braked); send 'reset' first");
+  if (state_ == State::parked) {  // at rest already, and stays parked
+    spdlog::info("stop: parked, at rest");
+    return;
+  }
+  track_.end();  // a stop leaves the track
+  const bool braked = state_ == State::fault || state_ == State::idle;
+  if (state_ == State::fault) rearm("stop");
+  if (braked || s.x.qd.cwiseAbs().maxCoeff() < 1e-9) {
+    end_slew_command(AckState::failed, "interrupted: stop");
+    motion_.reset();
+    hold_ = s.x.q;
+    enter(State::holding, "stop: holding the current position");
+    return;
+  }
+  begin_stop(s, State::holding, "stop");
+}
+
+/// Immediate brake: the supervisor asks for nothing (the plant brakes the axes and latches the
+/// stop, so that it outlives this controller) until 'reset'.
+void AxisSupervisor::do_estop(const Json& args) {
+  service::parse_no_args(args, "estop");
+  motion_.reset();
+  track_.end();
+  end_slew_command(AckState::failed, "interrupted: emergency stop");
+  fault_code_ = FaultCode::estop;
+  enter(State::estop, "emergency stop by the operator; axes braked until 'reset'");
+}
+
+/// Clears a latched emergency stop or plant fault; the mount then holds where it is.
+void AxisSupervisor::do_reset(const Json& args) {
+  service::parse_no_args(args, "reset");
+  const Measured& s = require_state();
+  if (state_ != State::fault && state_ != State::estop)
+    throw ConfigError(std::string("reset: nothing to reset (mode ") + mode_name(mode()) + ", no fault latched)");
+  rearm("reset");
+  motion_.reset();
+  hold_ = s.x.q;
+  fault_code_ = FaultCode::none;
+  enter(State::holding, "reset: holding the current position");
+}
+
+/// A pointing offset added to the track's reference, az and alt in arcsec (absolute: 0 0 clears
+/// it). Only while tracking; cleared by a new track.
+void AxisSupervisor::do_offset(const Json& args) {
+  const auto [daz, dalt] = service::parse_offset(args, config_.telescope.limits);
+  if (state_ != State::tracking)
+    throw ConfigError(std::string("offset: only while tracking (mode ") + mode_name(mode()) + "); start a track first");
+  if (track_.has_samples()) {
+    const Eigen::Vector2d q = track_.last_q() + Eigen::Vector2d(daz, dalt) * kArcsec;
+    if (const auto why = limits_.outside(q)) throw ConfigError("offset: would take the " + *why);
+  }
+  offset_ = {daz * kArcsec, dalt * kArcsec};
+  spdlog::info("pointing offset now az {} arcsec, alt {} arcsec", format_number(daz), format_number(dalt));
+  publish_status();
+}
+
+void AxisSupervisor::do_unpark(const Json& args) {
+  service::parse_no_args(args, "unpark");
+  if (state_ != State::parked)
+    throw ConfigError(state_ == State::parking ? "unpark: still slewing to the park position; wait for it, or 'stop'"
+                                               : "unpark: the mount is not parked");
+  enter(State::holding, "unparked: motion commands accepted again");
+}
+
+void AxisSupervisor::do_controller(const Json& args) {
+  const std::string name = service::parse_controller(args);
+  bank_.request_switch(name);
+  spdlog::info("control law {} -> {} at the next control step", bank_.active(), name);
+}
+
+void AxisSupervisor::do_gains(const Json& args) {
+  const auto g = service::parse_gains(args);
+  bank_.configure(g.controller, g.gains);  // validates all first; ConfigError -> rejected, nothing changed
+  spdlog::info("gains of {} now {}", g.controller, bank_.gains(g.controller).dump());
+}
+
+// ---- state and outputs ------------------------------------------------------------------------
+
+void AxisSupervisor::enter(State s, const std::string& why) {
+  // A slew command ends with the motion it started: COMPLETE is answered before this, so any
+  // other change of state fails it.
+  if (s != State::slewing && s != State::parking) end_slew_command(AckState::failed, "interrupted: " + why);
+  if (s != state_) spdlog::info("state {} -> {} ({}): {}", state_name(state_), state_name(s), mode_name(mode_of(s)), why);
+  else spdlog::info("state {}: {}", state_name(s), why);
+  if (s != State::fault && s != State::estop) fault_code_ = FaultCode::none;
+  state_ = s;
+  publish_status();
+}
+
+void AxisSupervisor::latch_fault(FaultCode code, const std::string& why) {
+  motion_.reset();
+  track_.end();
+  fault_code_ = code;
+  enter(State::fault, why);
+}
+
+/// An operator's command after a plant fault: the next commands ask the plant to clear it.
+void AxisSupervisor::rearm(const std::string& by) {
+  rearm_pending_ = true;
+  spdlog::info("re-armed by '{}': asking the plant to clear its fault", by);
+}
+
+void AxisSupervisor::event(Severity severity, const std::string& code, const std::string& text) {
+  out_.event(last_ ? last_->t_ns : 0, severity, code, text);
+}
+
+const Status& AxisSupervisor::status() {
+  Status& st = status_;
+  st.t_ns = last_ ? last_->t_ns : 0;
+  st.state = state_;
+  st.mode = mode();
+  st.controller = std::string(bank_.active());
+  st.target = target_;
+  st.q = last_ ? last_->x.q : Eigen::Vector2d::Zero();
+  st.qd = last_ ? last_->x.qd : Eigen::Vector2d::Zero();
+  st.ref = r_.q;
+  st.err_arcsec = err_ / kArcsec;
+  const double tol = config_.telescope.limits.on_target_arcsec;
+  st.on_target = (st.mode == Mode::tracking || st.mode == Mode::holding) && last_ && ref_valid_ &&
+                 std::abs(st.err_arcsec[0]) < tol && std::abs(st.err_arcsec[1]) < tol;
+  st.fault = last_ && last_->fault;
+  st.fault_reason = last_ ? last_->fault_reason : "";
+  st.fault_code = st.mode == Mode::fault ? fault_code_ : last_ ? last_->fault_code : FaultCode::none;
+  st.steps = steps_;
+  st.switches = static_cast<std::uint64_t>(bank_.switches());
+  st.parked = state_ == State::parked;
+  st.estop = state_ == State::estop;
+  st.offset_arcsec = offset_ / kArcsec;
+  return st;
+}
+
+void AxisSupervisor::publish_status() { out_.status(status()); }
+
+}  // namespace lmt::supervisor

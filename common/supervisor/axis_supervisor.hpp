@@ -1,0 +1,252 @@
+#pragma once
+// The mount's supervisor: the axis controller without transport. It holds the control laws
+// (ControllerBank), the planned motions, the soft limits and the track, and decides each control
+// step what the axes do. Inputs are plain values: the measured state, TrackReference samples,
+// operator commands (through a CommandDesk) and the plant's liveliness; outputs are the torque
+// command, the status, Events and acknowledgements. It has no DDS and no clock of its own: its
+// time is the measured state's. lmt-axis-controller carries it on DDS; lmt-sim runs it in one
+// process (DESIGN.md §1: the same code path).
+//
+// Its modes are one state machine (State). The transition table, state x event -> new state
+// [action]; "moving states" are slewing, parking, stopping, acquiring, tracking, holding,
+// reference_lost:
+//
+//   any but estop, parked   slew (valid)            -> slewing         [plan; fail the previous slew]
+//   any but estop, parked   park                    -> parking         [plan to limits.park_deg]
+//   estop, parked           slew | park | stop      refused ("send 'reset' / 'unpark' first")
+//   moving, at speed        stop                    -> stopping        [planned deceleration to rest]
+//   idle, fault, at rest    stop                    -> holding         [hold where the mount is]
+//   any                     estop                   -> estop           [brake; the plant latches it]
+//   fault, estop            reset                   -> holding         [re-arm; hold where it is]
+//   other                   reset                   refused ("nothing to reset")
+//   tracking                offset                  tracking           [offset added to the track]
+//   other                   offset                  refused ("only while tracking")
+//   parked                  unpark                  -> holding
+//   other                   unpark                  refused
+//   any                     controller | gains      (same)             [law switched / reconfigured]
+//   estop, parked           a new track             (same)             [track not followed]
+//   other                   a new track             -> acquiring       [fail the slew; re-arm a fault]
+//   acquiring               reference covers now    acquiring          [join planned in error space]
+//   acquiring               join cannot be planned  -> stopping        [Event acquire_failed]
+//   acquiring               join ended              -> tracking
+//   slewing                 motion ended            -> holding         [slew COMPLETE]
+//   parking                 motion ended            -> parked          [park COMPLETE]
+//   stopping                motion ended            -> holding
+//   tracking                last sample passed      -> stopping        [Event track_complete]
+//   tracking, acquiring     reference timed out     -> reference_lost  [planned stop; Event reference_lost]
+//   tracking                track leaves the limits -> stopping        [Event target_set | soft_limit]
+//   reference_lost          reference returns       -> acquiring       [Event reference_back]
+//   moving                  soft-limit violation    -> fault           [brake; Event soft_limit]
+//   moving                  plant watchdog fault    (re-planned)       [re-arm, Event recovered;
+//                                                                       3 in 10 min, then -> fault
+//                                                                       STALL, Event stall_fault]
+//   moving                  other plant fault       -> fault           [brake; wait for an operator]
+//   moving                  plant restarted         (re-planned)       [Event plant_restarted]
+//   (first state)           plant's estop latched   -> estop           [Event estop_latched]
+//   (first state)           plant's watchdog fault  -> holding         [re-arm; Event recovered]
+//
+// "Re-planned" re-plans what was being followed from the measured state: a track is acquired
+// again; a slew, park, stop or hold slews again to where it was going. A scenario run (the
+// paper's experiment, `direct_track`) starts in tracking and drives the law straight onto the
+// track, without joins or re-planning.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <unordered_set>
+
+#include "control/bank.hpp"
+#include "motion/limits.hpp"
+#include "motion/profile.hpp"
+#include "supervisor/command_desk.hpp"
+#include "supervisor/fault.hpp"
+#include "supervisor/track.hpp"
+
+namespace lmt::supervisor {
+
+enum class State { idle, slewing, parking, parked, stopping, acquiring, tracking, holding, reference_lost, fault, estop };
+const char* state_name(State s);
+
+/// idl ControllerMode: what operators see.
+enum class Mode { idle, slewing, tracking, holding, fault };
+const char* mode_name(Mode m);
+
+/// idl EventSeverity.
+enum class Severity { info, warning, error };
+
+/// What the plant reports each step (idl AxisState, the fields the supervisor reads).
+struct Measured {
+  TimeNs t_ns = 0;
+  std::uint64_t seq = 0;  ///< the plant's step k; the law runs at t = k h
+  model::AxisState x;
+  bool fault = false;
+  FaultCode fault_code = FaultCode::none;
+  std::string fault_reason;
+  std::uint64_t commands_received = 0;  ///< by the plant, from any controller
+};
+
+/// The answer to one state (idl AxisCommand).
+struct Drive {
+  TimeNs t_ns = 0;
+  std::uint64_t seq = 0;
+  Eigen::Vector2d tau = Eigen::Vector2d::Zero();  ///< N m, |tau_i| <= u_max,i
+  bool enable = false;       ///< false: the plant brakes the axes
+  bool clear_fault = false;  ///< re-armed by an operator's command (or a recovery)
+  bool estop = false;        ///< the operator's emergency stop, latched in the plant
+};
+
+/// idl ControllerStatus.
+struct Status {
+  TimeNs t_ns = 0;
+  State state = State::idle;
+  Mode mode = Mode::idle;
+  std::string controller, target;
+  Eigen::Vector2d q = Eigen::Vector2d::Zero(), qd = Eigen::Vector2d::Zero();
+  Eigen::Vector2d ref = Eigen::Vector2d::Zero(), err_arcsec = Eigen::Vector2d::Zero();
+  bool on_target = false;
+  bool fault = false;  ///< the plant reports one
+  std::string fault_reason;
+  FaultCode fault_code = FaultCode::none;
+  std::uint64_t steps = 0, switches = 0;
+  bool parked = false, estop = false;
+  Eigen::Vector2d offset_arcsec = Eigen::Vector2d::Zero();
+};
+
+/// Where the supervisor's Events and status go (DDS in the daemon, a list in lmt-sim).
+class Outputs {
+ public:
+  virtual ~Outputs() = default;
+  virtual void event(TimeNs t_ns, Severity severity, const std::string& code, const std::string& text) = 0;
+  virtual void status(const Status& status) = 0;
+};
+
+struct SupervisorConfig {
+  model::TelescopeConfig telescope;
+  control::ControllersConfig controllers;
+  double step_s = 0.001;
+  /// The paper's experiment (a scenario without a timeline): tracking from t = 0, the law
+  /// driven straight onto the track, no join, no recovery, no re-planning.
+  bool direct_track = false;
+  /// false only for a scenario with "limits": false.
+  bool limits = true;
+  std::size_t stall_recoveries = 3;  ///< automatic recoveries from a stall ...
+  double stall_window_s = 600.0;     ///< ... within this much time
+};
+
+class AxisSupervisor {
+ public:
+  /// Its commands are owned on `desk` (slew, stop, estop, reset, offset, park, unpark,
+  /// controller, gains); acks go through the desk's sink.
+  AxisSupervisor(const SupervisorConfig& config, const model::MountModel& model, CommandDesk& desk, Outputs& out);
+
+  enum class Outcome {
+    answered,      ///< `drive` holds the answer
+    invalid,       ///< the state is not finite: not answered
+    no_reference,  ///< the track does not cover this instant yet (wait and call again)
+  };
+  struct Step {
+    Outcome outcome = Outcome::invalid;
+    Drive drive;
+  };
+  /// One control step on state s. With `hold_without_reference` (realtime) a state the track
+  /// does not cover yet is answered by holding where the mount is; without it (lockstep, batch)
+  /// the answer waits: no_reference, and nothing of the step is done.
+  Step step(const Measured& s, bool hold_without_reference);
+
+  /// A TrackReference sample.
+  void reference(const TrackSample& r);
+  /// The plant's AxisState writers alive (liveliness): a lost plant, and its return, are Events.
+  void plant_liveliness(int alive);
+
+  State state() const { return state_; }
+  Mode mode() const { return mode_of(state_); }
+  const Status& status();
+  const control::ControllerBank& bank() const { return bank_; }
+  control::ControllerBank& bank() { return bank_; }
+  /// The reference the last answer followed.
+  const control::Reference& last_reference() const { return r_; }
+  std::uint64_t steps() const { return steps_; }
+  const Track& track() const { return track_; }
+
+ private:
+  struct Motion {
+    motion::JoinPlan plan;
+    bool onto_track;
+    std::string purpose;  ///< slew, park, stop, restore, acquire
+  };
+
+  static Mode mode_of(State s);
+  bool enabled() const { return state_ != State::idle && state_ != State::fault && state_ != State::estop; }
+  double t_law(const Measured& s) const { return static_cast<double>(s.seq) * config_.step_s; }
+  double track_time(const Measured& s) const;
+  std::optional<astro::ReferencePoint> track_point(const Measured& s);
+
+  // the control step
+  std::optional<control::Reference> follow(const Measured& s);
+  std::optional<control::Reference> follow_motion(const Measured& s);
+  void first_state(const Measured& s);
+  void plant_restarted(const Measured& s);
+  bool recover_from_stall(const Measured& s);
+  void replan(const Measured& s, const std::string& why);
+
+  // planned motion
+  void begin_acquire(const std::string& why);
+  bool start_acquire(const Measured& s);
+  void plan_fixed(const Measured& s, const Eigen::Vector2d& to, const std::string& purpose);
+  control::Reference begin_stop(const Measured& s, State then, const std::string& why);
+
+  // operator commands, one handler each
+  double do_slew(const std::string& id, const Json& args);
+  void do_stop(const Json& args);
+  void do_estop(const Json& args);
+  void do_reset(const Json& args);
+  void do_offset(const Json& args);
+  double do_park(const std::string& id, const Json& args);
+  void do_unpark(const Json& args);
+  void do_controller(const Json& args);
+  void do_gains(const Json& args);
+  const Measured& require_state() const;
+  void require_movable(const std::string& what) const;
+  double start_slew(const std::string& id, double az_deg, double alt_deg, State to_state);
+  void end_slew_command(AckState state, const std::string& reason);
+
+  // state and outputs
+  void enter(State s, const std::string& why);
+  void latch_fault(FaultCode code, const std::string& why);
+  void rearm(const std::string& by);
+  void event(Severity severity, const std::string& code, const std::string& text);
+  void publish_status();
+
+  SupervisorConfig config_;
+  control::ControllerBank bank_;
+  motion::SoftLimits limits_;
+  std::array<motion::AxisLimits, 2> limits_plan_;  ///< the planner's v, a, j per axis (rad)
+  CommandDesk& desk_;
+  Outputs& out_;
+  RecoveryBudget stall_budget_;
+
+  State state_ = State::idle;
+  FaultCode fault_code_ = FaultCode::none;  ///< in fault / estop: what latched it
+  Track track_;
+  std::unordered_set<std::uint64_t> ignored_tracks_;
+  std::optional<Motion> motion_;  ///< slewing, parking, stopping, reference_lost (its stop), acquiring once planned
+  Eigen::Vector2d hold_ = Eigen::Vector2d::Zero();
+  Eigen::Vector2d offset_ = Eigen::Vector2d::Zero();  ///< rad, added to the track's reference
+  std::string target_;
+  std::string slew_command_;  ///< the slew or park in progress (answered COMPLETE when it ends)
+  std::optional<Measured> last_;
+  std::optional<TimeNs> first_state_ns_;
+  TimeNs run_start_ns_ = 0;
+  bool rearm_pending_ = false;        ///< ask the plant to clear its fault until it has
+  bool plant_fault_seen_ = false;     ///< the plant's fault at the last step (logged on change)
+  bool started_by_restart_ = false;   ///< the plant had been commanded before this supervisor started
+  bool logged_extrapolation_ = false;
+  int plant_alive_seen_ = 0;
+  bool plant_lost_ = false;
+  control::Reference r_;
+  bool ref_valid_ = false;  ///< the last answer followed a real reference (not a stand-in hold)
+  Eigen::Vector2d err_ = Eigen::Vector2d::Zero();
+  std::uint64_t steps_ = 0, bad_states_ = 0, bad_references_ = 0, old_samples_ = 0;
+  Status status_;
+};
+
+}  // namespace lmt::supervisor

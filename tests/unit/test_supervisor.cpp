@@ -1,0 +1,512 @@
+// The mount's supervisor without transport (common/supervisor): every transition of its table,
+// every refusal (a rejected command changes nothing), and properties over random command
+// sequences: the mount never leaves the soft limits, |tau| never exceeds u_max, an estop brakes
+// within one step, every command gets exactly one final acknowledgement.
+#include <gtest/gtest.h>
+
+#include <map>
+#include <numbers>
+#include <random>
+
+#include "plant/interlock.hpp"
+#include "sim/simulation.hpp"
+#include "supervisor/axis_supervisor.hpp"
+
+using namespace lmt;
+using namespace lmt::supervisor;
+
+namespace {
+
+constexpr double kRad = std::numbers::pi / 180.0;
+constexpr double kArcsec = kRad / 3600.0;
+constexpr TimeNs kStart = 1'677'729'600'000'000'000;  // 2023-03-02T04:00:00Z
+
+const sim::Environment& env() {
+  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+  return e;
+}
+
+bool final_state(AckState s) {
+  return s == AckState::complete || s == AckState::rejected || s == AckState::failed || s == AckState::timeout;
+}
+
+/// The supervisor, the plant and its interlock in one process, as lmt-sim wires them, with
+/// commands, track samples and plant faults injected by the test.
+struct Rig : Outputs {
+  struct Ev {
+    Severity severity;
+    std::string code, text;
+  };
+  CommandDesk desk{[this](const Ack& a) { acks.push_back(a); }};
+  model::MountModel model{env().telescope.params};
+  AxisSupervisor sup;
+  plant::MountPlant plant;
+  plant::Interlock interlock{true};
+  std::vector<Ack> acks;
+  std::vector<Ev> events;
+  std::vector<Status> statuses;
+  Drive last;
+  int n_commands = 0;
+  std::uint64_t track_id = 0;
+
+  explicit Rig(const model::AxisState& x0 = {{30 * kRad, 40 * kRad}, {0, 0}})
+      : sup(sim::supervisor_config(env(), nullptr), model, desk, *this), plant(env().telescope.params, {}, x0) {
+    const motion::SoftLimits lim(env().telescope.limits);
+    interlock.set_end_stops(lim.end_stop_lo(), lim.end_stop_hi());
+  }
+  void event(TimeNs, Severity s, const std::string& code, const std::string& text) override {
+    events.push_back({s, code, text});
+  }
+  void status(const Status& s) override { statuses.push_back(s); }
+
+  TimeNs now() const { return kStart + seconds_to_ns(plant.t()); }
+  Measured measured() {
+    Measured m;
+    m.t_ns = now();
+    m.seq = static_cast<std::uint64_t>(plant.steps());
+    m.x = plant.measure();
+    m.fault = interlock.fault().latched();
+    m.fault_code = interlock.fault().code;
+    m.fault_reason = interlock.fault().reason;
+    m.commands_received = m.seq;
+    return m;
+  }
+  void step() {
+    const auto a = sup.step(measured(), true);
+    ASSERT_EQ(a.outcome, AxisSupervisor::Outcome::answered);
+    last = a.drive;
+    interlock.apply({a.drive.tau, a.drive.enable, a.drive.clear_fault, a.drive.estop});
+    if (interlock.braked()) plant.step_braked();
+    else {
+      plant.step(interlock.torque());
+      interlock.check_end_stops(plant.true_state().q, plant.true_state().qd);
+    }
+  }
+  void run(double seconds) {
+    const long n = std::lround(seconds / 0.001);
+    for (long k = 0; k < n; ++k) step();
+  }
+  /// Sends a command; returns the acks it got at once.
+  std::vector<Ack> command(const std::string& name, const Json& args = Json::object()) {
+    const std::string id = "c" + std::to_string(++n_commands);
+    const std::size_t before = acks.size();
+    desk.handle(id, name, args.dump());
+    return {acks.begin() + static_cast<long>(before), acks.end()};
+  }
+  std::vector<AckState> acks_of(const std::string& id) const {
+    std::vector<AckState> v;
+    for (const auto& a : acks)
+      if (a.command_id == id) v.push_back(a.state);
+    return v;
+  }
+  bool has_event(const std::string& code) const {
+    for (const auto& e : events)
+      if (e.code == code) return true;
+    return false;
+  }
+  /// A track at constant rates from (az, alt) now, `seconds` long, samples up to `until_s` fed.
+  void feed_track(double az_deg, double alt_deg, double daz_deg_s, double dalt_deg_s, double from_s, double until_s,
+                  bool last_at_until = false, std::uint64_t id = 0) {
+    if (id == 0) id = track_id;
+    for (int k = static_cast<int>(std::lround(from_s / 0.1)); k <= std::lround(until_s / 0.1); ++k) {
+      TrackSample s;
+      s.track_id = id;
+      s.seq = static_cast<std::uint64_t>(k);
+      const double t = k * 0.1;
+      s.t_ns = static_cast<TimeNs>(id) + seconds_to_ns(t);
+      s.q = {(az_deg + daz_deg_s * t) * kRad, (alt_deg + dalt_deg_s * t) * kRad};
+      s.qd = {daz_deg_s * kRad, dalt_deg_s * kRad};
+      s.target = "test star";
+      s.last = last_at_until && k == std::lround(until_s / 0.1);
+      sup.reference(s);
+    }
+  }
+  std::uint64_t new_track() { return track_id = static_cast<std::uint64_t>(now()); }
+};
+
+/// A rejected command changes nothing: state, status and the mount's motion are as before.
+void expect_refused(Rig& rig, const std::string& name, const Json& args, const std::string& needle) {
+  const State before = rig.sup.state();
+  const Status st = rig.sup.status();
+  const auto acks = rig.command(name, args);
+  ASSERT_EQ(acks.size(), 1u) << name;
+  EXPECT_EQ(acks[0].state, AckState::rejected) << name;
+  EXPECT_NE(acks[0].reason.find(needle), std::string::npos) << acks[0].reason;
+  EXPECT_EQ(rig.sup.state(), before) << name;
+  const Status after = rig.sup.status();
+  EXPECT_EQ(after.target, st.target);
+  EXPECT_EQ(after.offset_arcsec, st.offset_arcsec);
+  EXPECT_EQ(after.controller, st.controller);
+}
+
+}  // namespace
+
+TEST(Supervisor, StartsIdleBrakedAndRefusesWhatNeedsAState) {
+  Rig rig;
+  EXPECT_EQ(rig.sup.state(), State::idle);
+  expect_refused(rig, "slew", {{"az_deg", 40}, {"alt_deg", 40}}, "no AxisState");
+  rig.step();
+  EXPECT_FALSE(rig.last.enable);
+  EXPECT_TRUE(rig.interlock.braked());
+}
+
+TEST(Supervisor, SlewThenHoldingAnswersAcceptedInProgressComplete) {
+  Rig rig;
+  rig.step();
+  const auto a = rig.command("slew", {{"az_deg", 32}, {"alt_deg", 41}});
+  ASSERT_EQ(a.size(), 2u);
+  EXPECT_EQ(a[0].state, AckState::accepted);
+  EXPECT_EQ(a[1].state, AckState::in_progress);
+  EXPECT_GT(a[1].expected_duration_s, 1.0);
+  EXPECT_EQ(rig.sup.state(), State::slewing);
+  EXPECT_EQ(rig.sup.mode(), Mode::slewing);
+  rig.run(a[1].expected_duration_s + 0.01);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  EXPECT_EQ(rig.acks_of("c1").back(), AckState::complete);
+  rig.run(2.0);
+  EXPECT_NEAR(rig.plant.true_state().q[0], 32 * kRad, 1 * kArcsec);
+  EXPECT_NEAR(rig.plant.true_state().q[1], 41 * kRad, 1 * kArcsec);
+}
+
+TEST(Supervisor, AStopDuringASlewDeceleratesToRestAndFailsTheSlew) {
+  Rig rig;
+  rig.step();
+  rig.command("slew", {{"az_deg", 40}, {"alt_deg", 40}});
+  rig.run(1.5);
+  rig.command("stop");
+  EXPECT_EQ(rig.sup.state(), State::stopping);
+  EXPECT_EQ(rig.acks_of("c1").back(), AckState::failed);
+  rig.run(5.0);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  EXPECT_LT(rig.plant.true_state().qd.norm(), 1e-4);
+}
+
+TEST(Supervisor, AStopWhileIdleHoldsWhereTheMountIs) {
+  Rig rig;
+  rig.step();
+  rig.command("stop");
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  rig.run(0.5);
+  EXPECT_NEAR(rig.plant.true_state().q[0], 30 * kRad, 1 * kArcsec);
+}
+
+TEST(Supervisor, ParkRefusesMotionUntilUnpark) {
+  Rig rig;
+  rig.step();
+  rig.command("park");
+  EXPECT_EQ(rig.sup.state(), State::parking);
+  expect_refused(rig, "unpark", Json::object(), "still slewing to the park position");
+  rig.run(40.0);
+  ASSERT_EQ(rig.sup.state(), State::parked);
+  EXPECT_EQ(rig.acks_of("c1").back(), AckState::complete);
+  EXPECT_TRUE(rig.sup.status().parked);
+  expect_refused(rig, "slew", {{"az_deg", 10}, {"alt_deg", 40}}, "send 'unpark' first");
+  expect_refused(rig, "park", Json::object(), "already parked");
+  // A track is not followed while parked.
+  rig.new_track();
+  rig.feed_track(10, 40, 0.01, 0, 0, 5);
+  EXPECT_EQ(rig.sup.state(), State::parked);
+  rig.command("unpark");
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  expect_refused(rig, "unpark", Json::object(), "not parked");
+}
+
+TEST(Supervisor, AnEmergencyStopBrakesWithinOneStepAndRefusesMotionUntilReset) {
+  Rig rig;
+  rig.step();
+  rig.command("slew", {{"az_deg", 40}, {"alt_deg", 40}});
+  rig.run(1.0);
+  ASSERT_GT(rig.plant.true_state().qd.norm(), 1e-3);
+  rig.command("estop");
+  EXPECT_EQ(rig.sup.state(), State::estop);
+  EXPECT_EQ(rig.acks_of("c1").back(), AckState::failed);
+  rig.step();
+  EXPECT_FALSE(rig.last.enable);
+  EXPECT_TRUE(rig.last.estop);
+  EXPECT_TRUE(rig.interlock.braked());
+  EXPECT_EQ(rig.interlock.fault().code, FaultCode::estop);
+  EXPECT_EQ(rig.plant.true_state().qd.norm(), 0.0);
+  EXPECT_EQ(rig.sup.status().fault_code, FaultCode::estop);
+  for (const char* c : {"slew", "park", "stop"}) {
+    const Json args = std::string(c) == "slew" ? Json{{"az_deg", 40}, {"alt_deg", 40}} : Json::object();
+    expect_refused(rig, c, args, "send 'reset' first");
+  }
+  rig.new_track();
+  rig.feed_track(40, 40, 0.01, 0, 0, 5);
+  EXPECT_EQ(rig.sup.state(), State::estop);
+  const Eigen::Vector2d braked_at = rig.plant.true_state().q;
+  rig.command("reset");
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  rig.run(1.0);
+  EXPECT_FALSE(rig.interlock.fault().latched());
+  EXPECT_LT((rig.plant.true_state().q - braked_at).norm(), 5 * kArcsec);
+}
+
+TEST(Supervisor, ResetWithNothingLatchedAndOffsetWhenNotTrackingAreRefused) {
+  Rig rig;
+  rig.step();
+  expect_refused(rig, "reset", Json::object(), "nothing to reset");
+  expect_refused(rig, "offset", {{"daz_arcsec", 10}, {"dalt_arcsec", 0}}, "only while tracking");
+  expect_refused(rig, "controller", {{"controller", "pid"}}, "controller");
+  expect_refused(rig, "gains", {{"controller", "idc"}, {"gains", {{"omega_rad_s", {-1, 4}}}}}, "omega");
+  expect_refused(rig, "slew", {{"az_deg", 40}, {"alt_deg", 120}}, "alt");
+  expect_refused(rig, "slew", {{"az_deg", "north"}, {"alt_deg", 40}}, "az");
+  expect_refused(rig, "stop", {{"now", true}}, "stop");
+  EXPECT_EQ(rig.desk.owns("track"), false);  // the ephemeris's
+}
+
+TEST(Supervisor, ANewTrackIsAcquiredThenTrackedThenCompletesAtItsLastSample) {
+  Rig rig;
+  rig.run(0.01);
+  rig.new_track();
+  rig.feed_track(31, 40.5, 0.004, 0.002, 0, 8, true);
+  EXPECT_EQ(rig.sup.state(), State::acquiring);
+  rig.run(4.0);
+  ASSERT_EQ(rig.sup.state(), State::tracking);
+  EXPECT_TRUE(rig.sup.status().on_target);
+  // An offset moves the mount by the offset.
+  ASSERT_EQ(rig.command("offset", {{"daz_arcsec", 20}, {"dalt_arcsec", -10}}).back().state, AckState::complete);
+  rig.run(2.0);
+  EXPECT_NEAR(rig.sup.status().offset_arcsec[0], 20, 1e-9);
+  rig.run(2.5);  // past the last sample at 8 s
+  EXPECT_TRUE(rig.has_event("track_complete"));
+  rig.run(3.0);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+}
+
+TEST(Supervisor, ALostReferenceStopsAndIsAcquiredAgainWhenItReturns) {
+  Rig rig;
+  rig.run(0.01);
+  const auto id = rig.new_track();
+  rig.feed_track(31, 40.5, 0.004, 0.0, 0, 4);
+  rig.run(4.0 + Track::kReferenceTimeout_s + 0.2);
+  EXPECT_EQ(rig.sup.state(), State::reference_lost);
+  EXPECT_TRUE(rig.has_event("reference_lost"));
+  rig.run(2.0);  // its planned stop has ended
+  EXPECT_EQ(rig.sup.mode(), Mode::holding);
+  const double t = rig.plant.t();
+  rig.feed_track(31, 40.5, 0.004, 0.0, t - 0.5, t + 10, false, id);
+  rig.run(0.01);
+  EXPECT_TRUE(rig.has_event("reference_back"));
+  EXPECT_EQ(rig.sup.state(), State::acquiring);
+  rig.run(5.0);
+  EXPECT_EQ(rig.sup.state(), State::tracking);
+}
+
+TEST(Supervisor, ATargetSettingBelowTheAltitudeLimitEndsItsTrack) {
+  Rig rig({{30 * kRad, 1 * kRad}, {0, 0}});
+  rig.run(0.01);
+  rig.new_track();
+  rig.feed_track(30, 1.0, 0.0, -0.2, 0, 20);
+  rig.run(12.0);
+  EXPECT_TRUE(rig.has_event("target_set"));
+  rig.run(5.0);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  EXPECT_GE(rig.plant.true_state().q[1], env().telescope.limits.min_altitude_deg * kRad - 0.05 * kRad);
+}
+
+TEST(Supervisor, ASoftLimitViolationBrakesAndLatchesUntilReset) {
+  // Altitude 85 deg rising at 6 deg/s would stop at 94 deg, beyond 90.
+  Rig rig({{30 * kRad, 85 * kRad}, {0, 6 * kRad}});
+  rig.interlock = plant::Interlock(false);
+  ASSERT_EQ(rig.sup.step(rig.measured(), true).outcome, AxisSupervisor::Outcome::answered);  // idle: braked
+  rig.command("stop");  // holding: enabled, so the limits apply
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  rig.step();
+  EXPECT_EQ(rig.sup.state(), State::fault);
+  EXPECT_EQ(rig.sup.status().fault_code, FaultCode::soft_limit);
+  EXPECT_FALSE(rig.last.enable);
+  EXPECT_TRUE(rig.has_event("soft_limit"));
+  rig.command("reset");
+  EXPECT_EQ(rig.sup.state(), State::holding);
+}
+
+TEST(Supervisor, AStallIsRecoveredThreeTimesThenLatchedAsStall) {
+  Rig rig;
+  rig.step();
+  rig.command("slew", {{"az_deg", 31}, {"alt_deg", 40}});
+  for (int k = 0; k < 3; ++k) {
+    rig.run(0.3);
+    rig.interlock.watchdog("no valid AxisCommand for 50 ms");  // as lmt-plant's watchdog
+    rig.step();
+    EXPECT_EQ(rig.sup.mode(), Mode::slewing) << k;
+    rig.run(0.01);
+    EXPECT_FALSE(rig.interlock.fault().latched()) << k;
+  }
+  EXPECT_EQ(std::count_if(rig.events.begin(), rig.events.end(), [](const auto& e) { return e.code == "recovered"; }),
+            3);
+  rig.interlock.watchdog("no valid AxisCommand for 50 ms");
+  rig.step();
+  EXPECT_EQ(rig.sup.state(), State::fault);
+  EXPECT_EQ(rig.sup.status().fault_code, FaultCode::stall);
+  EXPECT_TRUE(rig.has_event("stall_fault"));
+  rig.command("reset");
+  rig.run(0.01);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  EXPECT_FALSE(rig.interlock.fault().latched());
+}
+
+TEST(Supervisor, AnEndStopFaultWaitsForAnOperatorAndCarriesItsCode) {
+  Rig rig;
+  rig.step();
+  rig.command("stop");
+  rig.run(0.01);
+  // As if an end-stop had tripped in the plant.
+  rig.interlock.set_end_stops({-10, -10}, {0.1 * kRad, 10});
+  rig.plant = plant::MountPlant(env().telescope.params, {}, {{30 * kRad, 40 * kRad}, {0.1, 0}});
+  rig.interlock.apply({{1, 0}, true, false, false});
+  rig.plant.step(rig.interlock.torque());
+  ASSERT_TRUE(rig.interlock.check_end_stops(rig.plant.true_state().q, rig.plant.true_state().qd));
+  rig.step();
+  EXPECT_EQ(rig.sup.state(), State::fault);
+  EXPECT_EQ(rig.sup.status().fault_code, FaultCode::end_stop);
+}
+
+TEST(Supervisor, FirstStatesAfterARestartKeepAnEstopAndClearAWatchdog) {
+  {
+    Rig rig;
+    rig.interlock.apply({{0, 0}, false, false, true});  // the plant latched a previous estop
+    rig.step();
+    EXPECT_EQ(rig.sup.state(), State::estop);
+    EXPECT_TRUE(rig.has_event("estop_latched"));
+  }
+  {
+    Rig rig;
+    rig.interlock.watchdog("no valid AxisCommand for 50 ms");
+    rig.step();
+    EXPECT_EQ(rig.sup.state(), State::holding);
+    EXPECT_TRUE(rig.has_event("recovered"));
+    rig.run(0.01);
+    EXPECT_FALSE(rig.interlock.fault().latched());
+  }
+}
+
+TEST(Supervisor, APlantRestartReplansTheSlew) {
+  Rig rig;
+  rig.step();
+  rig.command("slew", {{"az_deg", 33}, {"alt_deg", 40}});
+  rig.run(1.0);
+  rig.plant = plant::MountPlant(env().telescope.params, {}, {{31 * kRad, 40 * kRad}, {0, 0}});
+  rig.run(0.01);
+  EXPECT_TRUE(rig.has_event("plant_restarted"));
+  EXPECT_EQ(rig.sup.state(), State::slewing);
+  rig.run(5.0);
+  EXPECT_EQ(rig.acks_of("c1").back(), AckState::complete);
+  EXPECT_NEAR(rig.plant.true_state().q[0], 33 * kRad, 1 * kArcsec);
+}
+
+TEST(Supervisor, LawSwitchAndGainsApplyInAnyState) {
+  Rig rig;
+  rig.step();
+  rig.command("stop");  // the switch takes effect at the next control step of a law
+  ASSERT_EQ(rig.command("controller", {{"controller", "idc"}}).back().state, AckState::complete);
+  rig.step();
+  EXPECT_EQ(std::string(rig.sup.bank().active()), "idc");
+  ASSERT_EQ(rig.command("gains", {{"controller", "idc"}, {"gains", {{"omega_rad_s", {4, 4}}}}}).back().state,
+            AckState::complete);
+}
+
+TEST(Supervisor, PlantLivelinessLossAndReturnAreEvents) {
+  Rig rig;
+  rig.sup.plant_liveliness(1);
+  rig.sup.plant_liveliness(0);
+  EXPECT_TRUE(rig.has_event("plant_lost"));
+  rig.sup.plant_liveliness(1);
+  EXPECT_TRUE(rig.has_event("plant_back"));
+}
+
+TEST(Supervisor, WithoutAReferenceTheLockstepAnswerWaitsAndChangesNothing) {
+  Rig rig;
+  rig.run(0.01);
+  rig.new_track();
+  rig.feed_track(31, 40, 0.004, 0, 1.0, 3.0);  // starts 1 s ahead
+  const auto steps = rig.sup.steps();
+  const auto a = rig.sup.step(rig.measured(), false);
+  EXPECT_EQ(a.outcome, AxisSupervisor::Outcome::no_reference);
+  EXPECT_EQ(rig.sup.steps(), steps);
+  EXPECT_EQ(rig.sup.state(), State::acquiring);
+}
+
+TEST(CommandDesk, RefusesEmptyDuplicateOversizedAndMalformed) {
+  std::vector<Ack> acks;
+  CommandDesk desk([&](const Ack& a) { acks.push_back(a); });
+  int calls = 0;
+  desk.own("stop", [&](const Json&) { ++calls; });
+  desk.handle("", "stop", "{}");
+  desk.handle("a", "stop", "{}");
+  desk.handle("a", "stop", "{}");
+  desk.handle(std::string(CommandDesk::kMaxIdBytes + 1, 'x'), "stop", "{}");
+  desk.handle("b", "stop", std::string(CommandDesk::kMaxArgsBytes + 1, ' '));
+  desk.handle("c", "stop", "{not json");
+  desk.handle("d", "stop", "[1]");
+  desk.handle("e", "track", "{}");  // not this desk's
+  EXPECT_EQ(calls, 1);
+  std::vector<std::string> reasons;
+  for (const auto& a : acks)
+    if (a.state == AckState::rejected) reasons.push_back(a.reason);
+  ASSERT_EQ(reasons.size(), 6u);
+  EXPECT_NE(reasons[0].find("empty"), std::string::npos);
+  EXPECT_NE(reasons[1].find("duplicate"), std::string::npos);
+  EXPECT_NE(reasons[2].find("allowed 1 to 256"), std::string::npos);
+  EXPECT_NE(reasons[3].find("allowed at most"), std::string::npos);
+  EXPECT_NE(reasons[5].find("expected a JSON object"), std::string::npos);
+}
+
+// Random operator command sequences, with tracks coming and going: the mount never leaves the
+// soft limits, |tau| <= u_max at every step, an estop has the axes braked at the next step, and
+// every command ends with exactly one final acknowledgement (long ones by the end of the run).
+TEST(SupervisorProperty, RandomCommandSequencesStayInsideTheLimits) {
+  const auto& lim = env().telescope.limits;
+  const motion::SoftLimits soft(lim);
+  for (unsigned seed = 1; seed <= 6; ++seed) {
+    std::mt19937 rng(seed);
+    Rig rig({{std::uniform_real_distribution<double>(-200, 200)(rng) * kRad,
+              std::uniform_real_distribution<double>(10, 80)(rng) * kRad},
+             {0, 0}});
+    std::uniform_int_distribution<int> pick(0, 11);
+    std::uniform_real_distribution<double> az(-30, 390), alt(-20, 110), off(-4000, 4000), when(0.05, 4.0);
+    const std::vector<std::string> laws{"tida-pbc", "idc", "nbc-stsm"};
+    rig.step();
+    for (int c = 0; c < 25; ++c) {
+      switch (pick(rng)) {
+        case 0:
+        case 1: rig.command("slew", {{"az_deg", az(rng)}, {"alt_deg", alt(rng)}}); break;
+        case 2: rig.command("stop"); break;
+        case 3: rig.command("estop"); break;
+        case 4: rig.command("reset"); break;
+        case 5: rig.command("park"); break;
+        case 6: rig.command("unpark"); break;
+        case 7: rig.command("offset", {{"daz_arcsec", off(rng)}, {"dalt_arcsec", off(rng)}}); break;
+        case 8: rig.command("controller", {{"controller", laws[rng() % 3]}}); break;
+        case 9: rig.command("gains", {{"controller", "idc"}, {"gains", {{"omega_rad_s", {az(rng) / 50, 3}}}}}); break;
+        default: {  // a track from where the mount points, drifting
+          const Eigen::Vector2d q = rig.plant.true_state().q;
+          rig.new_track();
+          rig.feed_track(q[0] / kRad + 0.5, std::clamp(q[1] / kRad, 5.0, 80.0), 0.004, 0.003, 0, 30);
+        }
+      }
+      const bool estop = rig.sup.state() == State::estop;
+      const long n = std::lround(when(rng) / 0.001);
+      for (long k = 0; k < n; ++k) {
+        rig.step();
+        ASSERT_LE(std::abs(rig.last.tau[0]), lim.u_max[0] + 1e-12);
+        ASSERT_LE(std::abs(rig.last.tau[1]), lim.u_max[1] + 1e-12);
+        const auto& x = rig.plant.true_state();
+        for (int i = 0; i < 2; ++i) {
+          ASSERT_GE(x.q[i], soft.lo()[i] - motion::SoftLimits::kOvertravel_deg * kRad) << "seed " << seed;
+          ASSERT_LE(x.q[i], soft.hi()[i] + motion::SoftLimits::kOvertravel_deg * kRad) << "seed " << seed;
+        }
+        if (estop && k == 0) {
+          ASSERT_TRUE(rig.interlock.braked());
+        }
+      }
+    }
+    rig.command("stop");
+    rig.run(60.0);  // long commands in flight end
+    std::map<std::string, int> finals;
+    for (const auto& a : rig.acks)
+      if (final_state(a.state)) ++finals[a.command_id];
+    EXPECT_EQ(static_cast<int>(finals.size()), rig.n_commands) << "seed " << seed;
+    for (const auto& [id, n] : finals) EXPECT_EQ(n, 1) << id << " seed " << seed;
+  }
+}
