@@ -32,6 +32,10 @@ target_link_libraries(lmt_dds PUBLIC lmt_util lmt_idl CycloneDDS::ddsc)
 add_library(lmt_operator service/operator_args.cpp)
 target_link_libraries(lmt_operator PUBLIC lmt_control lmt_astro)
 
+# tracking: the ephemeris's track manager (validation, keyhole, wrap, resume), no DDS, no clock.
+add_library(lmt_tracking tracking/track_manager.cpp)
+target_link_libraries(lmt_tracking PUBLIC lmt_astro lmt_operator)
+
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
 add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_dds Threads::Threads)

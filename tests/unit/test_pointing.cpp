@@ -17,6 +17,7 @@
 #include "astro/keyhole.hpp"
 #include "astro/observer.hpp"
 #include "astro/wrap.hpp"
+#include "tests/unit/sky.hpp"
 
 namespace {
 
@@ -38,52 +39,16 @@ TrackBounds shipped_bounds() {
   return TrackBounds::from_limits_deg({5.0, 5.0}, {2.0, 2.0}, {8.0, 8.0}, 0.5);
 }
 
-using Observe = std::function<HorizontalPlace(const Star&, TimeNs)>;
+using lmt::testing::Observe;
+Star star_on_meridian(const Observe& observe, TimeNs T, double zd_north_deg) {
+  return lmt::testing::star_on_meridian(observe, site(), T, zd_north_deg);
+}
 Observe erfa_observe() {
   auto obs = std::make_shared<ErfaObserver>(site());
   return [obs](const Star& s, TimeNs t) { return obs->observe(s, t); };
 }
 Observe eq83_observe() {
   return [](const Star& s, TimeNs t) { return eq83_place(s, site(), t); };
-}
-
-/// (north, east, up) unit vector of a place.
-Eigen::Vector3d nev(const HorizontalPlace& p) {
-  return {std::cos(p.alt_rad) * std::cos(p.az_rad), std::cos(p.alt_rad) * std::sin(p.az_rad), std::sin(p.alt_rad)};
-}
-
-/// A star (ICRS, no proper motion) on the meridian at T, `zd_north_deg` north of the zenith
-/// (negative: south), found by Newton's method on (RA, Dec) through the place model itself.
-Star star_on_meridian(const Observe& observe, TimeNs T, double zd_north_deg) {
-  // First guess: RA = local apparent sidereal time, Dec = latitude + zd.
-  const JulianDate2 utc = utc_to_jd(T);
-  double u1 = 0, u2 = 0, a1 = 0, a2 = 0, t1 = 0, t2 = 0;
-  eraUtcut1(utc.jd1, utc.jd2, 0, &u1, &u2);
-  eraUtctai(utc.jd1, utc.jd2, &a1, &a2);
-  eraTaitt(a1, a2, &t1, &t2);
-  Star s;
-  s.ra_rad = eraAnp(eraGst06a(u1, u2, t1, t2) + site().longitude_deg * kDeg);
-  s.dec_rad = (site().latitude_deg + zd_north_deg) * kDeg;
-  auto residual = [&](const Star& x) {
-    const Eigen::Vector3d n = nev(observe(x, T));
-    return Eigen::Vector2d(n.y(), n.x() - std::sin(zd_north_deg * kDeg));
-  };
-  for (int it = 0; it < 12; ++it) {
-    const Eigen::Vector2d r = residual(s);
-    Eigen::Matrix2d J;
-    const double e = 1e-7;
-    Star sr = s, sd = s;
-    sr.ra_rad += e;
-    sd.dec_rad += e;
-    J.col(0) = (residual(sr) - r) / e;
-    J.col(1) = (residual(sd) - r) / e;
-    const Eigen::Vector2d dx = -(J.inverse() * r);
-    s.ra_rad += dx[0];
-    s.dec_rad += dx[1];
-  }
-  s.ra_rad = eraAnp(s.ra_rad);
-  s.name = "test star";
-  return s;
 }
 
 PlaceFunction place_of(const Observe& observe, const Star& s) {

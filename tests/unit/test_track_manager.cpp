@@ -1,0 +1,357 @@
+// The ephemeris's track manager (common/tracking), without a process: every refusal of a track
+// (no time, emergency stop, parked, below the horizon, setting within the duration, the zenith
+// keyhole, the cable wrap) says why and changes nothing; an accepted track streams the batch
+// simulator's samples in the chosen wrap turn and ends where its duration or the setting ends it;
+// a saved track is resumed on the same branch with the same id, or not at all when it is over.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <regex>
+#include <string>
+
+#include <spdlog/fmt/fmt.h>
+
+#include "astro/reference.hpp"
+#include "tests/unit/sky.hpp"
+#include "tracking/track_manager.hpp"
+
+namespace {
+
+using namespace lmt;
+using tracking::MountStatus;
+using tracking::Sample;
+using tracking::SavedTrack;
+using tracking::TrackManager;
+
+constexpr double kDeg = lmt::testing::kSkyDeg;
+constexpr double kTwoPi = 2 * 3.14159265358979323846;
+
+const astro::Site& site() {
+  static const astro::Site s;  // the seed's site, no refraction
+  return s;
+}
+tracking::PlaceModel places() { return {site(), astro::EphemerisModel::erfa}; }
+TimeNs now0() { return parse_utc_iso8601("2024-03-20T06:00:00Z"); }
+TimeNs at(double s) { return now0() + seconds_to_ns(s); }
+
+lmt::testing::Observe erfa() {
+  auto obs = std::make_shared<astro::ErfaObserver>(site());
+  return [obs](const astro::Star& s, TimeNs t) { return obs->observe(s, t); };
+}
+astro::Star on_meridian(double after_s, double zd_north_deg) {
+  return lmt::testing::star_on_meridian(erfa(), site(), at(after_s), zd_north_deg);
+}
+/// On the celestial equator at hour angle `ha_deg` at now0 (90 deg: about setting).
+astro::Star equator_at_hour_angle(double ha_deg) {
+  astro::Star s;
+  s.name = "equator star";
+  s.ra_rad = std::fmod(lmt::testing::local_sidereal_time(site(), now0()) - ha_deg * kDeg + 2 * kTwoPi, kTwoPi);
+  return s;
+}
+service::TrackArgs args(const astro::Star& s, std::optional<double> duration_s = std::nullopt) {
+  return {s, duration_s};
+}
+std::vector<Sample> take(TrackManager& m, TimeNs until, std::size_t max = 100000) {
+  bool more = false;
+  return m.due(until, max, more);
+}
+
+/// What a refused track must leave as it was.
+struct Snapshot {
+  std::uint64_t id;
+  std::size_t count;
+  bool streaming;
+  std::string saved;
+  bool pending;
+  std::uint64_t started;
+};
+Snapshot snapshot(const TrackManager& m) {
+  const auto* t = m.current();
+  const auto s = m.saved();
+  return {t ? t->id : 0, t ? t->stream.count() : 0, t && t->streaming, s ? s->to_json().dump() : "",
+          m.resume_pending(), m.tracks_started()};
+}
+void expect_same(const Snapshot& a, const Snapshot& b) {
+  EXPECT_EQ(a.id, b.id);
+  EXPECT_EQ(a.count, b.count);
+  EXPECT_EQ(a.streaming, b.streaming);
+  EXPECT_EQ(a.saved, b.saved);
+  EXPECT_EQ(a.pending, b.pending);
+  EXPECT_EQ(a.started, b.started);
+}
+
+/// Expects `track` to be refused with a message containing `needle`, and nothing changed:
+/// the current track goes on with the next sample.
+std::string expect_refused(TrackManager& m, const service::TrackArgs& a, TimeNs now, const std::string& needle) {
+  const Snapshot before = snapshot(m);
+  m.take_changed();
+  std::string what;
+  try {
+    m.track(a, now);
+    ADD_FAILURE() << "accepted; expected a refusal with '" << needle << "'";
+  } catch (const ConfigError& e) {
+    what = e.what();
+  }
+  EXPECT_NE(what.find(needle), std::string::npos) << what;
+  std::printf("refused: %s\n", what.c_str());
+  expect_same(before, snapshot(m));
+  EXPECT_FALSE(m.take_changed());
+  if (before.streaming) {
+    const auto next = take(m, m.current()->next_t_ns());
+    EXPECT_EQ(next.size(), 1u);
+    if (!next.empty()) {
+      EXPECT_EQ(next[0].track_id, before.id);
+      EXPECT_EQ(next[0].seq, before.count);
+    }
+  }
+  return what;
+}
+
+TEST(TrackManager, AnAcceptedTrackStreamsTheBatchSamplesInTheChosenTurnUntilItsDurationIsCovered) {
+  TrackManager m(places(), model::MountLimits{});
+  const astro::Star star = on_meridian(600, -30.0);
+  const std::uint64_t id = m.track(args(star, 60.0), now0());
+  EXPECT_EQ(id, static_cast<std::uint64_t>(now0()));  // the start instant: unique across restarts
+  EXPECT_TRUE(m.take_changed());
+  ASSERT_TRUE(m.saved());
+  EXPECT_FALSE(m.saved()->ended);
+  EXPECT_DOUBLE_EQ(m.saved()->duration_s, 60.0);
+
+  const auto s = take(m, at(1000));
+  // ReferenceTrajectory::generate's count: [0, 60] and one sample beyond the end.
+  ASSERT_EQ(s.size(), 602u);
+  const tracking::Place p = tracking::make_place(star, places());
+  astro::ReferenceStream ref(p.f, now0(), 0.1);
+  const double offset = s[0].q[0] - ref.next().q[0];
+  EXPECT_NEAR(std::remainder(offset, kTwoPi), 0.0, 1e-12);  // a whole turn of the cable wrap
+  astro::ReferenceStream again(p.f, now0(), 0.1);
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    const astro::ReferenceSample r = again.next();
+    EXPECT_EQ(s[k].seq, k);
+    EXPECT_EQ(s[k].track_id, id);
+    EXPECT_EQ(s[k].t_ns, now0() + seconds_to_ns(r.t_s));
+    EXPECT_EQ(s[k].q[0], r.q[0] + offset);
+    EXPECT_EQ(s[k].q[1], r.q[1]);
+    EXPECT_EQ(s[k].qd, r.qd);
+    EXPECT_EQ(s[k].last, k + 1 == s.size());
+    EXPECT_GE(s[k].q[0], -270 * kDeg);
+    EXPECT_LE(s[k].q[0], 270 * kDeg);
+  }
+  EXPECT_FALSE(m.current()->streaming);
+  EXPECT_TRUE(m.take_changed());
+  EXPECT_TRUE(m.saved()->ended);
+  EXPECT_TRUE(take(m, at(2000)).empty());
+}
+
+TEST(TrackManager, SamplesComeAtMostMaxAtATimeAndOnlyUpToTheInstantAsked) {
+  TrackManager m(places(), model::MountLimits{});
+  m.track(args(on_meridian(600, -30.0), 60.0), now0());
+  bool more = false;
+  EXPECT_EQ(m.due(at(0.25), 100, more).size(), 3u);  // 0, 0.1, 0.2 s
+  EXPECT_FALSE(more);
+  EXPECT_EQ(m.due(at(100), 50, more).size(), 50u);
+  EXPECT_TRUE(more);
+  const auto rest = m.due(at(100), 1000, more);
+  EXPECT_FALSE(more);
+  EXPECT_EQ(rest.front().seq, 53u);
+  EXPECT_EQ(rest.back().seq, 601u);
+}
+
+TEST(TrackManager, EveryRefusalSaysWhyAndLeavesTheCurrentTrackStreaming) {
+  TrackManager m(places(), model::MountLimits{});
+  m.track(args(on_meridian(600, -30.0), 3000.0), now0());
+  take(m, at(5));
+  const astro::Star good = on_meridian(900, -20.0);
+
+  expect_refused(m, args(good, 600.0), 0, "no time yet");
+
+  m.set_status({at(5), 0.0, false, true});
+  expect_refused(m, args(good, 600.0), at(5), "the emergency stop is latched; send 'reset' first");
+  m.set_status({at(5), 0.0, true, true});
+  expect_refused(m, args(good, 600.0), at(5), "the emergency stop is latched");  // estop first
+  m.set_status({at(5), 0.0, true, false});
+  expect_refused(m, args(good, 600.0), at(5), "the mount is parked; send 'unpark' first");
+  m.set_status({at(5), 0.0, false, false});
+
+  // Dec -80 deg never rises at latitude 21 deg.
+  astro::Star south;
+  south.name = "south";
+  south.dec_rad = -80 * kDeg;
+  expect_refused(m, args(south), at(5), "does not rise above it within 24 h");
+  // Below the horizon now, rising later: the rise is named.
+  const std::string rises = expect_refused(m, args(equator_at_hour_angle(-100.0), 600.0), at(5),
+                                           "is below the altitude limit 0 deg now");
+  EXPECT_NE(rises.find("it rises above it at about"), std::string::npos) << rises;
+
+  // Sets 20-odd minutes from now: an explicit hour is refused with the longest duration that works.
+  const std::string sets =
+      expect_refused(m, args(equator_at_hour_angle(85.0), 3600.0), at(5), "track.duration_s: target 'equator star' sets below 0 deg");
+  std::smatch mt;
+  ASSERT_TRUE(std::regex_search(sets, mt, std::regex(R"(shorten duration_s to at most (\d+) s)"))) << sets;
+  EXPECT_GT(std::stod(mt[1].str()), 600);
+  EXPECT_LT(std::stod(mt[1].str()), 2400);
+
+  // Culminating 0.02 deg from the zenith 300 s from now: the keyhole, with its window and what works.
+  const std::string hole =
+      expect_refused(m, args(on_meridian(305, 0.02), 600.0), at(5), "the zenith keyhole");
+  EXPECT_NE(hole.find("give duration_s at most"), std::string::npos) << hole;
+  EXPECT_NE(hole.find("or track it after"), std::string::npos) << hole;
+  ASSERT_TRUE(std::regex_search(hole, mt, std::regex(R"(give duration_s at most (\d+) s)"))) << hole;
+  const double before_hole = std::stod(mt[1].str());
+  EXPECT_GT(before_hole, 200);
+  EXPECT_LT(before_hole, 300);
+  // The duration it suggests is accepted.
+  m.take_changed();
+  EXPECT_NO_THROW(m.track(args(on_meridian(305, 0.02), before_hole), at(5)));
+  EXPECT_TRUE(m.take_changed());
+}
+
+TEST(TrackManager, NoWrapTurnThatFitsIsRefusedWithTheLongestDurationThatDoes) {
+  // Culminating 10 deg south of the zenith 1200 s from now: the azimuth sweeps through south,
+  // increasing. The range allows the near turn only until halfway through the hour.
+  const astro::Star star = on_meridian(1200, -10.0);
+  const tracking::Place p = tracking::make_place(star, places());
+  const double a0 = p.f(at(0)).az_rad / kDeg, a1 = p.f(at(3600)).az_rad / kDeg;
+  ASSERT_GT(a1, a0);
+  model::MountLimits one_turn;
+  const double hi = std::round(0.5 * (a0 + a1));
+  one_turn.azimuth_range_deg = {hi - 360, hi};
+  TrackManager m(places(), one_turn);
+  m.track(args(on_meridian(600, 30.0), 300.0), now0());  // north: far from the range's ends
+  take(m, at(1));
+  const std::string why = expect_refused(m, args(star, 3600.0), at(1), "no turn of the cable wrap keeps");
+  std::smatch mt;
+  ASSERT_TRUE(std::regex_search(why, mt, std::regex(R"(the longest duration_s any wrap allows is (\d+) s)"))) << why;
+  const double longest = std::stod(mt[1].str());
+  EXPECT_GT(longest, 600);
+  EXPECT_LT(longest, 3000);
+  EXPECT_NO_THROW(m.track(args(star, longest - 5), at(1)));
+
+  // A range that no turn of the target's azimuth starts inside.
+  model::MountLimits narrow;
+  narrow.azimuth_range_deg = {a0 + 10, a0 + 20};
+  TrackManager n(places(), narrow);
+  expect_refused(n, args(star, 60.0), at(1), "at every turn of the cable wrap");
+  EXPECT_EQ(n.current(), nullptr);
+
+  // With two turns inside, the one nearer the status's q1 is taken.
+  model::MountLimits wide;
+  TrackManager w(places(), wide);
+  w.set_status({at(0), a0 * kDeg - kTwoPi + 0.1, false, false});
+  w.track(args(star, 60.0), at(0));
+  EXPECT_NEAR(take(w, at(0)).at(0).q[0], p.f(at(0)).az_rad - kTwoPi, 1e-9);
+}
+
+TEST(TrackManager, WithoutDurationATrackEndsAtTheSetting) {
+  TrackManager m(places(), model::MountLimits{});
+  m.track(args(equator_at_hour_angle(85.0)), now0());
+  const double d = m.current()->duration_s;
+  EXPECT_GT(d, 600);
+  EXPECT_LT(d, 3600);
+  const auto s = take(m, at(4000));
+  ASSERT_GE(s.size(), 2u);
+  EXPECT_TRUE(s.back().last);
+  EXPECT_LT(s.back().q[1], 0.0);               // the first sample below the limit is the last
+  EXPECT_GE(s[s.size() - 2].q[1], 0.0);
+  for (std::size_t k = 0; k + 1 < s.size(); ++k) EXPECT_FALSE(s[k].last);
+  EXPECT_FALSE(m.current()->streaming);
+  EXPECT_TRUE(m.saved()->ended);
+}
+
+TEST(TrackManager, ASavedTrackIsResumedOnTheSameBranchWithTheSameId) {
+  model::MountLimits limits;
+  TrackManager a(places(), limits);
+  a.set_status({at(0), -kTwoPi, false, false});  // the far turn: q[0] is not the stream's azimuth
+  a.track(args(on_meridian(600, -30.0), 600.0), now0());
+  const auto first = take(a, at(40));
+  const SavedTrack saved = SavedTrack::from_json(a.saved()->to_json(), "state.json");  // through the file format
+  EXPECT_EQ(saved.to_json(), a.saved()->to_json());
+
+  TrackManager b(places(), limits);
+  b.restore(saved);
+  EXPECT_TRUE(b.resume_pending());
+  EXPECT_EQ(b.current(), nullptr);
+  const auto text = b.resume_saved(at(30.05));
+  ASSERT_TRUE(text);
+  EXPECT_NE(text->find(fmt::format("resuming track {} ", saved.id)), std::string::npos) << *text;
+  EXPECT_NE(text->find("at sample 300"), std::string::npos) << *text;
+  EXPECT_FALSE(b.resume_pending());
+  const auto resumed = take(b, at(40));
+  ASSERT_FALSE(resumed.empty());
+  EXPECT_EQ(resumed.front().seq, 300u);
+  for (const auto& r : resumed) {
+    const auto& o = first.at(r.seq);
+    EXPECT_EQ(r.track_id, o.track_id);
+    EXPECT_EQ(r.t_ns, o.t_ns);
+    EXPECT_NEAR(r.q[0], o.q[0], 1e-12);  // the same turn and branch
+    EXPECT_NEAR(r.q[1], o.q[1], 1e-12);
+  }
+  // The resumed track is the operator's: a clean stop ends it for the next restart.
+  b.end();
+  EXPECT_TRUE(b.take_changed());
+  EXPECT_TRUE(b.saved()->ended);
+  EXPECT_TRUE(take(b, at(100)).empty());
+}
+
+TEST(TrackManager, ASavedTrackThatIsOverOrEndedIsNotResumedAndIdsStayUnique) {
+  TrackManager a(places(), model::MountLimits{});
+  a.track(args(on_meridian(600, -30.0), 60.0), now0());
+  const SavedTrack saved = *a.saved();
+
+  TrackManager over(places(), model::MountLimits{});
+  over.restore(saved);
+  EXPECT_FALSE(over.resume_saved(at(61)));
+  EXPECT_EQ(over.current(), nullptr);
+  TrackManager early(places(), model::MountLimits{});
+  early.restore(saved);
+  EXPECT_FALSE(early.resume_saved(at(-1)));
+  EXPECT_EQ(early.current(), nullptr);
+
+  SavedTrack ended = saved;
+  ended.ended = true;
+  ended.id = static_cast<std::uint64_t>(at(5000));  // later than the next track's start
+  TrackManager e(places(), model::MountLimits{});
+  e.restore(ended);
+  EXPECT_FALSE(e.resume_pending());
+  EXPECT_EQ(e.track(args(on_meridian(600, -30.0), 60.0), now0()), ended.id + 1);
+
+  // A new track supersedes one waiting to be resumed.
+  TrackManager n(places(), model::MountLimits{});
+  n.restore(saved);
+  n.track(args(on_meridian(900, -20.0), 60.0), at(10));
+  EXPECT_FALSE(n.resume_pending());
+  EXPECT_GT(n.current()->id, saved.id);
+}
+
+TEST(TrackManager, AStateFileOutOfRangeIsRefusedNamingTheField) {
+  TrackManager a(places(), model::MountLimits{});
+  a.track(args(on_meridian(600, -30.0), 60.0), now0());
+  Json j = a.saved()->to_json();
+  j["duration_s"] = -1.0;
+  try {
+    SavedTrack::from_json(j, "state.json");
+    ADD_FAILURE() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("duration_s"), std::string::npos) << e.what();
+  }
+  j = a.saved()->to_json();
+  j["star"]["dec_rad"] = 2.0;
+  EXPECT_THROW(SavedTrack::from_json(j, "state.json"), ConfigError);
+}
+
+TEST(TrackManager, AScenarioTrackIsTheBatchsOwnAndIsNeverSaved) {
+  TrackManager m(places(), model::MountLimits{});
+  const astro::Star star = on_meridian(600, -30.0);
+  m.start_unchecked(star, now0(), 10.0, "scenario");
+  EXPECT_FALSE(m.saved());
+  EXPECT_FALSE(m.take_changed());
+  const auto s = take(m, at(100));
+  ASSERT_EQ(s.size(), 102u);
+  EXPECT_GE(s[0].q[0], 0.0);  // first azimuth in [0, 2 pi), no wrap offset
+  EXPECT_LT(s[0].q[0], kTwoPi);
+  EXPECT_NEAR(s[0].q[0], tracking::make_place(star, places()).f(now0()).az_rad, 1e-12);
+  m.end();
+  EXPECT_FALSE(m.take_changed());
+}
+
+}  // namespace
