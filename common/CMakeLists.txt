@@ -36,6 +36,10 @@ target_link_libraries(lmt_operator PUBLIC lmt_control lmt_astro)
 add_library(lmt_tracking tracking/track_manager.cpp)
 target_link_libraries(lmt_tracking PUBLIC lmt_astro lmt_operator)
 
+# client: lmtctl's command building and output formatting (no DDS: unit-tested).
+add_library(lmt_client client/command.cpp client/format.cpp)
+target_link_libraries(lmt_client PUBLIC lmt_util)
+
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
 add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_dds Threads::Threads)

@@ -1,0 +1,221 @@
+#include "client/command.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+#include <utility>
+
+namespace lmt::client {
+
+const char* const kUsage =
+    "usage: lmtctl [global flags] COMMAND [command flags]\n"
+    "The operator client of the LMT control system (reads status, sends commands over DDS).\n"
+    "global flags (anywhere on the line):\n"
+    "  --domain N         DDS domain id, 0..230 (default 0)\n"
+    "  --mount-id ID      telescope key on the domain (default lmt1)\n"
+    "  --json             machine output: one JSON object per print\n"
+    "  --timeout S        seconds to wait for a status, an owner, or a final answer (default 5;\n"
+    "                     an owner's expected duration adds to it)\n"
+    "  --command-id ID    send the command under this id (default: host-pid-monotonic_ns-counter)\n"
+    "  --log-level L      trace, debug, info, warn, error, critical, off (default warn)\n"
+    "commands:\n"
+    "  status [--watch]                        ControllerStatus + latest AxisState and SimClock;\n"
+    "                                          --watch: once per second until SIGINT/SIGTERM\n"
+    "  track --star NAME [--duration S]        track a catalogue star        (lmt-ephemeris)\n"
+    "  track --ra DEG --dec DEG [--duration S] track ICRS coordinates        (lmt-ephemeris)\n"
+    "  slew --az DEG --alt DEG                 slew to a fixed az/alt        (lmt-axis-controller)\n"
+    "  stop                                    decelerate to rest, hold      (lmt-axis-controller)\n"
+    "  estop                                   brake now; latched until reset (lmt-axis-controller)\n"
+    "  reset                                   clear a fault or estop, hold  (lmt-axis-controller)\n"
+    "  park / unpark                           go to the park position and stay / leave it (lmt-axis-controller)\n"
+    "  offset --daz ARCSEC --dalt ARCSEC       pointing offset while tracking (0 0 clears) (lmt-axis-controller)\n"
+    "  controller tida-pbc|idc|nbc-stsm        switch the control law        (lmt-axis-controller)\n"
+    "  gains NAME JSON                         set a law's gains, JSON object (lmt-axis-controller)\n"
+    "  wait on-target                          wait until ControllerStatus.on_target\n"
+    "  events [--watch]                        the recent events (what the daemons did by themselves);\n"
+    "                                          --watch: and new ones until SIGINT/SIGTERM\n"
+    "  mirror focal-length M                   set the liquid mirror's focal length (lmt-mirror-controller)\n"
+    "  mirror stop                             controlled spin-down of the mirror  (lmt-mirror-controller)\n"
+    "exit status: 0 done; 1 internal error; 2 bad usage or command rejected/failed by its owner;\n"
+    "  3 nothing within --timeout (no status, no owner, no answer, not on target); 130 interrupted\n";
+
+std::string owner_hint(const std::string& command) {
+  if (command.rfind("mirror", 0) == 0) return "lmt-mirror-controller";
+  return command == "track" ? "lmt-ephemeris" : "lmt-axis-controller";
+}
+
+namespace {
+
+const std::vector<std::string> kGlobalFlags = {"domain", "mount-id", "json", "timeout", "command-id", "log-level"};
+
+/// The whole word must be a finite number (JSON cannot carry NaN or infinity).
+double strict_number(const CommandLine& cli, const std::string& flag) {
+  const std::string v = *cli.str(flag);
+  std::string_view s = v;
+  if (s.size() > 1 && s[0] == '+' && s[1] != '+' && s[1] != '-') s.remove_prefix(1);  // from_chars takes no '+'
+  double x = 0;
+  const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), x);
+  if (s.empty() || ec != std::errc() || p != s.data() + s.size())
+    throw ConfigError("--" + flag + ": '" + v + "' is not a number" +
+                      std::string(ec == std::errc::result_out_of_range ? " (out of the range of a double)" : ""));
+  if (!std::isfinite(x)) throw ConfigError("--" + flag + ": '" + v + "' is not a finite number");
+  return x;
+}
+
+}  // namespace
+
+std::vector<CommandLine::Flag> all_flags() {
+  return {{"domain", "N", "DDS domain id, 0..230 (default 0)"},
+          {"mount-id", "ID", "telescope key (default lmt1)"},
+          {"json", "", "JSON output", false},
+          {"timeout", "S", "seconds (default 5)"},
+          {"command-id", "ID", "command id"},
+          {"log-level", "L", "log level (default warn)"},
+          {"watch", "", "status: print once per second", false},
+          {"star", "NAME", "track: catalogue star"},
+          {"ra", "DEG", "track: right ascension"},
+          {"dec", "DEG", "track: declination"},
+          {"duration", "S", "track: seconds"},
+          {"az", "DEG", "slew: azimuth"},
+          {"alt", "DEG", "slew: altitude"},
+          {"daz", "ARCSEC", "offset: azimuth"},
+          {"dalt", "ARCSEC", "offset: altitude"}};
+}
+
+Options read_options(const CommandLine& cli) {
+  Options o;
+  o.domain = static_cast<int>(cli.integer("domain", 0, 230, 0));
+  o.mount_id = cli.str("mount-id", "lmt1");
+  if (o.mount_id.empty() || o.mount_id.size() > 64) throw ConfigError("--mount-id: 1 to 64 characters");
+  o.json = cli.flag("json");
+  if (cli.has("timeout")) {
+    o.timeout_s = strict_number(cli, "timeout");
+    if (!(o.timeout_s > 0) || !(o.timeout_s <= 86400))
+      throw ConfigError("--timeout: '" + *cli.str("timeout") + "' is not a number of seconds in (0, 86400]");
+  }
+  if (auto id = cli.str("command-id")) {
+    if (id->empty()) throw ConfigError("--command-id: must not be empty");
+    o.command_id = *id;
+  }
+  o.log_level = cli.str("log-level", "warn");
+  return o;
+}
+
+/// Checks the command, its words and flags, and builds its JSON arguments.
+Plan make_plan(const CommandLine& cli) {
+  const auto& words = cli.positional();
+  if (words.empty()) throw ConfigError("no command given");
+  Plan plan;
+  plan.command = words[0];
+  const auto& c = plan.command;
+
+  std::vector<std::string> own_flags;
+  std::size_t n_words = 1;
+  if (c == "status" || c == "events") own_flags = {"watch"};
+  else if (c == "track") own_flags = {"star", "ra", "dec", "duration"};
+  else if (c == "slew") own_flags = {"az", "alt"};
+  else if (c == "controller") n_words = 2;
+  else if (c == "gains") n_words = 3;
+  else if (c == "wait") n_words = 2;
+  else if (c == "mirror") n_words = words.size() >= 2 && words[1] == "focal-length" ? 3 : 2;
+  else if (c == "offset") own_flags = {"daz", "dalt"};
+  else if (c != "stop" && c != "estop" && c != "reset" && c != "park" && c != "unpark")
+    throw ConfigError("unknown command '" + c + "'");
+
+  for (const auto& f : all_flags()) {
+    const bool allowed = std::find(kGlobalFlags.begin(), kGlobalFlags.end(), f.name) != kGlobalFlags.end() ||
+                         std::find(own_flags.begin(), own_flags.end(), f.name) != own_flags.end();
+    if (!allowed && cli.has(f.name)) throw ConfigError("--" + f.name + " is not a flag of '" + c + "'");
+  }
+  if (words.size() < n_words) {
+    const char* what = c == "controller" ? "a law: tida-pbc, idc or nbc-stsm"
+                       : c == "gains"    ? "a law and a JSON object: gains NAME JSON"
+                       : c == "mirror"   ? "focal-length METRES, or stop"
+                                         : "what to wait for: on-target";
+    throw ConfigError("'" + c + "' needs " + what);
+  }
+  if (words.size() > n_words) throw ConfigError("'" + c + "': unexpected word '" + words[n_words] + "'");
+
+  if (c == "status" || c == "events") {
+    plan.watch = cli.flag("watch");
+  } else if (c == "wait") {
+    if (words[1] != "on-target") throw ConfigError("wait: '" + words[1] + "' is not one of: on-target");
+  } else if (c == "track") {
+    const bool star = cli.has("star"), ra = cli.has("ra"), dec = cli.has("dec");
+    if (star && (ra || dec)) throw ConfigError("track: give either --star NAME or --ra DEG --dec DEG, not both");
+    if (star) {
+      plan.args["star"] = *cli.str("star");
+    } else if (ra && dec) {
+      plan.args["ra_deg"] = strict_number(cli, "ra");
+      plan.args["dec_deg"] = strict_number(cli, "dec");
+    } else if (ra || dec) {
+      throw ConfigError(std::string("track: --") + (ra ? "ra" : "dec") + " needs --" + (ra ? "dec" : "ra") + " too");
+    } else {
+      throw ConfigError("track: needs --star NAME or --ra DEG --dec DEG");
+    }
+    if (cli.has("duration")) plan.args["duration_s"] = strict_number(cli, "duration");
+  } else if (c == "slew") {
+    if (!cli.has("az") || !cli.has("alt")) throw ConfigError("slew: needs --az DEG and --alt DEG");
+    plan.args["az_deg"] = strict_number(cli, "az");
+    plan.args["alt_deg"] = strict_number(cli, "alt");
+  } else if (c == "offset") {
+    if (!cli.has("daz") || !cli.has("dalt")) throw ConfigError("offset: needs --daz ARCSEC and --dalt ARCSEC");
+    plan.args["daz_arcsec"] = strict_number(cli, "daz");
+    plan.args["dalt_arcsec"] = strict_number(cli, "dalt");
+  } else if (c == "mirror") {
+    if (words[1] == "focal-length") {
+      const std::string& w = words[2];
+      char* end = nullptr;
+      const double f = std::strtod(w.c_str(), &end);
+      if (w.empty() || end != w.c_str() + w.size()) throw ConfigError("mirror focal-length: '" + w + "' is not a number");
+      if (!std::isfinite(f)) throw ConfigError("mirror focal-length: '" + w + "' is not a finite number");
+      plan.command = "mirror-focal-length";
+      plan.args["focal_length_m"] = f;  // the owner checks the range (> 0, within the drive's rate)
+    } else if (words[1] == "stop") {
+      plan.command = "mirror-stop";
+    } else {
+      throw ConfigError("mirror: '" + words[1] + "' is not one of: focal-length, stop");
+    }
+  } else if (c == "controller") {
+    if (words[1].empty()) throw ConfigError("controller: the law's name is empty");
+    plan.args["controller"] = words[1];  // the owner validates the name
+  } else if (c == "gains") {
+    if (words[1].empty()) throw ConfigError("gains: the law's name is empty");
+    OJson gains;
+    try {
+      gains = OJson::parse(words[2]);
+    } catch (const OJson::parse_error& e) {
+      throw ConfigError("gains: the JSON for '" + words[1] + "' does not parse: " + e.what());
+    }
+    if (!gains.is_object())
+      throw ConfigError("gains: the JSON for '" + words[1] + "' must be an object, e.g. '{\"kp\": [1, 2]}', not " +
+                        std::string(gains.type_name()));
+    plan.args["controller"] = words[1];
+    plan.args["gains"] = std::move(gains);
+  }
+  return plan;
+}
+
+Invocation parse_invocation(int argc, char** argv) {
+  CommandLine cli("lmtctl", "The LMT operator client.", all_flags());
+  cli.parse(argc, argv);
+  Invocation inv;
+  if (cli.help_requested()) {
+    inv.help = true;
+    return inv;
+  }
+  inv.options = read_options(cli);
+  inv.plan = make_plan(cli);
+  return inv;
+}
+
+Invocation parse_invocation(const std::vector<std::string>& words) {
+  std::vector<std::string> w = words;
+  w.insert(w.begin(), "lmtctl");
+  std::vector<char*> argv;
+  for (auto& s : w) argv.push_back(s.data());
+  return parse_invocation(static_cast<int>(argv.size()), argv.data());
+}
+
+}  // namespace lmt::client

@@ -1,0 +1,65 @@
+#pragma once
+// lmtctl's command building: its command line, checked and turned into what to do (a command name
+// and its JSON arguments, as OperatorCommand carries them), before any DDS entity exists. No DDS:
+// services/lmtctl sends what this builds; tests/unit/test_lmtctl checks it. lmtctl checks syntax
+// only; the owner validates ranges and says why.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "util/cli.hpp"
+#include "util/config.hpp"
+
+namespace lmt::client {
+
+using OJson = nlohmann::ordered_json;  // output keeps the documented field order
+
+// Exit status: 0 done; 1 internal error; 2 bad usage, or the owner rejected / failed the command;
+// 3 nothing within --timeout (no status, no owner, no answer, not on target, owner TIMEOUT);
+// 130 interrupted by SIGINT/SIGTERM while a command or a wait was pending (status --watch: 0).
+constexpr int kExitOk = 0;
+constexpr int kExitInternal = 1;
+constexpr int kExitUsage = 2;  // also: rejected / failed by the owner
+constexpr int kExitNothing = 3;
+constexpr int kExitInterrupted = 130;
+
+extern const char* const kUsage;
+
+/// The global flags.
+struct Options {
+  int domain = 0;
+  std::string mount_id = "lmt1";
+  bool json = false;
+  double timeout_s = 5;
+  std::optional<std::string> command_id;
+  std::string log_level = "warn";
+};
+
+/// What to do, fully checked.
+struct Plan {
+  std::string command;  ///< status | wait | events | an OperatorCommand name
+  OJson args = OJson::object();
+  bool watch = false;
+};
+
+/// Every flag lmtctl knows (global and per command).
+std::vector<CommandLine::Flag> all_flags();
+/// The global flags of a parsed command line; ConfigError naming the flag.
+Options read_options(const CommandLine& cli);
+/// Checks the command, its words and flags, and builds its JSON arguments; ConfigError otherwise.
+Plan make_plan(const CommandLine& cli);
+
+/// The whole command line: argv as main() gets it. help: --help was given (nothing else is read).
+struct Invocation {
+  Options options;
+  Plan plan;
+  bool help = false;
+};
+Invocation parse_invocation(int argc, char** argv);
+/// The same, from words (without the program name): for tests.
+Invocation parse_invocation(const std::vector<std::string>& words);
+
+/// The daemon expected to own each command (only for messages; the bus decides who answers).
+std::string owner_hint(const std::string& command);
+
+}  // namespace lmt::client

@@ -1,0 +1,246 @@
+#include "client/format.hpp"
+
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <numbers>
+#include <vector>
+
+namespace lmt::client {
+
+namespace {
+
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+
+/// printf into a string (the formats are the ones lmtctl has always printed).
+__attribute__((format(printf, 2, 3))) void appendf(std::string& out, const char* fmt, ...) {
+  va_list ap, aq;
+  va_start(ap, fmt);
+  va_copy(aq, ap);
+  const int n = std::vsnprintf(nullptr, 0, fmt, ap);
+  va_end(ap);
+  if (n > 0) {
+    std::vector<char> buf(static_cast<std::size_t>(n) + 1);
+    std::vsnprintf(buf.data(), buf.size(), fmt, aq);
+    out.append(buf.data(), static_cast<std::size_t>(n));
+  }
+  va_end(aq);
+}
+
+std::string num(double x) { return format_number(x); }
+
+}  // namespace
+
+const char* mode_name(int mode) {
+  switch (mode) {
+    case kModeIdle: return "IDLE";
+    case kModeSlewing: return "SLEWING";
+    case kModeTracking: return "TRACKING";
+    case kModeHolding: return "HOLDING";
+    case kModeFault: return "FAULT";
+    default: return "UNKNOWN";
+  }
+}
+
+const char* ack_name(int state) {
+  switch (state) {
+    case kAckAccepted: return "ACCEPTED";
+    case kAckInProgress: return "IN_PROGRESS";
+    case kAckComplete: return "COMPLETE";
+    case kAckRejected: return "REJECTED";
+    case kAckFailed: return "FAILED";
+    case kAckTimeout: return "TIMEOUT";
+    default: return "UNKNOWN";
+  }
+}
+
+const char* mirror_state_name(int state) {
+  static const char* names[] = {"STOPPED", "SPINNING_UP", "SETTLING", "READY", "SPINNING_DOWN", "FAULT"};
+  return state >= 0 && state < 6 ? names[state] : "?";
+}
+
+const char* severity_name(int s) {
+  static const char* names[] = {"INFO", "WARNING", "ERROR"};
+  return s >= 0 && s <= 2 ? names[s] : "?";
+}
+
+double wrap360(double deg) {
+  double a = std::fmod(deg, 360.0);
+  if (a < 0) a += 360.0;
+  if (a >= 360.0) a = 0.0;  // fmod of a tiny negative number plus 360 can round to 360
+  return a;
+}
+
+OJson status_json(const Snapshot& m, const std::string& mount_id) {
+  const StatusView& s = *m.status;
+  const AxisView* a = m.axis ? &*m.axis : nullptr;
+  const double* q = a ? a->q : s.q;
+  const double* qd = a ? a->qd : s.qd;
+  OJson j;
+  j["mount_id"] = mount_id;
+  j["t_s"] = a && m.clock ? OJson(static_cast<double>(a->seq) * m.clock->step_s) : OJson(nullptr);
+  j["utc"] = a ? OJson(format_utc_iso8601(a->t_ns, 3)) : OJson(nullptr);
+  j["mode"] = mode_name(s.mode);
+  j["controller"] = s.controller;
+  j["target"] = s.target;
+  j["q_deg"] = {q[0] * kRadToDeg, q[1] * kRadToDeg};
+  j["qd_deg_s"] = {qd[0] * kRadToDeg, qd[1] * kRadToDeg};
+  j["ref_deg"] = {wrap360(s.ref[0] * kRadToDeg), s.ref[1] * kRadToDeg};
+  j["err_arcsec"] = {s.err_arcsec[0], s.err_arcsec[1]};
+  j["on_target"] = s.on_target;
+  j["parked"] = s.parked;
+  j["estop"] = s.estop;
+  j["offset_arcsec"] = {s.offset_arcsec[0], s.offset_arcsec[1]};
+  const bool plant_fault = a && a->fault;
+  j["fault"] = s.fault || plant_fault;
+  j["fault_reason"] = s.fault ? s.fault_reason : plant_fault ? "plant: " + a->fault_reason : std::string();
+  if (a)
+    j["loop"] = {{"steps", a->seq},
+                 {"deadline_misses", a->deadline_misses},
+                 {"latency_us_p50", a->latency_us_p50},
+                 {"latency_us_p99", a->latency_us_p99},
+                 {"commands_received", a->commands_received}};
+  else
+    j["loop"] = nullptr;
+  j["braked"] = a ? OJson(a->braked) : OJson(nullptr);
+  j["controller_steps"] = s.steps;
+  j["switches"] = s.switches;
+  j["status_utc"] = format_utc_iso8601(s.t_ns, 3);
+  j["status_age_s"] = std::round(m.status_age_s * 1000) / 1000;
+  if (m.mirror) {
+    const MirrorView& v = *m.mirror;
+    j["mirror"] = {{"state", mirror_state_name(v.state)},
+                   {"omega_rad_s", v.omega},
+                   {"omega_ref_rad_s", v.omega_ref},
+                   {"focal_length_m", v.focal_length},
+                   {"focal_length_target_m", v.focal_target},
+                   {"focal_error_um", v.focal_error_um},
+                   {"depth_of_focus_um", v.dof_um},
+                   {"ready", v.ready},
+                   {"fault", v.fault},
+                   {"fault_reason", v.fault_reason}};
+  } else {
+    j["mirror"] = nullptr;
+  }
+  return j;
+}
+
+std::string status_text(const Snapshot& m, const std::string& mount_id) {
+  const StatusView& s = *m.status;
+  const AxisView* a = m.axis ? &*m.axis : nullptr;
+  const double* q = a ? a->q : s.q;
+  const double* qd = a ? a->qd : s.qd;
+  std::string o;
+  appendf(o, "mount %s", mount_id.c_str());
+  if (a) {
+    appendf(o, "  %s", format_utc_iso8601(a->t_ns, 3).c_str());
+    if (m.clock) appendf(o, "  t = %.3f s", static_cast<double>(a->seq) * m.clock->step_s);
+  } else {
+    appendf(o, "  (no AxisState from the plant; status of %s)", format_utc_iso8601(s.t_ns, 3).c_str());
+  }
+  appendf(o, "\n  mode %s  law %s  target %s  on target: %s\n", mode_name(s.mode),
+          s.controller.empty() ? "-" : s.controller.c_str(), s.target.empty() ? "-" : s.target.c_str(),
+          s.on_target ? "yes" : "no");
+  appendf(o, "  %-9s %14s %14s %14s %12s\n", "axis", "q [deg]", "qd [deg/s]", "ref [deg]", "err [\"]");
+  const char* names[2] = {"azimuth", "altitude"};
+  for (int i = 0; i < 2; ++i)
+    appendf(o, "  %-9s %14.6f %14.6f %14.6f %12.3f\n", names[i], q[i] * kRadToDeg, qd[i] * kRadToDeg,
+            i == 0 ? wrap360(s.ref[0] * kRadToDeg) : s.ref[1] * kRadToDeg, s.err_arcsec[i]);
+  if (a)
+    appendf(o, "  loop: %llu steps, %llu deadline misses, latency p50 %.1f us, p99 %.1f us%s\n",
+            static_cast<unsigned long long>(a->seq), static_cast<unsigned long long>(a->deadline_misses),
+            a->latency_us_p50, a->latency_us_p99, a->braked ? ", braked" : "");
+  if (s.estop) appendf(o, "  EMERGENCY STOP latched: axes braked until 'reset'\n");
+  if (s.parked) appendf(o, "  parked: motion commands refused until 'unpark'\n");
+  if (s.offset_arcsec[0] != 0 || s.offset_arcsec[1] != 0)
+    appendf(o, "  pointing offset: az %.3f\", alt %.3f\"\n", s.offset_arcsec[0], s.offset_arcsec[1]);
+  if (s.fault) appendf(o, "  FAULT (controller): %s\n", s.fault_reason.c_str());
+  if (a && a->fault) appendf(o, "  FAULT (plant): %s\n", a->fault_reason.c_str());
+  if (!s.fault && !(a && a->fault)) appendf(o, "  fault: none\n");
+  if (m.mirror) {
+    const MirrorView& v = *m.mirror;
+    appendf(o,
+            "  mirror: %s  rate %.6f rad/s (ref %.6f)  focal length %.6f m (target %.6f, error %.2f um, "
+            "depth of focus +-%.2f um)%s\n",
+            mirror_state_name(v.state), v.omega, v.omega_ref, v.focal_length, v.focal_target, v.focal_error_um,
+            v.dof_um, v.fault ? ("  FAULT: " + v.fault_reason).c_str() : "");
+  }
+  if (m.status_age_s > 2.0) appendf(o, "  (stale: last ControllerStatus %.1f s ago)\n", m.status_age_s);
+  return o;
+}
+
+std::string status_print(const Snapshot& m, const Options& o) {
+  return o.json ? status_json(m, o.mount_id).dump() + "\n" : status_text(m, o.mount_id);
+}
+
+std::string on_target_text(const StatusView& s, const std::string& mount_id) {
+  std::string o;
+  appendf(o, "mount %s on target (%s, err %.3f\", %.3f\")\n", mount_id.c_str(), mode_name(s.mode), s.err_arcsec[0],
+          s.err_arcsec[1]);
+  return o;
+}
+
+std::string not_on_target_message(const StatusView& s, const Options& opts) {
+  std::string o;
+  appendf(o, "lmtctl: mount '%s' not on target within %s s (mode %s, err %.3f\", %.3f\"%s%s)\n", opts.mount_id.c_str(),
+          num(opts.timeout_s).c_str(), mode_name(s.mode), s.err_arcsec[0], s.err_arcsec[1],
+          s.fault ? ", fault: " : "", s.fault ? s.fault_reason.c_str() : "");
+  return o;
+}
+
+std::string no_status_message(const Options& opts) {
+  std::string o;
+  appendf(o, "lmtctl: no ControllerStatus from mount '%s' on domain %d within %s s (is lmt-axis-controller running?)\n",
+          opts.mount_id.c_str(), opts.domain, num(opts.timeout_s).c_str());
+  return o;
+}
+
+std::string event_line(const EventView& e, bool json) {
+  if (json) {
+    OJson j{{"t_ns", e.t_ns},   {"utc", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3) : ""},
+            {"source", e.source}, {"severity", severity_name(e.severity)},
+            {"code", e.code},     {"text", e.text}};
+    return j.dump() + "\n";
+  }
+  std::string o;
+  appendf(o, "%s %-7s %-19s %-16s %s\n", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3).c_str() : "-",
+          severity_name(e.severity), e.source.c_str(), e.code.c_str(), e.text.c_str());
+  return o;
+}
+
+std::string no_events_text(const Options& opts) {
+  std::string o;
+  appendf(o, "no events from mount '%s' on domain %d\n", opts.mount_id.c_str(), opts.domain);
+  return o;
+}
+
+std::string progress_line(const std::string& name, const std::string& id, const AckView& a) {
+  std::string o;
+  appendf(o, "%s %s: %s by %s", name.c_str(), id.c_str(), ack_name(a.state), a.owner.c_str());
+  if (a.expected_duration_s > 0) appendf(o, " (expected %s s)", num(a.expected_duration_s).c_str());
+  if (!a.reason.empty()) appendf(o, ": %s", a.reason.c_str());
+  o += "\n";
+  return o;
+}
+
+Outcome final_outcome(const std::string& name, const std::string& id, const AckView& a, bool json) {
+  Outcome r;
+  if (json) {
+    OJson j;
+    j["command_id"] = id;
+    j["command"] = name;
+    j["state"] = ack_name(a.state);
+    j["owner"] = a.owner;
+    j["reason"] = a.reason;
+    r.out = j.dump() + "\n";
+  } else if (a.state == kAckComplete) {
+    appendf(r.out, "%s %s: COMPLETE by %s\n", name.c_str(), id.c_str(), a.owner.c_str());
+  }
+  if (a.state == kAckComplete) return r;
+  appendf(r.err, "lmtctl: %s %s: %s by %s: %s\n", name.c_str(), id.c_str(), ack_name(a.state), a.owner.c_str(),
+          a.reason.empty() ? "(no reason given)" : a.reason.c_str());
+  r.exit = a.state == kAckTimeout ? kExitNothing : kExitUsage;
+  return r;
+}
+
+}  // namespace lmt::client

@@ -1,0 +1,110 @@
+#pragma once
+// lmtctl's output: what it prints, as text for a person or one JSON object per print (--json),
+// from plain views of the samples it received (copied out of the DDS loans by services/lmtctl).
+// No DDS, no I/O: each function returns the text; tests/unit/test_lmtctl checks it.
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "client/command.hpp"
+#include "util/time.hpp"
+
+namespace lmt::client {
+
+// The IDL's enums by value (idl/lmt.idl; services/lmtctl checks the values against lmt.h).
+constexpr int kModeIdle = 0, kModeSlewing = 1, kModeTracking = 2, kModeHolding = 3, kModeFault = 4;
+constexpr int kAckAccepted = 0, kAckInProgress = 1, kAckComplete = 2, kAckRejected = 3, kAckFailed = 4,
+              kAckTimeout = 5;
+
+const char* mode_name(int mode);
+const char* ack_name(int state);
+const char* mirror_state_name(int state);
+const char* severity_name(int severity);
+/// An azimuth in [0, 360) deg.
+double wrap360(double deg);
+
+/// ControllerStatus.
+struct StatusView {
+  TimeNs t_ns = 0;
+  int mode = kModeIdle;
+  std::string controller, target, fault_reason;
+  double q[2] = {0, 0}, qd[2] = {0, 0}, ref[2] = {0, 0}, err_arcsec[2] = {0, 0};
+  bool on_target = false, fault = false, parked = false, estop = false;
+  double offset_arcsec[2] = {0, 0};
+  std::uint64_t steps = 0, switches = 0;
+};
+
+/// The latest AxisState (the plant's).
+struct AxisView {
+  TimeNs t_ns = 0;
+  std::uint64_t seq = 0;
+  double q[2] = {0, 0}, qd[2] = {0, 0};
+  bool braked = false, fault = false;
+  std::string fault_reason;
+  std::uint64_t commands_received = 0, deadline_misses = 0;
+  double latency_us_p50 = 0, latency_us_p99 = 0;
+};
+
+/// MirrorStatus.
+struct MirrorView {
+  int state = 0;
+  double omega = 0, omega_ref = 0, focal_length = 0, focal_target = 0, focal_error_um = 0, dof_um = 0;
+  bool ready = false, fault = false;
+  std::string fault_reason;
+};
+
+/// SimClock.
+struct ClockView {
+  TimeNs t_ns = 0;
+  std::uint64_t step = 0;
+  double step_s = 0;
+};
+
+/// What one status print shows.
+struct Snapshot {
+  std::optional<StatusView> status;  ///< required by the status functions below
+  std::optional<AxisView> axis;
+  std::optional<ClockView> clock;
+  std::optional<MirrorView> mirror;
+  double status_age_s = 0;  ///< since the last ControllerStatus arrived
+};
+
+/// One status print as JSON. q and qd come from the latest AxisState (the instant of t_s and utc)
+/// when the plant's state arrived, else from ControllerStatus; ref and err from ControllerStatus.
+/// fault is the controller's or the plant's (fault_reason says whose).
+OJson status_json(const Snapshot& m, const std::string& mount_id);
+/// The same for a person (several lines, each ending in a newline).
+std::string status_text(const Snapshot& m, const std::string& mount_id);
+/// One print of `status`: JSON on one line, or the text.
+std::string status_print(const Snapshot& m, const Options& o);
+
+/// wait on-target: the success line, and the message (stderr) when the timeout ran out.
+std::string on_target_text(const StatusView& s, const std::string& mount_id);
+std::string not_on_target_message(const StatusView& s, const Options& o);
+std::string no_status_message(const Options& o);
+
+/// One Event.
+struct EventView {
+  TimeNs t_ns = 0;
+  std::string source, code, text;
+  int severity = 0;
+};
+std::string event_line(const EventView& e, bool json);
+std::string no_events_text(const Options& o);
+
+/// One CommandAck of the command sent.
+struct AckView {
+  int state = kAckAccepted;
+  std::string owner, reason;
+  double expected_duration_s = 0;
+};
+/// ACCEPTED / IN_PROGRESS, as text (nothing with --json).
+std::string progress_line(const std::string& name, const std::string& id, const AckView& a);
+/// The final ack: what goes to stdout, to stderr, and the exit status.
+struct Outcome {
+  std::string out, err;
+  int exit = kExitOk;
+};
+Outcome final_outcome(const std::string& name, const std::string& id, const AckView& a, bool json);
+
+}  // namespace lmt::client

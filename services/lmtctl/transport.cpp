@@ -1,0 +1,425 @@
+#include "transport.hpp"
+
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "client/format.hpp"
+#include "service/bus.hpp"
+#include "util/clock.hpp"
+#include "util/time.hpp"
+
+namespace lmt::lmtctl {
+
+using client::kExitInterrupted;
+using client::kExitNothing;
+using client::kExitOk;
+using client::Options;
+using client::Plan;
+
+// client/format.hpp names the IDL's enums by value: they must be lmt.h's.
+static_assert(client::kModeIdle == lmt_MODE_IDLE && client::kModeSlewing == lmt_MODE_SLEWING &&
+              client::kModeTracking == lmt_MODE_TRACKING && client::kModeHolding == lmt_MODE_HOLDING &&
+              client::kModeFault == lmt_MODE_FAULT);
+static_assert(client::kAckAccepted == lmt_ACK_ACCEPTED && client::kAckInProgress == lmt_ACK_IN_PROGRESS &&
+              client::kAckComplete == lmt_ACK_COMPLETE && client::kAckRejected == lmt_ACK_REJECTED &&
+              client::kAckFailed == lmt_ACK_FAILED && client::kAckTimeout == lmt_ACK_TIMEOUT);
+static_assert(lmt_MIRROR_STOPPED == 0 && lmt_MIRROR_FAULT == 5 && lmt_EVENT_INFO == 0 && lmt_EVENT_ERROR == 2);
+
+namespace {
+
+constexpr std::int64_t kMs = 1'000'000;
+
+std::string str_or_empty(const char* s) { return s ? s : ""; }
+std::string num(double x) { return format_number(x); }
+void out(const std::string& s) {
+  std::fputs(s.c_str(), stdout);
+  std::fflush(stdout);
+}
+void err(const std::string& s) { std::fputs(s.c_str(), stderr); }
+
+// DDS context: one participant, every topic, and a guard condition the signal thread triggers.
+
+std::atomic<dds_entity_t> g_stop_guard{0};  // what the signal thread triggers (0: nothing yet / gone)
+
+struct Context {
+  Context(const Options& o, service::ShutdownSignal& s)
+      : opts(o), shutdown(s), bus(o.domain, false), stop(bus.participant) {
+    g_stop_guard = stop.handle();
+    if (shutdown.stop_requested()) stop.trigger();  // a signal came before the guard existed
+  }
+  ~Context() { g_stop_guard = 0; }
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+  bool stopped() const { return shutdown.stop_requested(); }
+  std::int64_t timeout_ns() const { return seconds_to_ns(opts.timeout_s); }
+  std::string domain_text() const { return "domain " + std::to_string(opts.domain); }
+
+  const Options& opts;
+  service::ShutdownSignal& shutdown;
+  service::Bus bus;
+  dds::GuardCondition stop;
+};
+
+/// A waitset on the stop guard plus any data conditions: sleeps until one triggers, at most
+/// `max`, never past `deadline` (monotonic ns).
+class Waiter {
+ public:
+  explicit Waiter(Context& ctx) : ws_(ctx.bus.participant) { ws_.attach(ctx.stop, 0); }
+  void attach(const dds::Entity& condition, dds_attach_t token) { ws_.attach(condition, token); }
+  void wait(std::int64_t deadline, std::chrono::nanoseconds max) {
+    const std::int64_t left = deadline - Clock::monotonic_ns();
+    if (left <= 0) return;
+    ws_.wait(std::min(max, std::chrono::nanoseconds(left)));
+  }
+
+ private:
+  dds::WaitSet ws_;
+};
+
+// ------------------------------------------------------------------------------------------------
+// Status: the mount's ControllerStatus, latest AxisState and SimClock (copied out of the loans).
+
+class StatusMonitor {
+ public:
+  explicit StatusMonitor(Context& ctx)
+      : ctx_(ctx),
+        status_reader_(ctx.bus.participant, ctx.bus.controller_status, dds::qos::status()),
+        axis_reader_(ctx.bus.participant, ctx.bus.axis_state, dds::qos::axis_state(false)),  // no deadline
+        clock_reader_(ctx.bus.participant, ctx.bus.sim_clock, dds::qos::sim_clock()),
+        mirror_reader_(ctx.bus.participant, ctx.bus.mirror_status, dds::qos::status()),
+        status_ready_(status_reader_),
+        waiter_(ctx) {
+    waiter_.attach(status_ready_, 1);  // AxisState (1 kHz) is taken when we look, not waited on
+  }
+
+  /// Takes everything that arrived; returns how many new ControllerStatus samples of the mount.
+  std::size_t poll() {
+    const std::string& id = ctx_.opts.mount_id;
+    std::size_t n = 0;
+    status_reader_.take_each([&](const lmt_ControllerStatus& s) {
+      if (s.mount_id == nullptr || id != s.mount_id) return;
+      client::StatusView v;
+      v.t_ns = s.t_ns;
+      v.mode = static_cast<int>(s.mode);
+      v.controller = str_or_empty(s.controller);
+      v.target = str_or_empty(s.target);
+      v.fault_reason = str_or_empty(s.fault_reason);
+      for (int i = 0; i < 2; ++i) {
+        v.q[i] = s.q[i];
+        v.qd[i] = s.qd[i];
+        v.ref[i] = s.ref[i];
+        v.err_arcsec[i] = s.err_arcsec[i];
+      }
+      v.on_target = s.on_target;
+      v.fault = s.fault;
+      v.parked = s.parked;
+      v.estop = s.estop;
+      v.offset_arcsec[0] = s.offset_arcsec[0];
+      v.offset_arcsec[1] = s.offset_arcsec[1];
+      v.steps = s.steps;
+      v.switches = s.switches;
+      status = std::move(v);
+      ++n;
+    });
+    if (n > 0) {
+      status_rx_ns = Clock::monotonic_ns();
+      if (first_status_rx_ns == 0) first_status_rx_ns = status_rx_ns;
+      status_count += n;
+    }
+    axis_reader_.take_each([&](const lmt_AxisState& s) {
+      if (s.mount_id == nullptr || id != s.mount_id) return;
+      client::AxisView v;
+      v.t_ns = s.t_ns;
+      v.seq = s.seq;
+      for (int i = 0; i < 2; ++i) {
+        v.q[i] = s.q[i];
+        v.qd[i] = s.qd[i];
+      }
+      v.braked = s.braked;
+      v.fault = s.fault;
+      v.fault_reason = str_or_empty(s.fault_reason);
+      v.commands_received = s.commands_received;
+      v.deadline_misses = s.deadline_misses;
+      v.latency_us_p50 = s.latency_us_p50;
+      v.latency_us_p99 = s.latency_us_p99;
+      axis = std::move(v);  // samples come oldest first: the last one is the latest
+    });
+    clock_reader_.take_each([&](const lmt_SimClock& s) {
+      if (s.mount_id == nullptr || id != s.mount_id) return;
+      clock = client::ClockView{s.t_ns, s.step, s.step_s};
+    });
+    mirror_reader_.take_each([&](const lmt_MirrorStatus& s) {
+      if (s.mount_id == nullptr || id != s.mount_id) return;
+      mirror = client::MirrorView{static_cast<int>(s.state), s.omega_rad_s,        s.omega_ref_rad_s,
+                          s.focal_length_m,        s.focal_length_target_m, s.focal_error_um,
+                          s.depth_of_focus_um,     s.ready,                 s.fault,
+                          str_or_empty(s.fault_reason)};
+    });
+    return n;
+  }
+
+  /// Waits for the first ControllerStatus until `deadline`; then gives the plant's AxisState and
+  /// SimClock up to 1 s more (never past the deadline). False: no status (or interrupted).
+  bool wait_first(std::int64_t deadline) {
+    poll();
+    while (!status && !ctx_.stopped() && Clock::monotonic_ns() < deadline) {
+      waiter_.wait(deadline, std::chrono::milliseconds(100));
+      poll();
+    }
+    if (!status) return false;
+    const std::int64_t extra = std::min(deadline, Clock::monotonic_ns() + 1000 * kMs);
+    while ((!axis || !clock) && !ctx_.stopped() && Clock::monotonic_ns() < extra) {
+      waiter_.wait(extra, std::chrono::milliseconds(10));
+      poll();
+    }
+    return true;
+  }
+
+  /// Sleeps until `deadline` (monotonic ns) or a signal, taking what arrives.
+  void sleep_until(std::int64_t deadline) {
+    while (!ctx_.stopped() && Clock::monotonic_ns() < deadline) {
+      waiter_.wait(deadline, std::chrono::milliseconds(200));
+      poll();
+    }
+  }
+  /// Waits for new ControllerStatus samples (at most `max`, never past `deadline`).
+  void wait_status(std::int64_t deadline, std::chrono::nanoseconds max) {
+    waiter_.wait(deadline, max);
+    poll();
+  }
+
+  double status_age_s() const { return static_cast<double>(Clock::monotonic_ns() - status_rx_ns) / 1e9; }
+
+  /// What one status print shows, as of now.
+  client::Snapshot snapshot() const { return {status, axis, clock, mirror, status_age_s()}; }
+
+  std::optional<client::StatusView> status;
+  std::optional<client::AxisView> axis;
+  std::optional<client::ClockView> clock;
+  std::optional<client::MirrorView> mirror;
+  std::int64_t status_rx_ns = 0, first_status_rx_ns = 0;
+  std::size_t status_count = 0;
+
+ private:
+  Context& ctx_;
+  dds::Reader<lmt_ControllerStatus> status_reader_;
+  dds::Reader<lmt_AxisState> axis_reader_;
+  dds::Reader<lmt_SimClock> clock_reader_;
+  dds::Reader<lmt_MirrorStatus> mirror_reader_;
+  dds::ReadCondition status_ready_;
+  Waiter waiter_;
+};
+
+int run_status(Context& ctx, bool watch) {
+  StatusMonitor m(ctx);
+  if (!m.wait_first(Clock::monotonic_ns() + ctx.timeout_ns())) {
+    if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
+    err(client::no_status_message(ctx.opts));
+    return kExitNothing;
+  }
+  if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
+  out(client::status_print(m.snapshot(), ctx.opts));
+  if (!watch) return kExitOk;
+  std::int64_t next = Clock::monotonic_ns();
+  for (;;) {
+    next += 1000 * kMs;
+    m.sleep_until(next);
+    if (ctx.stopped()) return kExitOk;
+    if (!ctx.opts.json) out("\n");
+    out(client::status_print(m.snapshot(), ctx.opts));
+  }
+}
+
+/// wait on-target. The first sample may be the controller's last one from before a command just
+/// sent (transient-local history): its on_target counts once a newer sample confirms it or after
+/// 0.5 s without one.
+int run_wait_on_target(Context& ctx) {
+  StatusMonitor m(ctx);
+  const std::int64_t deadline = Clock::monotonic_ns() + ctx.timeout_ns();
+  if (!m.wait_first(deadline)) {
+    if (ctx.stopped()) return kExitInterrupted;
+    err(client::no_status_message(ctx.opts));
+    return kExitNothing;
+  }
+  const std::int64_t confirm_ns = std::min<std::int64_t>(500 * kMs, ctx.timeout_ns() / 2);
+  for (;;) {
+    if (ctx.stopped()) return kExitInterrupted;
+    const auto now = Clock::monotonic_ns();
+    if (m.status->on_target && (m.status_count >= 2 || now - m.first_status_rx_ns >= confirm_ns)) {
+      out(ctx.opts.json ? client::status_json(m.snapshot(), ctx.opts.mount_id).dump() + "\n"
+                        : client::on_target_text(*m.status, ctx.opts.mount_id));
+      return kExitOk;
+    }
+    if (now >= deadline) {
+      err(client::not_on_target_message(*m.status, ctx.opts));
+      return kExitNothing;
+    }
+    m.wait_status(deadline, std::chrono::milliseconds(50));
+  }
+}
+
+// ------------------------------------------------------------------------------------------------
+// Events
+
+/// Prints the mount's events: the recent ones every daemon keeps (transient-local, 100 each),
+/// received within 1 s (they arrive with discovery; --timeout if shorter); --watch: then every
+/// new one until stopped.
+int run_events(Context& ctx, bool watch) {
+  dds::Reader<lmt_Event> reader(ctx.bus.participant, ctx.bus.event, dds::qos::events());
+  dds::ReadCondition ready(reader);
+  Waiter w(ctx);
+  w.attach(ready, 1);
+  const double window_s = std::min(1.0, ctx.opts.timeout_s);
+  const std::int64_t until = Clock::monotonic_ns() + seconds_to_ns(window_s);
+  std::size_t n = 0;
+  for (;;) {
+    reader.take_each([&](const lmt_Event& e) {
+      if (e.mount_id == nullptr || ctx.opts.mount_id != e.mount_id) return;
+      ++n;
+      out(client::event_line({e.t_ns, str_or_empty(e.source), str_or_empty(e.code), str_or_empty(e.text),
+                              static_cast<int>(e.severity)},
+                             ctx.opts.json));
+    });
+    if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
+    if (!watch && Clock::monotonic_ns() >= until) break;
+    w.wait(watch ? Clock::monotonic_ns() + seconds_to_ns(1) : until, std::chrono::milliseconds(200));
+  }
+  if (n == 0 && !ctx.opts.json) out(client::no_events_text(ctx.opts));
+  return kExitOk;
+}
+
+// ------------------------------------------------------------------------------------------------
+// Commands
+
+std::string make_command_id() {
+  static std::atomic<unsigned> counter{0};
+  char host[256] = {0};
+  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
+  return std::string(host) + "-" + std::to_string(getpid()) + "-" + std::to_string(Clock::monotonic_ns()) + "-" +
+         std::to_string(++counter);
+}
+
+int run_command(Context& ctx, const Plan& plan) {
+  const Options& o = ctx.opts;
+  const std::string& name = plan.command;
+  // The ack reader before the command writer: discovered first, so the owner knows it when it answers.
+  dds::Reader<lmt_CommandAck> ack_reader(ctx.bus.participant, ctx.bus.command_ack, dds::qos::command());
+  dds::Writer<lmt_OperatorCommand> writer(ctx.bus.participant, ctx.bus.operator_command, dds::qos::command());
+  dds::ReadCondition ack_ready(ack_reader);
+  Waiter sleeper(ctx);  // the stop guard only: for polling the matched status
+  Waiter acks(ctx);
+  acks.attach(ack_ready, 1);
+
+  // 1. Someone listens: our writer matched an OperatorCommand reader.
+  const std::int64_t match_deadline = Clock::monotonic_ns() + ctx.timeout_ns();
+  while (writer.matched() == 0 && !ctx.stopped() && Clock::monotonic_ns() < match_deadline)
+    sleeper.wait(match_deadline, std::chrono::milliseconds(5));
+  if (ctx.stopped()) return kExitInterrupted;
+  if (writer.matched() == 0) {
+    std::fprintf(stderr, "lmtctl: no owner for '%s' on %s (no OperatorCommand reader within %s s; is %s running?)\n",
+                 name.c_str(), ctx.domain_text().c_str(), num(o.timeout_s).c_str(), client::owner_hint(name).c_str());
+    return kExitNothing;
+  }
+  // 2. Every daemon reads OperatorCommand, and the first one matched need not be the owner. The
+  //    command and its acks are volatile: a command written before the owner's reader matched
+  //    never reaches it. Discovery of the other daemons follows within milliseconds, so wait until
+  //    the matches (writer and ack reader) have not changed for kSettleNs, at most kSettleMaxNs.
+  constexpr std::int64_t kSettleNs = 250 * kMs, kSettleMaxNs = 2000 * kMs;
+  const std::int64_t first_match = Clock::monotonic_ns();
+  std::int64_t last_change = first_match;
+  auto counts = std::make_pair(writer.matched(), ack_reader.matched());
+  for (;;) {
+    const std::int64_t now = Clock::monotonic_ns();
+    if (ctx.stopped()) return kExitInterrupted;
+    if (now - last_change >= kSettleNs && counts.second > 0) break;
+    if (now - first_match >= kSettleMaxNs) break;
+    sleeper.wait(first_match + kSettleMaxNs, std::chrono::milliseconds(5));
+    const auto c = std::make_pair(writer.matched(), ack_reader.matched());
+    if (c != counts) {
+      counts = c;
+      last_change = Clock::monotonic_ns();
+    }
+  }
+  spdlog::debug("{} OperatorCommand reader(s), {} CommandAck writer(s) matched after {:.1f} ms", counts.first,
+                counts.second, static_cast<double>(Clock::monotonic_ns() - first_match) / 1e6);
+  if (counts.second == 0) spdlog::warn("no CommandAck writer matched; sending anyway");
+
+  // 3. Send.
+  const std::string id = o.command_id.value_or(make_command_id());
+  const std::string args = plan.args.dump();
+  lmt_OperatorCommand cmd{};
+  cmd.mount_id = service::c_str(o.mount_id);
+  cmd.command_id = service::c_str(id);
+  cmd.t_ns = Clock::wall_now();
+  cmd.name = service::c_str(name);
+  cmd.args = service::c_str(args);
+  writer.write(cmd);
+  spdlog::info("sent {} {} {} to mount '{}' on domain {}", name, id, args, o.mount_id, o.domain);
+
+  // 4. The acks of this command id. An expected duration extends the wait by that much.
+  std::int64_t deadline = Clock::monotonic_ns() + ctx.timeout_ns();
+  for (;;) {
+    std::optional<int> final_state;
+    std::string owner, reason;
+    ack_reader.take_each([&](const lmt_CommandAck& a) {
+      if (final_state || a.mount_id == nullptr || o.mount_id != a.mount_id || a.command_id == nullptr ||
+          id != a.command_id)
+        return;
+      const int st = static_cast<int>(a.state);
+      if (st == lmt_ACK_ACCEPTED || st == lmt_ACK_IN_PROGRESS) {
+        if (a.expected_duration_s > 0 && std::isfinite(a.expected_duration_s))
+          deadline = std::max(deadline, Clock::monotonic_ns() + seconds_to_ns(a.expected_duration_s) +
+                                            ctx.timeout_ns());
+        if (!o.json)
+          out(client::progress_line(name, id, {st, str_or_empty(a.owner), str_or_empty(a.reason), a.expected_duration_s}));
+        return;
+      }
+      final_state = st;
+      owner = str_or_empty(a.owner);
+      reason = str_or_empty(a.reason);
+    });
+    if (final_state) {
+      const client::Outcome r = client::final_outcome(name, id, {*final_state, owner, reason, 0.0}, o.json);
+      out(r.out);
+      if (!r.err.empty()) err(r.err);
+      return r.exit;
+    }
+    if (ctx.stopped()) {
+      std::fprintf(stderr, "lmtctl: interrupted; '%s' (%s) was sent, its outcome is unknown\n", name.c_str(),
+                   id.c_str());
+      return kExitInterrupted;
+    }
+    if (Clock::monotonic_ns() >= deadline) {
+      std::fprintf(stderr, "lmtctl: no answer from the owner of '%s' within %s s (command id %s)\n", name.c_str(),
+                   num(o.timeout_s).c_str(), id.c_str());
+      return kExitNothing;
+    }
+    acks.wait(deadline, std::chrono::milliseconds(200));
+  }
+}
+
+}  // namespace
+
+int execute(const Plan& plan, const Options& o, service::ShutdownSignal& shutdown) {
+  Context ctx(o, shutdown);
+  if (plan.command == "status") return run_status(ctx, plan.watch);
+  if (plan.command == "wait") return run_wait_on_target(ctx);
+  if (plan.command == "events") return run_events(ctx, plan.watch);
+  return run_command(ctx, plan);
+}
+
+
+void on_signal() {
+  if (const dds_entity_t h = g_stop_guard.load(); h > 0) dds_set_guardcondition(h, true);
+}
+
+}  // namespace lmt::lmtctl

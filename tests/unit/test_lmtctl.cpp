@@ -1,0 +1,351 @@
+// lmtctl without DDS (common/client): the command line becomes the command name and JSON arguments
+// OperatorCommand carries, or a ConfigError naming the flag or word; and what lmtctl prints, as
+// text and as --json, from the samples' views.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "client/command.hpp"
+#include "client/format.hpp"
+
+namespace {
+
+using namespace lmt;
+using namespace lmt::client;
+
+Invocation parse(const std::vector<std::string>& words) { return parse_invocation(words); }
+Plan plan(const std::vector<std::string>& words) { return parse(words).plan; }
+
+/// The ConfigError's message of a command line that must be refused.
+std::string refusal(const std::vector<std::string>& words) {
+  try {
+    parse(words);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  std::string line;
+  for (const auto& w : words) line += w + " ";
+  ADD_FAILURE() << "accepted: " << line;
+  return {};
+}
+
+// ---- command building ---------------------------------------------------------------------
+
+TEST(LmtctlCommand, EachCommandBecomesItsNameAndJsonArguments) {
+  struct Case {
+    std::vector<std::string> words;
+    std::string command;
+    std::string args;
+  };
+  const std::vector<Case> cases = {
+      {{"status"}, "status", "{}"},
+      {{"events"}, "events", "{}"},
+      {{"wait", "on-target"}, "wait", "{}"},
+      {{"track", "--star", "Regulus"}, "track", R"({"star":"Regulus"})"},
+      {{"track", "--star", "Regulus", "--duration", "60"}, "track", R"({"star":"Regulus","duration_s":60.0})"},
+      {{"track", "--ra", "152.0929", "--dec", "+11.967"}, "track", R"({"ra_deg":152.0929,"dec_deg":11.967})"},
+      {{"slew", "--az", "10", "--alt", "45.5"}, "slew", R"({"az_deg":10.0,"alt_deg":45.5})"},
+      {{"offset", "--daz", "20", "--dalt", "-10"}, "offset", R"({"daz_arcsec":20.0,"dalt_arcsec":-10.0})"},
+      {{"controller", "idc"}, "controller", R"({"controller":"idc"})"},
+      {{"controller", "no-such-law"}, "controller", R"({"controller":"no-such-law"})"},  // the owner decides
+      {{"gains", "idc", R"({"omega_rad_s": [4, 4]})"}, "gains", R"({"controller":"idc","gains":{"omega_rad_s":[4,4]}})"},
+      {{"mirror", "focal-length", "1.2"}, "mirror-focal-length", R"({"focal_length_m":1.2})"},
+      {{"mirror", "focal-length", "-1"}, "mirror-focal-length", R"({"focal_length_m":-1.0})"},  // the owner refuses
+      {{"mirror", "stop"}, "mirror-stop", "{}"},
+      {{"stop"}, "stop", "{}"},
+      {{"estop"}, "estop", "{}"},
+      {{"reset"}, "reset", "{}"},
+      {{"park"}, "park", "{}"},
+      {{"unpark"}, "unpark", "{}"},
+  };
+  for (const auto& c : cases) {
+    const Plan p = plan(c.words);
+    EXPECT_EQ(p.command, c.command) << c.words[0];
+    EXPECT_EQ(p.args.dump(), c.args) << c.words[0];
+    EXPECT_FALSE(p.watch);
+  }
+  EXPECT_TRUE(plan({"status", "--watch"}).watch);
+  EXPECT_TRUE(plan({"events", "--watch"}).watch);
+}
+
+TEST(LmtctlCommand, GlobalFlagsGoAnywhereAndHaveDefaults) {
+  const Invocation d = parse({"status"});
+  EXPECT_EQ(d.options.domain, 0);
+  EXPECT_EQ(d.options.mount_id, "lmt1");
+  EXPECT_FALSE(d.options.json);
+  EXPECT_EQ(d.options.timeout_s, 5.0);
+  EXPECT_FALSE(d.options.command_id);
+  EXPECT_EQ(d.options.log_level, "warn");
+  const Invocation o =
+      parse({"--domain", "7", "slew", "--json", "--az", "1", "--mount-id", "lmt2", "--alt", "2", "--timeout", "2.5",
+             "--command-id", "abc", "--log-level", "debug"});
+  EXPECT_EQ(o.options.domain, 7);
+  EXPECT_EQ(o.options.mount_id, "lmt2");
+  EXPECT_TRUE(o.options.json);
+  EXPECT_EQ(o.options.timeout_s, 2.5);
+  EXPECT_EQ(o.options.command_id.value_or(""), "abc");
+  EXPECT_EQ(o.options.log_level, "debug");
+  EXPECT_EQ(o.plan.command, "slew");
+  EXPECT_TRUE(parse({"--help"}).help);
+}
+
+TEST(LmtctlCommand, BadCommandLinesAreRefusedNamingTheFlagOrWord) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{}, "no command given"},
+      {{"fly"}, "unknown command 'fly'"},
+      {{"track", "--az", "1", "--star", "Vega"}, "--az is not a flag of 'track'"},
+      {{"stop", "--watch"}, "--watch is not a flag of 'stop'"},
+      {{"stop", "now"}, "'stop': unexpected word 'now'"},
+      {{"controller"}, "'controller' needs a law: tida-pbc, idc or nbc-stsm"},
+      {{"controller", ""}, "controller: the law's name is empty"},
+      {{"gains", "idc"}, "'gains' needs a law and a JSON object"},
+      {{"gains", "idc", "{"}, "gains: the JSON for 'idc' does not parse"},
+      {{"gains", "idc", "[1, 2]"}, "gains: the JSON for 'idc' must be an object"},
+      {{"wait"}, "'wait' needs what to wait for: on-target"},
+      {{"wait", "forever"}, "wait: 'forever' is not one of: on-target"},
+      {{"mirror"}, "'mirror' needs focal-length METRES, or stop"},
+      {{"mirror", "spin"}, "mirror: 'spin' is not one of: focal-length, stop"},
+      {{"mirror", "focal-length", "1m"}, "mirror focal-length: '1m' is not a number"},
+      {{"mirror", "focal-length", "inf"}, "mirror focal-length: 'inf' is not a finite number"},
+      {{"track"}, "track: needs --star NAME or --ra DEG --dec DEG"},
+      {{"track", "--star", "Vega", "--ra", "1"}, "not both"},
+      {{"track", "--ra", "1"}, "track: --ra needs --dec too"},
+      {{"track", "--dec", "1"}, "track: --dec needs --ra too"},
+      {{"track", "--ra", "nan", "--dec", "1"}, "--ra: 'nan' is not a finite number"},
+      {{"track", "--ra", "1e999", "--dec", "1"}, "--ra: '1e999' is not a number (out of the range of a double)"},
+      {{"track", "--ra", "12abc", "--dec", "1"}, "--ra: '12abc' is not a number"},
+      {{"track", "--ra", "++1", "--dec", "1"}, "--ra: '++1' is not a number"},
+      {{"track", "--star", "Vega", "--duration", "x"}, "--duration: 'x' is not a number"},
+      {{"slew", "--az", "1"}, "slew: needs --az DEG and --alt DEG"},
+      {{"offset", "--dalt", "1"}, "offset: needs --daz ARCSEC and --dalt ARCSEC"},
+      {{"--timeout", "0", "status"}, "--timeout: '0' is not a number of seconds in (0, 86400]"},
+      {{"--timeout", "86401", "status"}, "--timeout: '86401' is not a number of seconds in (0, 86400]"},
+      {{"--domain", "231", "status"}, "--domain"},
+      {{"--mount-id", "", "status"}, "--mount-id: 1 to 64 characters"},
+      {{"--command-id", "", "status"}, "--command-id: must not be empty"},
+  };
+  for (const auto& [words, needle] : cases) {
+    const std::string what = refusal(words);
+    EXPECT_NE(what.find(needle), std::string::npos) << "'" << what << "' lacks '" << needle << "'";
+  }
+}
+
+TEST(LmtctlCommand, EveryNumberThatIsAcceptedIsTheFiniteNumberWritten) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1e6, 1e6);
+  for (int i = 0; i < 500; ++i) {
+    const double az = u(rng), alt = u(rng);
+    const std::string a = format_number(az, 17), b = format_number(alt, 17);
+    const Plan p = plan({"slew", "--az", a, "--alt", b});
+    EXPECT_EQ(p.args["az_deg"].get<double>(), std::stod(a));
+    EXPECT_EQ(p.args["alt_deg"].get<double>(), std::stod(b));
+  }
+}
+
+TEST(LmtctlCommand, OwnerHints) {
+  EXPECT_EQ(owner_hint("track"), "lmt-ephemeris");
+  EXPECT_EQ(owner_hint("mirror-stop"), "lmt-mirror-controller");
+  EXPECT_EQ(owner_hint("slew"), "lmt-axis-controller");
+}
+
+// ---- output -------------------------------------------------------------------------------
+
+TimeNs t0() { return parse_utc_iso8601("2023-03-02T04:00:00Z"); }
+
+Snapshot tracking_snapshot() {
+  Snapshot m;
+  StatusView s;
+  s.t_ns = t0() + 500'000'000;
+  s.mode = kModeTracking;
+  s.controller = "idc";
+  s.target = "Regulus";
+  s.q[0] = 0.1;
+  s.q[1] = 0.2;
+  s.ref[0] = -0.1;  // an unwrapped azimuth: printed in [0, 360)
+  s.ref[1] = 0.5;
+  s.err_arcsec[0] = 0.0012;
+  s.err_arcsec[1] = -0.0034;
+  s.on_target = true;
+  s.steps = 1500;
+  s.switches = 2;
+  m.status = s;
+  AxisView a;
+  a.t_ns = t0() + 1'500'000'000;
+  a.seq = 1500;
+  a.q[0] = 1.0;
+  a.q[1] = 0.5;
+  a.qd[0] = 1e-4;
+  a.deadline_misses = 3;
+  a.latency_us_p50 = 190.25;
+  a.latency_us_p99 = 425.5;
+  a.commands_received = 1499;
+  m.axis = a;
+  m.clock = ClockView{a.t_ns, 1500, 0.001};
+  m.status_age_s = 0.12345;
+  return m;
+}
+
+TEST(LmtctlFormat, StatusJsonHasTheDocumentedFieldsInOrderFromTheRightSamples) {
+  const OJson j = status_json(tracking_snapshot(), "lmt1");
+  std::vector<std::string> keys;
+  for (auto it = j.begin(); it != j.end(); ++it) keys.push_back(it.key());
+  const std::vector<std::string> documented = {
+      "mount_id", "t_s",     "utc",    "mode",          "controller", "target",   "q_deg",
+      "qd_deg_s", "ref_deg", "err_arcsec", "on_target", "parked",     "estop",    "offset_arcsec",
+      "fault",    "fault_reason", "loop", "braked",     "controller_steps", "switches", "status_utc",
+      "status_age_s", "mirror"};
+  EXPECT_EQ(keys, documented);
+  EXPECT_DOUBLE_EQ(j["t_s"].get<double>(), 1.5);
+  EXPECT_EQ(j["utc"], "2023-03-02T04:00:01.500Z");
+  EXPECT_EQ(j["mode"], "TRACKING");
+  EXPECT_NEAR(j["q_deg"][0].get<double>(), 1.0 * 180 / M_PI, 1e-12);  // the plant's q, not the status's
+  EXPECT_NEAR(j["ref_deg"][0].get<double>(), 360 - 0.1 * 180 / M_PI, 1e-12);
+  EXPECT_EQ(j["on_target"], true);
+  EXPECT_EQ(j["fault"], false);
+  EXPECT_EQ(j["fault_reason"], "");
+  EXPECT_EQ(j["loop"]["steps"], 1500);
+  EXPECT_EQ(j["loop"]["deadline_misses"], 3);
+  EXPECT_EQ(j["braked"], false);
+  EXPECT_EQ(j["status_utc"], "2023-03-02T04:00:00.500Z");
+  EXPECT_DOUBLE_EQ(j["status_age_s"].get<double>(), 0.123);
+  EXPECT_TRUE(j["mirror"].is_null());
+}
+
+TEST(LmtctlFormat, WithoutThePlantStatusJsonFallsBackToTheControllerAndSaysWhoseFaultItIs) {
+  Snapshot m = tracking_snapshot();
+  m.axis.reset();
+  OJson j = status_json(m, "lmt1");
+  EXPECT_TRUE(j["t_s"].is_null());
+  EXPECT_TRUE(j["utc"].is_null());
+  EXPECT_TRUE(j["loop"].is_null());
+  EXPECT_TRUE(j["braked"].is_null());
+  EXPECT_NEAR(j["q_deg"][0].get<double>(), 0.1 * 180 / M_PI, 1e-12);
+
+  m = tracking_snapshot();
+  m.axis->fault = true;
+  m.axis->fault_reason = "watchdog: no valid command for 50 ms";
+  j = status_json(m, "lmt1");
+  EXPECT_EQ(j["fault"], true);
+  EXPECT_EQ(j["fault_reason"], "plant: watchdog: no valid command for 50 ms");
+  m.status->fault = true;
+  m.status->fault_reason = "soft limit";
+  EXPECT_EQ(status_json(m, "lmt1")["fault_reason"], "soft limit");  // the controller's first
+
+  m.mirror = MirrorView{3, 2.2147, 2.2147, 1.0, 1.0, 0.8, 4.4, true, false, ""};
+  j = status_json(m, "lmt1");
+  EXPECT_EQ(j["mirror"]["state"], "READY");
+  EXPECT_EQ(j["mirror"]["ready"], true);
+  EXPECT_DOUBLE_EQ(j["mirror"]["focal_length_m"].get<double>(), 1.0);
+}
+
+TEST(LmtctlFormat, StatusTextForAPerson) {
+  Snapshot m = tracking_snapshot();
+  std::string t = status_text(m, "lmt1");
+  EXPECT_EQ(t.rfind("mount lmt1  2023-03-02T04:00:01.500Z  t = 1.500 s\n", 0), 0u) << t;
+  EXPECT_NE(t.find("  mode TRACKING  law idc  target Regulus  on target: yes\n"), std::string::npos) << t;
+  EXPECT_NE(t.find("  loop: 1500 steps, 3 deadline misses, latency p50 190.2 us, p99 425.5 us\n"), std::string::npos)
+      << t;
+  EXPECT_NE(t.find("  fault: none\n"), std::string::npos) << t;
+  EXPECT_EQ(t.find("stale"), std::string::npos) << t;
+  EXPECT_EQ(t.find("mirror"), std::string::npos) << t;
+
+  m.axis.reset();
+  m.status->estop = true;
+  m.status->parked = true;
+  m.status->offset_arcsec[0] = 20;
+  m.status->fault = true;
+  m.status->fault_reason = "emergency stop";
+  m.status_age_s = 3.04;
+  m.mirror = MirrorView{5, 0.1, 0.0, 0, 1.0, 0, 4.4, false, true, "watchdog"};
+  t = status_text(m, "lmt1");
+  EXPECT_NE(t.find("(no AxisState from the plant; status of 2023-03-02T04:00:00.500Z)"), std::string::npos) << t;
+  EXPECT_NE(t.find("  EMERGENCY STOP latched: axes braked until 'reset'\n"), std::string::npos) << t;
+  EXPECT_NE(t.find("  parked: motion commands refused until 'unpark'\n"), std::string::npos) << t;
+  EXPECT_NE(t.find("  pointing offset: az 20.000\", alt 0.000\"\n"), std::string::npos) << t;
+  EXPECT_NE(t.find("  FAULT (controller): emergency stop\n"), std::string::npos) << t;
+  EXPECT_EQ(t.find("fault: none"), std::string::npos) << t;
+  EXPECT_NE(t.find("  mirror: FAULT  rate 0.100000 rad/s"), std::string::npos) << t;
+  EXPECT_NE(t.find("  FAULT: watchdog\n"), std::string::npos) << t;
+  EXPECT_NE(t.find("  (stale: last ControllerStatus 3.0 s ago)\n"), std::string::npos) << t;
+
+  Options o;
+  o.json = true;
+  const std::string line = status_print(tracking_snapshot(), o);
+  EXPECT_EQ(line.back(), '\n');
+  EXPECT_EQ(OJson::parse(line), status_json(tracking_snapshot(), "lmt1"));
+}
+
+TEST(LmtctlFormat, WaitEventsAndAcks) {
+  Options o;
+  o.domain = 7;
+  o.timeout_s = 2.5;
+  const StatusView s = *tracking_snapshot().status;
+  EXPECT_EQ(on_target_text(s, "lmt1"), "mount lmt1 on target (TRACKING, err 0.001\", -0.003\")\n");
+  StatusView f = s;
+  f.fault = true;
+  f.fault_reason = "stall";
+  EXPECT_EQ(not_on_target_message(f, o),
+            "lmtctl: mount 'lmt1' not on target within 2.5 s (mode TRACKING, err 0.001\", -0.003\", fault: stall)\n");
+  EXPECT_EQ(no_status_message(o),
+            "lmtctl: no ControllerStatus from mount 'lmt1' on domain 7 within 2.5 s (is lmt-axis-controller "
+            "running?)\n");
+
+  const EventView e{t0(), "lmt-axis-controller", "recovered", "re-armed after the watchdog", 1};
+  EXPECT_EQ(event_line(e, false),
+            "2023-03-02T04:00:00.000Z WARNING lmt-axis-controller recovered        re-armed after the watchdog\n");
+  const OJson ej = OJson::parse(event_line(e, true));
+  EXPECT_EQ(ej["t_ns"], t0());
+  EXPECT_EQ(ej["severity"], "WARNING");
+  EXPECT_EQ(ej["code"], "recovered");
+  EXPECT_EQ(event_line({0, "x", "y", "z", 9}, false).rfind("- ?", 0), 0u);
+  EXPECT_EQ(no_events_text(o), "no events from mount 'lmt1' on domain 7\n");
+
+  EXPECT_EQ(progress_line("slew", "id1", {kAckInProgress, "lmt-axis-controller", "", 2.9075}),
+            "slew id1: IN_PROGRESS by lmt-axis-controller (expected 2.9075 s)\n");
+  EXPECT_EQ(progress_line("track", "id2", {kAckAccepted, "lmt-ephemeris", "Regulus", 0}),
+            "track id2: ACCEPTED by lmt-ephemeris: Regulus\n");
+
+  Outcome r = final_outcome("slew", "id1", {kAckComplete, "lmt-axis-controller", "", 0}, false);
+  EXPECT_EQ(r.out, "slew id1: COMPLETE by lmt-axis-controller\n");
+  EXPECT_EQ(r.err, "");
+  EXPECT_EQ(r.exit, kExitOk);
+  r = final_outcome("track", "id2", {kAckRejected, "lmt-ephemeris", "the mount is parked", 0}, false);
+  EXPECT_EQ(r.out, "");
+  EXPECT_EQ(r.err, "lmtctl: track id2: REJECTED by lmt-ephemeris: the mount is parked\n");
+  EXPECT_EQ(r.exit, kExitUsage);
+  r = final_outcome("slew", "id3", {kAckFailed, "lmt-axis-controller", "", 0}, false);
+  EXPECT_EQ(r.err, "lmtctl: slew id3: FAILED by lmt-axis-controller: (no reason given)\n");
+  EXPECT_EQ(r.exit, kExitUsage);
+  r = final_outcome("slew", "id4", {kAckTimeout, "lmt-axis-controller", "too slow", 0}, true);
+  EXPECT_EQ(r.exit, kExitNothing);
+  const OJson aj = OJson::parse(r.out);
+  EXPECT_EQ(aj.dump(),
+            R"({"command_id":"id4","command":"slew","state":"TIMEOUT","owner":"lmt-axis-controller","reason":"too slow"})");
+  EXPECT_NE(r.err.find("TIMEOUT"), std::string::npos);
+}
+
+TEST(LmtctlFormat, NamesOfEveryEnumValueAndAzimuthsInOneTurn) {
+  const char* modes[] = {"IDLE", "SLEWING", "TRACKING", "HOLDING", "FAULT"};
+  for (int i = 0; i < 5; ++i) EXPECT_STREQ(mode_name(i), modes[i]);
+  EXPECT_STREQ(mode_name(5), "UNKNOWN");
+  const char* acks[] = {"ACCEPTED", "IN_PROGRESS", "COMPLETE", "REJECTED", "FAILED", "TIMEOUT"};
+  for (int i = 0; i < 6; ++i) EXPECT_STREQ(ack_name(i), acks[i]);
+  EXPECT_STREQ(ack_name(-1), "UNKNOWN");
+  EXPECT_STREQ(mirror_state_name(1), "SPINNING_UP");
+  EXPECT_STREQ(mirror_state_name(6), "?");
+  EXPECT_STREQ(severity_name(2), "ERROR");
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1e4, 1e4);
+  for (int i = 0; i < 10000; ++i) {
+    const double a = u(rng), w = wrap360(a);
+    EXPECT_GE(w, 0.0);
+    EXPECT_LT(w, 360.0);
+    EXPECT_NEAR(std::remainder(w - a, 360.0), 0.0, 1e-9);
+  }
+  EXPECT_EQ(wrap360(-1e-18), 0.0);
+}
+
+}  // namespace
