@@ -87,6 +87,16 @@ if(NOT LMT_SANITIZE)
   gtest_discover_tests(test_safety PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
 
+# An operator timeline in lmt-sim and in the stack in lockstep: the same state, acks and Events
+# (domain 200).
+if(NOT LMT_SANITIZE)
+  add_executable(test_timeline integration/test_timeline.cpp)
+  target_link_libraries(test_timeline PRIVATE lmt_simulation lmt_service GTest::gtest_main)
+  target_compile_definitions(test_timeline PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_timeline lmt-plant lmt-ephemeris lmt-axis-controller)
+  gtest_discover_tests(test_timeline PROPERTIES LABELS integration TIMEOUT 400 RUN_SERIAL TRUE)
+endif()
+
 # deploy/ scripts: stack.sh end to end (domain 126), systemd units through systemd-analyze.
 if(NOT LMT_SANITIZE)
   add_test(NAME stack_sh COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/stack_sh.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})

@@ -169,8 +169,13 @@ class Reader : public Entity {
           ++n_valid;
           if constexpr (std::is_void_v<T>) f(static_cast<const void*>(buf[i]));  // untyped: the C struct
           else f(*static_cast<const T*>(buf[i]));
-        } else if constexpr (!std::is_void_v<T>) {
-          if (info[i].instance_state == DDS_IST_NOT_ALIVE_DISPOSED) disposed(*static_cast<const T*>(buf[i]));
+        }
+        // A dispose that arrives with unread data marks those samples; alone, it comes as an
+        // invalid sample carrying the key.
+        if constexpr (!std::is_void_v<T>) {
+          if (info[i].instance_state == DDS_IST_NOT_ALIVE_DISPOSED && (!info[i].valid_data || i + 1 == n ||
+                                                                       info[i + 1].instance_handle != info[i].instance_handle))
+            disposed(*static_cast<const T*>(buf[i]));
         }
       }
       if (n < kBatch) return n_valid;

@@ -24,6 +24,9 @@ Qos axis_state(bool realtime) {
 Qos axis_command() {
   Qos q = reliable_keep_last(64);
   dds_qset_liveliness(q.get(), DDS_LIVELINESS_AUTOMATIC, DDS_MSECS(500));
+  // Only a controller's explicit dispose (an orderly stop) disposes its instance: a writer that
+  // is lost (a crash, a lease that expired) must not look like one that said goodbye.
+  dds_qset_writer_data_lifecycle(q.get(), false);
   return q;
 }
 

@@ -11,6 +11,7 @@
 #include <mutex>
 #include <numbers>
 #include <sstream>
+#include <limits>
 #include <thread>
 
 namespace lmt::sim {
@@ -161,7 +162,12 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
     const motion::SoftLimits limits(env.telescope.limits);
     interlock_.set_end_stops(limits.end_stop_lo(), limits.end_stop_hi());
   }
-  if (scenario.direct_track()) {
+  if (!scenario.direct_track()) {
+    tracking::PlaceModel places{env.site, scenario.ephemeris};
+    if (scenario.refraction) places.site.refraction = *scenario.refraction;
+    tracks_.emplace(places, env.telescope.limits);
+    desk_.own("track", [this](const Json& a) { do_track(a); });
+  } else {
     // The paper's experiment: the scenario's whole track, as lmt-ephemeris streams it.
     const auto& v = reference.samples();
     for (std::size_t k = 0; k < v.size(); ++k) {
@@ -188,6 +194,21 @@ void ClosedLoop::feed_timeline() {
   }
 }
 
+/// The timeline's "track", as lmt-ephemeris answers it: validated against the sky and the
+/// mount's status, then streamed kHorizon_s ahead.
+void ClosedLoop::do_track(const Json& args) {
+  const supervisor::Status& st = supervisor_.status();
+  tracks_->set_status({st.t_ns, st.q[0], st.parked, st.estop});
+  tracks_->track(service::parse_track(args, env_.catalogue), measured_.t_ns);
+}
+
+void ClosedLoop::feed_track_samples() {
+  bool more = false;
+  for (const tracking::Sample& s :
+       tracks_->due(measured_.t_ns + seconds_to_ns(kHorizon_s), std::numeric_limits<std::size_t>::max(), more))
+    supervisor_.reference({s.track_id, s.seq, s.t_ns, s.q, s.qd, s.qdd, s.target, s.last});
+}
+
 const Eigen::Vector2d& ClosedLoop::step() {
   const double t = plant_.t();
   log_.t_s = t;
@@ -199,6 +220,7 @@ const Eigen::Vector2d& ClosedLoop::step() {
   measured_.fault_reason = interlock_.fault().reason;
   measured_.commands_received = measured_.seq;
   feed_timeline();
+  if (tracks_) feed_track_samples();
   const std::size_t n_events = log_.events.size();
   const auto answer = supervisor_.step(measured_, true);
   if (answer.outcome == supervisor::AxisSupervisor::Outcome::answered) {
@@ -256,7 +278,8 @@ RunResult run_closed_loop(const Scenario& scenario, const Environment& env, cons
   res.axes = loop.metrics().result();
   res.has_disturbance = !scenario.plant.disturbances.empty();
   res.final_state = loop.plant().true_state();
-  const Eigen::Vector2d r_end = reference.at(loop.t()).q;
+  // The scenario's track at the end; with a timeline, the reference the supervisor followed last.
+  const Eigen::Vector2d r_end = scenario.direct_track() ? reference.at(loop.t()).q : loop.last_reference().q;
   res.final_error = r_end - res.final_state.q;
   res.switches = loop.bank().switches();
   if (loop.mirror()) res.mirror = loop.mirror()->result();
@@ -296,7 +319,7 @@ Json summary_json(const Scenario& scenario, const std::vector<RunResult>& result
   Json j;
   j["scenario"] = scenario.name;
   j["start_utc"] = format_utc_iso8601(scenario.start, 3);
-  j["target"] = scenario.target.to_json();
+  j["target"] = scenario.direct_track() ? scenario.target.to_json() : Json(nullptr);
   j["steps"] = scenario.steps();
   j["step_s"] = scenario.step_s;
   j["steady_from_s"] = scenario.metrics.steady_from_s;
@@ -333,6 +356,32 @@ Json summary_json(const Scenario& scenario, const std::vector<RunResult>& result
     } else {
       c["mirror"] = nullptr;
     }
+    c["final_q_deg"] = {r.final_state.q[0] * kDeg, r.final_state.q[1] * kDeg};
+    c["final_qd_deg_s"] = {r.final_state.qd[0] * kDeg, r.final_state.qd[1] * kDeg};
+    if (!scenario.direct_track()) {
+      // Per command: its final acknowledgement (COMPLETE, REJECTED, FAILED) and reason.
+      Json acks = Json::array();
+      for (const auto& cmd : scenario.commands) {
+        Json a{{"id", cmd.id}, {"name", cmd.name}, {"t_s", cmd.t_s}, {"state", nullptr}, {"reason", ""}};
+        for (const auto& k : r.acks)
+          if (k.command_id == cmd.id) {
+            a["state"] = supervisor::ack_state_name(k.state);
+            a["reason"] = k.reason;
+          }
+        acks.push_back(a);
+      }
+      c["acks"] = acks;
+    }
+    Json events = Json::array();
+    for (const auto& e : r.events)
+      events.push_back({{"t_s", e.t_s},
+                        {"source", e.source},
+                        {"severity", e.severity == supervisor::Severity::info      ? "INFO"
+                                     : e.severity == supervisor::Severity::warning ? "WARNING"
+                                                                                   : "ERROR"},
+                        {"code", e.code},
+                        {"text", e.text}});
+    c["events"] = events;
     c["soft_limit"] = r.limit_trip ? Json{{"t_s", r.limit_trip->first}, {"reason", r.limit_trip->second}} : Json(nullptr);
     ctrls[r.controller] = c;
   }
@@ -340,7 +389,36 @@ Json summary_json(const Scenario& scenario, const std::vector<RunResult>& result
   return j;
 }
 
+namespace {
+
+/// A timeline's run: each command's final acknowledgement per law, the Events, the final state.
+std::string format_timeline(const Scenario& scenario, const std::vector<RunResult>& results) {
+  std::ostringstream o;
+  o << fmt::format("{}: {} steps of {:.4g} s, {} operator commands\n", scenario.name, scenario.steps(), scenario.step_s,
+                   scenario.commands.size());
+  o << fmt::format("{:>8} {:<12}", "t (s)", "command");
+  for (const auto& r : results) o << fmt::format(" {:>12}", r.controller);
+  o << "\n";
+  for (const auto& c : scenario.commands) {
+    o << fmt::format("{:>8.3f} {:<12}", c.t_s, c.name);
+    for (const auto& r : results) {
+      std::string state = "-";
+      for (const auto& a : r.acks)
+        if (a.command_id == c.id) state = supervisor::ack_state_name(a.state);
+      o << fmt::format(" {:>12}", state);
+    }
+    o << "\n";
+  }
+  for (const auto& r : results)
+    o << fmt::format("{}: {} Events; final q = ({:.6f}, {:.6f}) deg; wall time {:.3f} s\n", r.controller,
+                     r.events.size(), r.final_state.q[0] * kDeg, r.final_state.q[1] * kDeg, r.wall_time_s);
+  return o.str();
+}
+
+}  // namespace
+
 std::string format_table(const Scenario& scenario, const std::vector<RunResult>& results) {
+  if (!scenario.direct_track()) return format_timeline(scenario, results);
   std::ostringstream o;
   char buf[256];
   std::snprintf(buf, sizeof buf, "%s: %ld steps of %.4g s, steady part t >= max(settling, %.0f s)\n",

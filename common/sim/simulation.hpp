@@ -12,6 +12,7 @@
 #include "plant/interlock.hpp"
 #include "sim/scenario.hpp"
 #include "supervisor/axis_supervisor.hpp"
+#include "tracking/track_manager.hpp"
 
 namespace lmt::sim {
 
@@ -135,6 +136,8 @@ class ClosedLoop {
   /// As the axis controller: with the scenario's "limits", a state the soft limits refuse
   /// brakes the mount (t and the reason); without a timeline, for the rest of the run.
   const std::optional<std::pair<double, std::string>>& limit_trip() const { return limit_trip_; }
+  /// lmt-ephemeris's default horizon: samples are fed this far ahead of now.
+  static constexpr double kHorizon_s = 20.0;
   /// Every acknowledgement and Event so far, in order.
   const std::vector<AckRecord>& acks() const { return log_.acks; }
   const std::vector<EventRecord>& events() const { return log_.events; }
@@ -150,6 +153,8 @@ class ClosedLoop {
     void plant_event(const std::optional<plant::InterlockEvent>& e);
   };
   void feed_timeline();
+  void do_track(const Json& args);
+  void feed_track_samples();
 
   const Scenario& scenario_;
   const Environment& env_;
@@ -165,7 +170,8 @@ class ClosedLoop {
   Eigen::Vector2d u_ = Eigen::Vector2d::Zero();
   std::optional<MirrorLoop> mirror_;
   std::size_t next_command_ = 0;
-  std::uint64_t next_track_id_ = 0;
+  /// With a timeline: lmt-ephemeris's track manager, which owns "track".
+  std::optional<tracking::TrackManager> tracks_;
   double h_;
 };
 

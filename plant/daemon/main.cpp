@@ -317,8 +317,9 @@ class PlantDaemon {
   void report(const std::optional<plant::InterlockEvent>& e) {
     if (!e) return;
     event_clock_.set_sim_time(now_ns());
-    if (e->error) events_.error(e->code, e->text + fmt::format(" (step {})", plant_.steps()));
-    else events_.info(e->code, e->text + fmt::format(" (step {})", plant_.steps()));
+    spdlog::info("interlock at step {}: {}", plant_.steps(), e->code);
+    if (e->error) events_.error(e->code, e->text);
+    else events_.info(e->code, e->text);
   }
 
   void step() {

@@ -82,6 +82,8 @@ class AxisControllerDaemon : public sv::Outputs {
     ref_waitset_.attach(command_ready_, 3);
     ref_waitset_.attach(guard_, 4);
     shutdown_.on_signal([this] { guard_.trigger(); });
+    if (lockstep_ && scenario_ && !scenario_->commands.empty())
+      ack_reader_.emplace(bus_.participant, bus_.command_ack, dds::qos::command());
     if (scenario_ && !scenario_->limits)
       spdlog::warn("scenario '{}' runs without soft limits (\"limits\": false)", scenario_->name);
   }
@@ -174,16 +176,29 @@ class AxisControllerDaemon : public sv::Outputs {
       t.target = r.target ? r.target : "";
       t.last = r.last;
       supervisor_.reference(t);
+      if (awaited_track_ && r.track_id >= static_cast<std::uint64_t>(awaited_track_->from_ns)) awaited_track_.reset();
     });
   }
 
-  /// The scenario's timeline commands due at state k (t_s <= k h), those this daemon owns.
+  /// The scenario's timeline commands due at state k (t_s <= k h): this daemon's go to the
+  /// supervisor; for a track (lmt-ephemeris's, started at this state's instant) a lockstep
+  /// answer waits until its first sample, or its refusal, has arrived, as lmt-sim has it then.
   void feed_timeline(const sv::Measured& s) {
     if (!scenario_) return;
     const auto& cmds = scenario_->commands;
     while (next_command_ < cmds.size() && cmds[next_command_].t_s <= static_cast<double>(s.seq) * scenario_->step_s) {
       const auto& c = cmds[next_command_++];
-      commands_.desk().handle(c.id, c.name, c.args.dump());
+      if (commands_.desk().owns(c.name)) commands_.desk().handle(c.id, c.name, c.args.dump());
+      else if (c.name == "track" && lockstep_) awaited_track_ = AwaitedTrack{c.id, s.t_ns};
+    }
+    while (awaited_track_ && !shutdown_.stop_requested()) {
+      ref_waitset_.wait(std::chrono::milliseconds(50));
+      take_references();
+      ack_reader_->take_each([this](const lmt_CommandAck& a) {
+        if (a.command_id && awaited_track_->command_id == a.command_id &&
+            (a.state == lmt_ACK_REJECTED || a.state == lmt_ACK_FAILED))
+          awaited_track_.reset();
+      });
     }
   }
 
@@ -229,12 +244,18 @@ class AxisControllerDaemon : public sv::Outputs {
   dds::Reader<lmt_TrackReference> ref_reader_;
   dds::Writer<lmt_ControllerStatus> status_writer_;
   service::CommandPort commands_;
+  std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris
   sv::AxisSupervisor supervisor_;
   dds::GuardCondition guard_;
   dds::WaitSet waitset_, ref_waitset_;
   dds::ReadCondition state_ready_, ref_ready_, command_ready_;
   bool seen_state_ = false;
   std::size_t next_command_ = 0;
+  struct AwaitedTrack {
+    std::string command_id;
+    TimeNs from_ns;  ///< the track's id is at least its start instant
+  };
+  std::optional<AwaitedTrack> awaited_track_;  ///< lockstep: a timeline's track commanded at this state
 };
 
 }  // namespace

@@ -58,6 +58,7 @@ Setup load_setup(const service::DaemonOptions& o) {
   // As sim::make_reference: the scenario's model, its refraction overriding site.json.
   s.places.model = s.scenario->ephemeris;
   if (s.scenario->refraction) s.places.site.refraction = *s.scenario->refraction;
+  if (!s.scenario->direct_track()) return s;  // the timeline's tracks are commanded
   s.scenario_star = sim::resolve_target(s.scenario->target, s.env.catalogue);
   s.scenario_duration_s = o.duration_s.value_or(s.scenario->duration_s);
   tracking::check_visible(s.scenario_star, s.places, s.env.telescope.limits.min_altitude_deg, s.scenario->start,
@@ -98,7 +99,9 @@ class EphemerisDaemon {
   int run() {
     const auto& scenario = setup_.scenario;
     std::string started;
-    if (scenario) {
+    if (scenario && !scenario->direct_track()) {
+      started = fmt::format("; scenario '{}': {} timeline commands", scenario->name, scenario->commands.size());
+    } else if (scenario) {
       // The scenario's track starts at its UTC instant, without an operator and without waiting
       // for SimClock: "now" is T0 until the first SimClock arrives.
       tracks_.start_unchecked(setup_.scenario_star, scenario->start, setup_.scenario_duration_s,
@@ -125,6 +128,7 @@ class EphemerisDaemon {
       if (shutdown_.stop_requested()) break;
       take_sim_clock();
       take_status();
+      feed_timeline();
       if (tracks_.resume_pending() && clock_.started())
         if (auto text = tracks_.resume_saved(clock_.now())) events_.info("track_resumed", *text);
       commands_.poll();
@@ -185,6 +189,27 @@ class EphemerisDaemon {
   }
 
   /// The "track" command: TrackManager validates everything, then replaces the current track.
+  /// A scenario's timeline commands this daemon owns, each at the instant of the plant's step
+  /// where its t_s falls (the first k with k h >= t_s), as lmt-sim gives it to the same manager.
+  void feed_timeline() {
+    if (!setup_.scenario || !clock_.started()) return;
+    const sim::Scenario& sc = *setup_.scenario;
+    while (next_command_ < sc.commands.size()) {
+      const sim::TimelineCommand& c = sc.commands[next_command_];
+      auto k = static_cast<long>(std::ceil(c.t_s / sc.step_s));
+      while (k > 0 && static_cast<double>(k - 1) * sc.step_s >= c.t_s) --k;
+      while (static_cast<double>(k) * sc.step_s < c.t_s) ++k;
+      const TimeNs at = sc.start + seconds_to_ns(static_cast<double>(k) * sc.step_s);
+      if (clock_.now() < at) return;
+      ++next_command_;
+      if (!commands_.desk().owns(c.name)) continue;
+      command_now_ = at;
+      commands_.desk().handle(c.id, c.name, c.args.dump());
+      command_now_.reset();
+      publish_due(at);
+    }
+  }
+
   void do_track(const Json& args) {
     const service::TrackArgs a = service::parse_track(args, setup_.env.catalogue);
     if (!clock_.started())
@@ -192,7 +217,7 @@ class EphemerisDaemon {
                                     "lmt-plant and retry",
                                     opts_.domain, opts_.mount_id));
     take_status();
-    tracks_.track(a, clock_.now());
+    tracks_.track(a, command_now_.value_or(clock_.now()));
     spdlog::info("track {}: streaming {} s ahead", tracks_.current()->id, horizon_s_);
     save_track();
   }
@@ -246,6 +271,8 @@ class EphemerisDaemon {
   dds::WaitSet waitset_;
   dds::ReadCondition clock_ready_;
   dds::ReadCondition command_ready_;
+  std::size_t next_command_ = 0;       ///< the scenario timeline's next command
+  std::optional<TimeNs> command_now_;  ///< a timeline command's instant, while it is handled
 };
 
 }  // namespace

@@ -64,6 +64,8 @@ int main(int argc, char** argv) {
         throw ConfigError("--db records the run of one law, but " + std::to_string(laws.size()) +
                           " would run: choose one with --controller (" +
                           fmt::format("{}", fmt::join(control::controller_names(), ", ")) + ")");
+      if (!scenario.direct_track())
+        throw ConfigError("--db: a scenario with a timeline (\"commands\") cannot be recorded yet; run it without --db");
       db = *f;
     }
     out = cli.str("out", (std::filesystem::path("out") / scenario.name).string());
@@ -79,8 +81,14 @@ int main(int argc, char** argv) {
     std::filesystem::create_directories(out);
     spdlog::info("scenario '{}': {} steps of {} s from {}, laws: {}", scenario.name, scenario.steps(), scenario.step_s,
                  format_utc_iso8601(scenario.start, 3), fmt::join(laws, ", "));
-    const auto reference = sim::make_reference(scenario, env);
-    spdlog::info("reference: {} samples at {} Hz", reference.samples().size(), 1.0 / reference.period_s());
+    // Without a timeline the scenario's own track; with one, the timeline's tracks are made as
+    // lmt-ephemeris makes them, when they are commanded.
+    const auto reference = scenario.direct_track() ? sim::make_reference(scenario, env)
+                                                   : astro::ReferenceTrajectory::empty(supervisor::Track::kPeriod_s);
+    if (scenario.direct_track())
+      spdlog::info("reference: {} samples at {} Hz", reference.samples().size(), 1.0 / reference.period_s());
+    else
+      spdlog::info("timeline: {} operator commands", scenario.commands.size());
     sim::RunOptions options;
     options.csv_every = csv_every;
     if (scenario.steps() >= 1'000'000)

@@ -1,0 +1,108 @@
+// An operator timeline (deploy/scenarios/night-timeline.json: every command of the system) run by
+// lmt-sim and by the daemons in lockstep, which take the timeline from the scenario as lmt-sim
+// does: the final state agrees to 1e-9 rad, and each owner's acknowledgements and each source's
+// Events are the same sequences (DDS orders samples per writer, not across them). Domain 200.
+#include <gtest/gtest.h>
+
+#include <map>
+
+#include "sim/simulation.hpp"
+#include "stack_support.hpp"
+
+using namespace lmt;
+using namespace lmt::testing;
+
+namespace {
+
+/// Every CommandAck on a domain, in arrival order, from a thread of the test.
+class AckCollector {
+ public:
+  explicit AckCollector(int domain)
+      : bus_(domain, false), reader_(bus_.participant, bus_.command_ack, dds::qos::command()), thread_([this] {
+          while (!stop_) {
+            reader_.take_each([this](const lmt_CommandAck& a) {
+              std::lock_guard<std::mutex> l(m_);
+              acks_.push_back({a.owner ? a.owner : "", a.command_id ? a.command_id : "",
+                               static_cast<supervisor::AckState>(a.state), a.reason ? a.reason : ""});
+            });
+            std::this_thread::sleep_for(std::chrono::milliseconds(5));
+          }
+        }) {}
+  ~AckCollector() {
+    stop_ = true;
+    thread_.join();
+  }
+  struct Ack {
+    std::string owner, id;
+    supervisor::AckState state;
+    std::string reason;
+  };
+  std::vector<Ack> acks() {
+    std::lock_guard<std::mutex> l(m_);
+    return acks_;
+  }
+
+ private:
+  service::Bus bus_;
+  dds::Reader<lmt_CommandAck> reader_;
+  std::mutex m_;
+  std::vector<Ack> acks_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+std::string owner_of(const std::string& command) { return command == "track" ? "lmt-ephemeris" : "lmt-axis-controller"; }
+
+}  // namespace
+
+TEST(Timeline, TheNightTimelineInLockstepEqualsLmtSim) {
+  constexpr int kDomain = 200;
+  const char* law = "tida-pbc";
+  Stack st(kDomain, "timeline");
+  Json sc = load_json_file(default_deploy_dir() / "scenarios" / "night-timeline.json");
+  sc["controller"] = law;
+  const auto file = st.dir() / "scenario.json";
+  std::ofstream(file) << sc.dump(2);
+  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
+
+  AckCollector acks(kDomain);
+  Observer obs(kDomain);
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "lockstep", "--scenario", file.string()});
+  const auto n = static_cast<std::uint64_t>(s.steps());
+  ASSERT_TRUE(obs.wait([&](const Observer::Last& l) { return l.seq >= n; }, 300))
+      << "stack reached step " << obs.last().seq << "\n"
+      << st.log("lmt-axis-controller") << st.log("lmt-ephemeris");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the last acks and Events in flight
+
+  const sim::RunResult batch =
+      sim::run_closed_loop(s, env(), astro::ReferenceTrajectory::empty(supervisor::Track::kPeriod_s), law, {});
+  const auto d = obs.last();
+  const double dq = (d.q - batch.final_state.q).cwiseAbs().maxCoeff();
+  const double dqd = (d.qd - batch.final_state.qd).cwiseAbs().maxCoeff();
+  std::printf("night timeline, %s: stack vs lmt-sim after %lu steps: |dq| = %.3e rad, |dqd| = %.3e rad/s\n", law,
+              static_cast<unsigned long>(n), dq, dqd);
+  EXPECT_LE(dq, 1e-9);
+  EXPECT_LE(dqd, 1e-9);
+
+  // Acknowledgements: per command, the same sequence of states and reasons from its owner.
+  std::map<std::string, std::vector<std::pair<supervisor::AckState, std::string>>> want, got;
+  for (const auto& a : batch.acks) want[a.command_id].push_back({a.state, a.reason});
+  for (const auto& a : acks.acks()) got[a.id].push_back({a.state, a.reason});
+  ASSERT_EQ(want.size(), s.commands.size());
+  for (const auto& c : s.commands) {
+    EXPECT_EQ(got[c.id], want[c.id]) << c.id;
+    for (const auto& a : acks.acks())
+      if (a.id == c.id) {
+        EXPECT_EQ(a.owner, owner_of(c.name)) << c.id;
+      }
+    std::printf("  %6.2f s %-10s %s %s\n", c.t_s, c.name.c_str(), supervisor::ack_state_name(want[c.id].back().first),
+                want[c.id].back().second.c_str());
+  }
+  // Events: per source, the same codes and texts in the same order.
+  std::map<std::string, std::vector<std::string>> want_ev, got_ev;
+  for (const auto& e : batch.events) want_ev[e.source].push_back(e.code + ": " + e.text);
+  for (const auto& e : obs.events()) got_ev[e.source].push_back(e.code + ": " + e.text);
+  for (const auto& [source, list] : want_ev) EXPECT_EQ(got_ev[source], list) << source;
+  for (const auto& [source, list] : got_ev) EXPECT_TRUE(want_ev.count(source)) << source << ": " << list.front();
+}
