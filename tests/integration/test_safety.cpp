@@ -285,49 +285,10 @@ TEST(Restarts, AKilledEphemerisResumesItsTrackFromItsStateFileAndTheMountNeverSt
   EXPECT_FALSE(obs.event("reference_lost")) << obs.event_text();
 }
 
-TEST(Tracks, ATargetThatSetsEndsItsTrackWithAStopAndAnEvent) {
-  // A star that is descending: the altitude limit is put where it will be 60 s from now, the
-  // mount is slewed to where the star will be in 40 s, and the track (no duration: until it
-  // sets) is joined there, so that the star sets while it is tracked.
-  astro::ErfaObserver eo(env().site);
-  const TimeNs now = Clock::wall_now();
-  std::string name;
-  double min_alt = 0, az40 = 0, alt40 = 0;
-  for (const auto& s : env().catalogue.stars()) {
-    const auto p0 = eo.observe(s, now), p40 = eo.observe(s, now + 40 * kNsPerSecond),
-               p60 = eo.observe(s, now + 60 * kNsPerSecond);
-    if (p0.alt_rad > 25 * kRad && p0.alt_rad < 70 * kRad && p60.alt_rad < p0.alt_rad - 0.05 * kRad) {
-      name = s.name;
-      min_alt = p60.alt_rad / kRad;
-      az40 = p40.az_rad / kRad;
-      alt40 = p40.alt_rad / kRad;
-      break;
-    }
-  }
-  ASSERT_FALSE(name.empty());
-  Stack st(159, "setting");
-  Observer obs(159);
-  const auto cfg = config_with(st, [&](Json& t) {
-    t["limits"]["min_altitude_deg"] = min_alt;
-    t["limits"]["park"] = {{"az_deg", 0.0}, {"alt_deg", 90.0}};
-  });
-  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
-    st.start(d, {"--mode", "realtime", "--config", cfg.string()});
-  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "ready"));
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.n_states > 100; }, 10));
-  // The plant starts at altitude 0, below this limit: at rest there it may hold, and slew up.
-  const std::string az = std::to_string(std::fmod(az40 + 360.0, 360.0)), alt = std::to_string(alt40);
-  ASSERT_EQ(st.lmtctl({"--timeout", "60", "slew", "--az", az, "--alt", alt}).status, 0);
-  ASSERT_EQ(st.lmtctl({"track", "--star", name}).status, 0) << st.log("lmt-ephemeris");
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "TRACKING"; }, 30));
-  ASSERT_TRUE(obs.wait_event("target_set", 60)) << st.log("lmt-axis-controller") << st.log("lmt-ephemeris");
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.mode == "HOLDING"; }, 5));
-  const auto l = obs.last();
-  std::printf("'%s' set below %.4f deg: %s; holding at altitude %.4f deg\n", name.c_str(), min_alt,
-              obs.event("target_set")->text.c_str(), l.q[1] / kRad);
-  EXPECT_GT(l.q[1] / kRad, min_alt - 0.01);  // stopped at the limit, not below it
-  EXPECT_NE(st.log("lmt-ephemeris").find("below the altitude limit"), std::string::npos);
-}
+// A target that sets below the altitude limit while tracked ends its track with a planned stop
+// at the limit and Event target_set: the supervisor's (Supervisor.ATargetSettingBelow* in
+// tests/unit/test_supervisor.cpp); the track manager ends a track without duration at the
+// setting (test_track_manager).
 
 TEST(Inputs, ATrackReferenceWithNaNIsIgnoredWithAMessageAndStartsNothing) {
   Stack st(163, "nanref");

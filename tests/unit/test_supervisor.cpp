@@ -198,6 +198,8 @@ TEST(Supervisor, ParkRefusesMotionUntilUnpark) {
   expect_refused(rig, "unpark", Json::object(), "still slewing to the park position");
   rig.run(40.0);
   ASSERT_EQ(rig.sup.state(), State::parked);
+  const Eigen::Vector2d park = env().telescope.limits.park_deg * kRad;
+  EXPECT_LT((rig.plant.true_state().q - park).cwiseAbs().maxCoeff(), 0.5 * kArcsec);
   EXPECT_EQ(rig.acks_of("c1").back(), AckState::complete);
   EXPECT_TRUE(rig.sup.status().parked);
   expect_refused(rig, "slew", {{"az_deg", 10}, {"alt_deg", 40}}, "send 'unpark' first");
@@ -264,11 +266,18 @@ TEST(Supervisor, ANewTrackIsAcquiredThenTrackedThenCompletesAtItsLastSample) {
   rig.run(4.0);
   ASSERT_EQ(rig.sup.state(), State::tracking);
   EXPECT_TRUE(rig.sup.status().on_target);
-  // An offset moves the mount by the offset.
+  // An offset moves the reference by the offset: the error jumps by it, and settles on target.
   ASSERT_EQ(rig.command("offset", {{"daz_arcsec", 20}, {"dalt_arcsec", -10}}).back().state, AckState::complete);
-  rig.run(2.0);
-  EXPECT_NEAR(rig.sup.status().offset_arcsec[0], 20, 1e-9);
-  rig.run(2.5);  // past the last sample at 8 s
+  double jump = 0;
+  for (int k = 0; k < 3000; ++k) {
+    rig.step();
+    jump = std::max(jump, rig.sup.status().err_arcsec.cwiseAbs().maxCoeff());
+  }
+  EXPECT_GT(jump, 9.0);
+  EXPECT_TRUE(rig.sup.status().on_target);
+  EXPECT_EQ(rig.sup.status().offset_arcsec, Eigen::Vector2d(20, -10));
+  expect_refused(rig, "offset", {{"daz_arcsec", 4000}, {"dalt_arcsec", 0}}, "daz_arcsec");
+  rig.run(1.5);  // past the last sample at 8 s
   EXPECT_TRUE(rig.has_event("track_complete"));
   rig.run(3.0);
   EXPECT_EQ(rig.sup.state(), State::holding);
@@ -294,15 +303,15 @@ TEST(Supervisor, ALostReferenceStopsAndIsAcquiredAgainWhenItReturns) {
 }
 
 TEST(Supervisor, ATargetSettingBelowTheAltitudeLimitEndsItsTrack) {
-  Rig rig({{30 * kRad, 1 * kRad}, {0, 0}});
+  Rig rig({{30 * kRad, 0.04 * kRad}, {0, 0}});
   rig.run(0.01);
   rig.new_track();
-  rig.feed_track(30, 1.0, 0.0, -0.2, 0, 20);
+  rig.feed_track(30, 0.04, 0.0, -0.004, 0, 300);  // a star's rate: below the 0 deg limit at 10 s
   rig.run(12.0);
   EXPECT_TRUE(rig.has_event("target_set"));
   rig.run(5.0);
   EXPECT_EQ(rig.sup.state(), State::holding);
-  EXPECT_GE(rig.plant.true_state().q[1], env().telescope.limits.min_altitude_deg * kRad - 0.05 * kRad);
+  EXPECT_GE(rig.plant.true_state().q[1], env().telescope.limits.min_altitude_deg * kRad - 0.01 * kRad);  // at the limit
 }
 
 TEST(Supervisor, ASoftLimitViolationBrakesAndLatchesUntilReset) {
