@@ -49,7 +49,7 @@ add_library(lmt_motion motion/profile.cpp motion/limits.cpp)
 target_link_libraries(lmt_motion PUBLIC lmt_astro lmt_model)
 
 # mirror: the liquid mirror's spin drive (DC motor + rotating fluid) and its speed control.
-add_library(lmt_mirror mirror/drive.cpp mirror/spin_control.cpp)
+add_library(lmt_mirror mirror/drive.cpp mirror/spin_control.cpp mirror/supervisor.cpp)
 target_link_libraries(lmt_mirror PUBLIC lmt_model)
 
 # telemetry: the recorder's generic view of idl/lmt.idl (member names from the IDL text, types

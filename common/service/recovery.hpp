@@ -14,8 +14,9 @@ class RecoveryBudget {
  public:
   RecoveryBudget(std::size_t count, double window_s) : count_(count), window_ns_(seconds_to_ns(window_s)) {}
   /// Takes one recovery if the budget has one left now; false (nothing taken) otherwise.
-  bool take() {
-    const std::int64_t now = Clock::monotonic_ns();
+  bool take() { return take(Clock::monotonic_ns()); }
+  /// The same at `now` (monotonic ns), for a caller that keeps no clock of its own.
+  bool take(std::int64_t now) {
     while (!taken_.empty() && now - taken_.front() > window_ns_) taken_.pop_front();
     if (taken_.size() >= count_) return false;
     taken_.push_back(now);
