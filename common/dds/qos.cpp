@@ -41,6 +41,10 @@ Qos axis_state_writer(bool realtime) { return with_history(axis_state(realtime))
 Qos axis_command_writer() {
   Qos q = with_history(axis_command());
   dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, kStreamDepth);
+  // Only an explicit dispose (a clean stop) disposes the instance; a writer that is lost (a
+  // crash: its liveliness lapses) must leave it NOT_ALIVE_NO_WRITERS, so that the plant's
+  // watchdog latches instead of taking the crash for an orderly stop.
+  dds_qset_writer_data_lifecycle(q.get(), false);
   return q;
 }
 

@@ -71,7 +71,7 @@ MirrorOutput MirrorSupervisor::step(const MirrorInput& in) {
     return out;
   }
   now_ = in.t_ns;
-  const bool fault = in.fault != PlantFault::kNone;
+  const bool fault = in.fault;
   if (saved_) resume_saved(in, out.events);
   else if (fault && !fault_ && !rearmed_ && steps_ > 0) recover_from_stall(in, out.events);
   const double t = static_cast<double>(in.seq) * params_.step_s;
@@ -92,6 +92,8 @@ MirrorOutput MirrorSupervisor::step(const MirrorInput& in) {
   if (!fault) rearmed_ = false;
   fault_ = fault;
   fault_reason_ = in.fault_reason;
+  fault_code_ = fault ? in.fault_code : supervisor::FaultCode::none;
+  if (!fault) stall_latched_ = false;
   out.publish_status = update_mode() || steps_ % kStatusEvery == 0;
   return out;
 }
@@ -161,8 +163,9 @@ void MirrorSupervisor::do_stop(const Json& args) {
 }
 
 void MirrorSupervisor::recover_from_stall(const MirrorInput& in, std::vector<MirrorEvent>& events) {
-  if (in.fault != PlantFault::kWatchdog) return;
+  if (in.fault_code != supervisor::FaultCode::watchdog) return;
   if (!stall_budget_.take(in.monotonic_ns)) {
+    stall_latched_ = true;
     events.push_back({MirrorEvent::Severity::kError, "stall_fault",
                       fmt::format("the plant's mirror watchdog latched again ({} recoveries within {} s already): "
                                   "latched until an operator's command",
@@ -182,6 +185,7 @@ void MirrorSupervisor::rearm() {
   // next update seeds them from the measured state (the target kept): planned from the measured rate.
   law_.release();
   rearmed_ = true;
+  stall_latched_ = false;
 }
 
 void MirrorSupervisor::operator_target(const MirrorTarget& t) {
@@ -204,9 +208,9 @@ std::optional<SavedMirrorTarget> MirrorSupervisor::take_save() {
 void MirrorSupervisor::resume_saved(const MirrorInput& in, std::vector<MirrorEvent>& events) {
   const MirrorTarget t = *saved_;
   saved_.reset();
-  if (in.fault != PlantFault::kWatchdog) {
+  if (!in.fault || in.fault_code != supervisor::FaultCode::watchdog) {
     spdlog::info("saved target {} not resumed: the plant's mirror shows {} (rate {:.6f} rad/s); the operator acts",
-                 t.describe(), in.fault != PlantFault::kNone ? "the fault '" + in.fault_reason + "'" : std::string("no fault"),
+                 t.describe(), in.fault ? "the fault '" + in.fault_reason + "'" : std::string("no fault"),
                  in.m.w_c_rad_s);
     target_ = t;
     save(true);
@@ -249,6 +253,7 @@ MirrorStatusView MirrorSupervisor::status() const {
   s.ready = mode_ == MirrorMode::kReady;
   s.fault = fault_;
   s.fault_reason = fault_reason_;
+  s.fault_code = stall_latched_ && fault_ ? supervisor::FaultCode::stall : fault_code_;
   return s;
 }
 

@@ -17,6 +17,8 @@
 // command until a state without fault arrives) and `saved` (after a restart, a target from the
 // state file waiting for the first MirrorState).
 //
+// Faults are told apart by their FaultCode (idl/lmt.idl), never by their text.
+//
 // Transition table (state x event -> new state, action). "law" means the state follows the spin
 // law's phase: kInactive/kStopped -> STOPPED, kSlewing -> SPINNING_UP, kStopping -> SPINNING_DOWN,
 // kOnRate -> SETTLING, READY once in band for ready_hold_s (out of band -> SETTLING).
@@ -47,7 +49,7 @@
 #include <vector>
 
 #include "mirror/spin_control.hpp"
-#include "service/recovery.hpp"
+#include "supervisor/fault.hpp"
 #include "util/config.hpp"
 #include "util/time.hpp"
 
@@ -55,9 +57,6 @@ namespace lmt::mirror {
 
 enum class MirrorMode { kStopped, kSpinningUp, kSettling, kReady, kSpinningDown, kFault };
 const char* to_string(MirrorMode m);
-
-/// What the plant's MirrorState says about its fault.
-enum class PlantFault { kNone, kWatchdog, kOther };
 
 /// The operator's target: a focal length, or stopped (a controlled spin-down to rest).
 struct MirrorTarget {
@@ -82,7 +81,8 @@ struct MirrorInput {
   TimeNs t_ns = 0;
   std::uint64_t seq = 0;
   MirrorMeasurement m;
-  PlantFault fault = PlantFault::kNone;
+  bool fault = false;  ///< the plant's mirror latched a fault
+  supervisor::FaultCode fault_code = supervisor::FaultCode::none;  ///< which (the IDL's FaultCode)
   std::string fault_reason;
   std::int64_t monotonic_ns = 0;  ///< when it was taken (the stall budget's time)
 };
@@ -109,6 +109,8 @@ struct MirrorStatusView {
   double focal_length_m = 0, focal_length_target_m = 0, focal_error_um = 0, depth_of_focus_um = 0;
   bool ready = false, fault = false;
   std::string fault_reason;
+  /// The plant's code; STALL while a watchdog fault is latched because the stall budget is spent.
+  supervisor::FaultCode fault_code = supervisor::FaultCode::none;
 };
 
 class MirrorSupervisor {
@@ -163,8 +165,10 @@ class MirrorSupervisor {
   double focal_error_avg_um_ = 0;
   bool was_on_rate_ = false;
   bool fault_ = false, rearmed_ = false;
+  bool stall_latched_ = false;  ///< the last stall found the budget spent: latched for the operator
   std::string fault_reason_;
-  service::RecoveryBudget stall_budget_{kStallRecoveries, kStallWindow_s};  ///< recoveries from a stall
+  supervisor::FaultCode fault_code_ = supervisor::FaultCode::none;
+  supervisor::RecoveryBudget stall_budget_{kStallRecoveries, kStallWindow_s};  ///< recoveries from a stall
   std::uint64_t steps_ = 0, bad_ = 0;
   TimeNs now_ = 0;                      ///< the last MirrorState's time
   std::optional<MirrorTarget> target_;  ///< the operator's current target (what the state file keeps)

@@ -6,13 +6,12 @@
 // --state-file FILE keeps the operator's current target (a focal length, or stopped) across a
 // crash: written (atomically) whenever it changes, marked ended by a clean stop (SIGTERM/SIGINT).
 // A restarted controller resumes it only when its first MirrorState shows the plant's mirror
-// WATCHDOG fault (Event "recovered"). A watchdog fault while this controller was answering (it
+// WATCHDOG fault (its fault_code) (Event "recovered"). A watchdog fault while this controller was answering (it
 // stalled) is recovered by itself too, at most 3 times in 10 minutes (then "stall_fault").
 #include <spdlog/spdlog.h>
 
 #include <filesystem>
 #include <optional>
-#include <string_view>
 #include <vector>
 
 #include "mirror/supervisor.hpp"
@@ -34,14 +33,8 @@ static_assert(static_cast<int>(mirror::MirrorMode::kStopped) == lmt_MIRROR_STOPP
               static_cast<int>(mirror::MirrorMode::kSpinningDown) == lmt_MIRROR_SPINNING_DOWN &&
               static_cast<int>(mirror::MirrorMode::kFault) == lmt_MIRROR_FAULT);
 
-// The plant's mirror watchdog fault (plant/daemon): the only fault a restart recovers by itself.
-constexpr std::string_view kWatchdogFault = "watchdog:";
-
-mirror::PlantFault plant_fault(const lmt_MirrorState& s) {
-  if (!s.fault) return mirror::PlantFault::kNone;
-  const std::string_view why = s.fault_reason ? s.fault_reason : "";
-  return why.rfind(kWatchdogFault, 0) == 0 ? mirror::PlantFault::kWatchdog : mirror::PlantFault::kOther;
-}
+static_assert(static_cast<int>(supervisor::FaultCode::watchdog) == lmt_FAULT_WATCHDOG &&
+              static_cast<int>(supervisor::FaultCode::stall) == lmt_FAULT_STALL);
 
 class MirrorControllerDaemon {
  public:
@@ -87,8 +80,9 @@ class MirrorControllerDaemon {
       std::vector<mirror::MirrorInput> states;
       state_reader_.take_each([&](const lmt_MirrorState& s) {
         if (s.mount_id == nullptr || opts_.mount_id != s.mount_id) return;
-        states.push_back({s.t_ns, s.seq, {s.omega_rad_s, s.current_a}, plant_fault(s),
-                          s.fault_reason ? s.fault_reason : "", Clock::monotonic_ns()});
+        states.push_back({s.t_ns, s.seq, {s.omega_rad_s, s.current_a}, s.fault,
+                          static_cast<supervisor::FaultCode>(s.fault_code), s.fault_reason ? s.fault_reason : "",
+                          Clock::monotonic_ns()});
       });
       if (!lockstep_ && states.size() > 1) states.erase(states.begin(), states.end() - 1);  // realtime: newest
       for (const auto& s : states) answer(s);
@@ -146,6 +140,7 @@ class MirrorControllerDaemon {
     st.ready = v.ready;
     st.fault = v.fault;
     st.fault_reason = service::c_str(v.fault_reason);
+    st.fault_code = static_cast<lmt_FaultCode>(v.fault_code);
     status_writer_.write(st);
   }
 

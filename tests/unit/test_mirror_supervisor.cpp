@@ -19,6 +19,7 @@ using namespace lmt::mirror;
 namespace {
 
 using M = MirrorMode;
+using supervisor::FaultCode;
 constexpr std::int64_t kSecond = 1'000'000'000;
 constexpr double kHold_s = 0.5;
 
@@ -46,27 +47,29 @@ struct Rig {
   MirrorDrive drive{cfg.params};
   std::uint64_t seq = 0;
   std::int64_t mono_ns = 0;
-  PlantFault latched = PlantFault::kNone;  ///< the plant's latched fault
+  std::optional<FaultCode> latched;  ///< the plant's latched fault
   std::string reason;
   std::vector<M> modes{M::kStopped};  ///< every mode seen, consecutive duplicates dropped
   std::vector<MirrorEvent> events;
   MirrorOutput last;
 
-  void latch(PlantFault f) {
+  void latch(FaultCode f) {
     latched = f;
-    reason = f == PlantFault::kWatchdog ? "watchdog: no valid MirrorCommand for 50 ms" : "drive: over-current";
+    // The text is for a person only: a watchdog's worded as something else is still a watchdog.
+    reason = f == FaultCode::watchdog ? "no valid MirrorCommand for 50 ms" : "drive: over-current";
   }
   MirrorOutput step() {
     MirrorInput in{static_cast<TimeNs>(1'700'000'000) * kSecond + static_cast<TimeNs>(seq) * 1'000'000,
                    seq,
                    drive.measure(),
-                   latched,
-                   latched == PlantFault::kNone ? "" : reason,
+                   latched.has_value(),
+                   latched.value_or(FaultCode::none),
+                   latched ? reason : "",
                    mono_ns};
     last = sup.step(in);
     EXPECT_TRUE(last.answered);
-    if (last.clear_fault) latched = PlantFault::kNone;  // the plant clears it for a re-armed controller
-    drive.step(latched == PlantFault::kNone ? last.voltage_v : 0.0);
+    if (last.clear_fault) latched.reset();  // the plant clears it for a re-armed controller
+    drive.step(!latched ? last.voltage_v : 0.0);
     ++seq;
     mono_ns += 1'000'000;
     if (sup.mode() != modes.back()) {
@@ -168,7 +171,7 @@ TEST(MirrorSupervisor, EveryRefusedCommandChangesNothing) {
   }
 
   // Refused while in FAULT: no re-arm, the fault stays.
-  b.latch(PlantFault::kOther);
+  b.latch(FaultCode::end_stop);
   b.step();
   ASSERT_EQ(b.sup.mode(), M::kFault);
   refusal([&] { b.sup.do_focal_length(focal(-1)); });
@@ -184,11 +187,12 @@ TEST(MirrorSupervisor, AnyOtherFaultLatchesUntilAnOperatorsCommandReArms) {
     Rig r;
     r.sup.do_focal_length(focal(1.0));
     ASSERT_TRUE(r.run_until(M::kSettling, 60));
-    r.latch(PlantFault::kOther);
+    r.latch(FaultCode::end_stop);
     r.run(2.0);
     EXPECT_EQ(r.sup.mode(), M::kFault);
     EXPECT_TRUE(r.sup.status().fault);
     EXPECT_EQ(r.sup.status().fault_reason, "drive: over-current");
+    EXPECT_EQ(r.sup.status().fault_code, FaultCode::end_stop);
     EXPECT_FALSE(r.last.clear_fault);
     EXPECT_TRUE(r.events.empty());  // not a stall: nothing by itself
     if (by_stop) r.sup.do_stop(Json::object());
@@ -211,7 +215,7 @@ TEST(MirrorSupervisor, AStallIsRecoveredThreeTimesInTenMinutesThenLatchedAndTheB
   r.sup.do_focal_length(focal(1.0));
   ASSERT_TRUE(r.run_until(M::kReady, 120));
   auto stall = [&] {
-    r.latch(PlantFault::kWatchdog);
+    r.latch(FaultCode::watchdog);
     r.step();
   };
   for (int n = 1; n <= 3; ++n) {
@@ -231,6 +235,7 @@ TEST(MirrorSupervisor, AStallIsRecoveredThreeTimesInTenMinutesThenLatchedAndTheB
   EXPECT_EQ(r.events[0].code, "stall_fault");
   EXPECT_EQ(r.events[0].severity, MirrorEvent::Severity::kError);
   EXPECT_EQ(r.sup.mode(), M::kFault);
+  EXPECT_EQ(r.sup.status().fault_code, FaultCode::stall);  // the budget, not the plant, latched it
   r.mono_ns += 700 * kSecond;  // the budget refills, but a latched fault stays the operator's
   r.run(1.0);
   EXPECT_EQ(r.sup.mode(), M::kFault);
@@ -244,9 +249,21 @@ TEST(MirrorSupervisor, AStallIsRecoveredThreeTimesInTenMinutesThenLatchedAndTheB
   EXPECT_NE(r.events[0].text.find("1 of 3"), std::string::npos) << r.events[0].text;
 }
 
+TEST(MirrorSupervisor, FaultsAreToldApartByTheirCodeNotTheirText) {
+  Rig r;
+  r.sup.do_focal_length(focal(1.0));
+  ASSERT_TRUE(r.run_until(M::kSettling, 60));
+  r.latch(FaultCode::end_stop);
+  r.reason = "watchdog: worded like the watchdog";
+  r.step();
+  EXPECT_EQ(r.sup.mode(), M::kFault);  // not taken for a stall
+  EXPECT_TRUE(r.events.empty());
+  EXPECT_FALSE(r.last.clear_fault);
+}
+
 TEST(MirrorSupervisor, AWatchdogFaultBeforeTheFirstAnswerIsNotAStall) {
   Rig r;
-  r.latch(PlantFault::kWatchdog);
+  r.latch(FaultCode::watchdog);
   r.step();
   EXPECT_EQ(r.sup.mode(), M::kFault);
   EXPECT_TRUE(r.events.empty());
@@ -268,7 +285,7 @@ TEST(MirrorSupervisor, ARestartResumesTheSavedTargetOnlyAfterThePlantsWatchdog) 
     Rig r = restarted(w);
     r.sup.restore({{false, 1.0}, false, 0});
     EXPECT_TRUE(r.sup.resume_pending());
-    r.latch(PlantFault::kWatchdog);
+    r.latch(FaultCode::watchdog);
     r.step();
     EXPECT_FALSE(r.sup.resume_pending());
     ASSERT_EQ(r.events.size(), 1u);
@@ -289,16 +306,17 @@ TEST(MirrorSupervisor, ARestartResumesTheSavedTargetOnlyAfterThePlantsWatchdog) 
   {  // a saved stop is resumed as a spin-down
     Rig r = restarted(w);
     r.sup.restore({{true, 0.0}, false, 0});
-    r.latch(PlantFault::kWatchdog);
+    r.latch(FaultCode::watchdog);
     r.step();
     r.step();
     EXPECT_EQ(r.sup.mode(), M::kSpinningDown);
     ASSERT_TRUE(r.run_until(M::kStopped, 120));
   }
-  for (const PlantFault f : {PlantFault::kNone, PlantFault::kOther}) {  // not resumed: the operator acts
+  for (const std::optional<FaultCode> f : {std::optional<FaultCode>(), std::optional(FaultCode::end_stop)}) {
+    // not resumed: the operator acts
     Rig r = restarted(w);
     r.sup.restore({{false, 1.0}, false, 0});
-    r.latch(f);
+    if (f) r.latch(*f);
     r.step();
     EXPECT_TRUE(r.events.empty());
     EXPECT_FALSE(r.sup.resume_pending());
@@ -308,7 +326,7 @@ TEST(MirrorSupervisor, ARestartResumesTheSavedTargetOnlyAfterThePlantsWatchdog) 
     EXPECT_TRUE(s->ended);
     EXPECT_EQ(s->target, (MirrorTarget{false, 1.0}));
     // No fault: the law, seeded from the measured state, holds the coasting rate.
-    if (f == PlantFault::kNone) EXPECT_NE(r.sup.mode(), M::kFault);
+    if (!f) EXPECT_NE(r.sup.mode(), M::kFault);
     else EXPECT_EQ(r.sup.mode(), M::kFault);
     EXPECT_FALSE(r.last.clear_fault);
   }
@@ -316,7 +334,7 @@ TEST(MirrorSupervisor, ARestartResumesTheSavedTargetOnlyAfterThePlantsWatchdog) 
     Rig r = restarted(w);
     r.sup.restore({{false, 1.0}, true, 0});
     EXPECT_FALSE(r.sup.resume_pending());
-    r.latch(PlantFault::kWatchdog);
+    r.latch(FaultCode::watchdog);
     r.step();
     EXPECT_EQ(r.sup.mode(), M::kFault);
     EXPECT_TRUE(r.events.empty());
@@ -357,7 +375,7 @@ TEST(MirrorSupervisor, ANonFiniteStateIsNotAnsweredAndChangesNothing) {
   r.run(1.0);
   const auto steps = r.sup.steps();
   const M mode = r.sup.mode();
-  MirrorInput in{1, 5, {std::nan(""), 0.0}, PlantFault::kNone, "", 0};
+  MirrorInput in{1, 5, {std::nan(""), 0.0}, false, FaultCode::none, "", 0};
   EXPECT_FALSE(r.sup.step(in).answered);
   in.m = {1.0, INFINITY};
   EXPECT_FALSE(r.sup.step(in).answered);
