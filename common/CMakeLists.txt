@@ -1,5 +1,5 @@
 # util: config loading/validation, logging, time formatting.
-add_library(lmt_util util/config.cpp util/log.cpp util/time.cpp util/cli.cpp)
+add_library(lmt_util util/config.cpp util/log.cpp util/time.cpp util/cli.cpp util/histogram.cpp)
 target_include_directories(lmt_util PUBLIC ${CMAKE_SOURCE_DIR}/common)
 target_link_libraries(lmt_util PUBLIC nlohmann_json::nlohmann_json spdlog::spdlog)
 target_compile_definitions(lmt_util PUBLIC LMT_DEPLOY_DIR="${LMT_DEPLOY_DIR}")
@@ -33,7 +33,8 @@ add_library(lmt_operator service/operator_args.cpp)
 target_link_libraries(lmt_operator PUBLIC lmt_control lmt_astro)
 
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
-add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp)
+add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp
+            service/realtime.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_dds Threads::Threads)
 
 # motion: planned motion (jerk-limited profiles, joining a moving target), the soft limits.

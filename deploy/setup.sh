@@ -11,6 +11,7 @@ packages=(
   libsqlite3-dev
   gnuplot-nox
   clang libclang-rt-14-dev
+  rt-tests stress-ng python3
 )
 
 missing=()

@@ -9,7 +9,8 @@
 # pids/<daemon>.pid, telemetry/: lmt-telemetry's record, a new SQLite file per run
 # (lmt-<UTC>-<pid>-NNN.db, see `lmt-telemetry info --db FILE`), and state/: where lmt-plant
 # keeps the axes' position, lmt-ephemeris its current track and lmt-mirror-controller its target
-# (--state-file), so that a daemon restarted after a crash carries on (outside a scenario).
+# (--state-file), so that a daemon restarted after a crash carries on (outside a scenario), and
+# stats/lmt-plant.json: the plant's loop counters and latency histograms (--stats-file).
 #   up      starts the daemons in the order of DAEMONS, each in its own session (they outlive the
 #           shell), then waits up to 30 s for every log's readiness line (the word "ready") and
 #           for `lmtctl --domain N status --json --timeout 2` to succeed showing the plant's state
@@ -106,6 +107,7 @@ logs_dir="$run_dir/logs"
 pids_dir="$run_dir/pids"
 telemetry_dir="$run_dir/telemetry"
 state_dir="$run_dir/state"
+stats_dir="$run_dir/stats"
 
 # ---- processes ---------------------------------------------------------------------------------
 # Milliseconds on the wall clock (for the timeouts; $SECONDS counts whole seconds only).
@@ -241,7 +243,7 @@ do_up() {
       exit 1
     fi
   done
-  mkdir -p "$logs_dir" "$pids_dir" "$telemetry_dir" "$state_dir"
+  mkdir -p "$logs_dir" "$pids_dir" "$telemetry_dir" "$state_dir" "$stats_dir"
   rm -f "$pids_dir"/*.pid  # stale: none of them runs
 
   local -a args=(--domain "$domain" --mode "$mode")
@@ -257,6 +259,8 @@ do_up() {
     local -a extra=()
     [ "$name" = lmt-plant ] && [ -n "$start" ] && extra=(--start "$start")
     [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
+    # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
+    [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/lmt-plant.json")
     # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
     # restart of either (state/).
     [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")

@@ -23,6 +23,7 @@ lmt_unit_test(test_motion lmt_motion)
 lmt_unit_test(test_slew_closed_loop lmt_motion lmt_control lmt_plant)
 lmt_unit_test(test_limits lmt_motion)
 lmt_unit_test(test_telemetry lmt_telemetry)
+lmt_unit_test(test_realtime lmt_service)
 
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)
   find_package(benchmark REQUIRED)

@@ -141,6 +141,11 @@ class Reader : public Entity {
   /// Returns the number of valid samples.
   template <class F>
   std::size_t take_each(F&& f) {
+    return take_each_with_info([&](const auto& sample, const dds_sample_info_t&) { f(sample); });
+  }
+  /// As take_each, with the sample's info (e.g. its source_timestamp: when the writer wrote it).
+  template <class F>
+  std::size_t take_each_with_info(F&& f) {
     constexpr int kBatch = 64;
     std::size_t n_valid = 0;
     for (;;) {
@@ -158,8 +163,8 @@ class Reader : public Entity {
       for (dds_return_t i = 0; i < n; ++i)
         if (info[i].valid_data) {
           ++n_valid;
-          if constexpr (std::is_void_v<T>) f(static_cast<const void*>(buf[i]));  // untyped: the C struct
-          else f(*static_cast<const T*>(buf[i]));
+          if constexpr (std::is_void_v<T>) f(static_cast<const void*>(buf[i]), info[i]);  // untyped: the C struct
+          else f(*static_cast<const T*>(buf[i]), info[i]);
         }
       if (n < kBatch) return n_valid;
     }
@@ -206,6 +211,12 @@ class WaitSet : public Entity {
     const dds_duration_t t = timeout.count() < 0 ? DDS_INFINITY : timeout.count();
     const dds_return_t n = check(dds_waitset_wait(h_, xs, 16, t), "dds_waitset_wait");
     return std::vector<dds_attach_t>(xs, xs + n);
+  }
+  /// As wait, for a hot path: allocates nothing; returns the number of triggered conditions.
+  int wait_any(std::chrono::nanoseconds timeout) {
+    dds_attach_t xs[16];
+    const dds_duration_t t = timeout.count() < 0 ? DDS_INFINITY : timeout.count();
+    return check(dds_waitset_wait(h_, xs, 16, t), "dds_waitset_wait");
   }
 };
 

@@ -1,6 +1,7 @@
 #include "service/daemon.hpp"
 
 #include <pthread.h>
+#include <sched.h>
 #include <signal.h>
 #include <spdlog/spdlog.h>
 
@@ -17,7 +18,10 @@ std::vector<CommandLine::Flag> common_flags() {
           {"log-level", "LEVEL", "trace, debug, info, warn, error, critical, off (default info)"},
           {"mode", "MODE", "realtime (1 kHz wall clock) or lockstep (default realtime)"},
           {"scenario", "FILE", "run a scenario from its UTC instant without an operator"},
-          {"duration", "S", "lockstep: stop stepping after S sim seconds (default: the scenario's)"}};
+          {"duration", "S", "lockstep: stop stepping after S sim seconds (default: the scenario's)"},
+          {"rt-priority", "N", "SCHED_FIFO priority 1..99 of the loop's thread; 0: normal scheduling (default 0)"},
+          {"rt-cpu", "N", "pin the loop's thread to CPU N (default: any)"},
+          {"mlock", "", "lock the process's memory (mlockall) against page faults", false}};
 }
 
 DaemonOptions read_common(const CommandLine& cli) {
@@ -30,6 +34,9 @@ DaemonOptions read_common(const CommandLine& cli) {
   o.mode = cli.one_of("mode", {"realtime", "lockstep"}, "realtime");
   if (auto s = cli.str("scenario")) o.scenario = *s;
   if (cli.has("duration")) o.duration_s = cli.number("duration", Range{0.0, 172800.0, true, false}, 0);
+  o.realtime.priority = static_cast<int>(cli.integer("rt-priority", 0, 99, 0));
+  o.realtime.cpu = static_cast<int>(cli.integer("rt-cpu", -1, CPU_SETSIZE - 1, -1));
+  o.realtime.lock_memory = cli.flag("mlock");
   return o;
 }
 

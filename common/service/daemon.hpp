@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include "service/realtime.hpp"
 #include "util/cli.hpp"
 
 namespace lmt::service {
@@ -22,9 +23,10 @@ struct DaemonOptions {
   std::string mode = "realtime";  ///< realtime | lockstep
   std::optional<std::filesystem::path> scenario;
   std::optional<double> duration_s;
+  RealtimeOptions realtime;  ///< --rt-priority --rt-cpu --mlock: the loop thread's scheduling
 };
 
-/// --config --domain --mount-id --log-level --mode --scenario --duration.
+/// --config --domain --mount-id --log-level --mode --scenario --duration --rt-priority --rt-cpu --mlock.
 std::vector<CommandLine::Flag> common_flags();
 DaemonOptions read_common(const CommandLine& cli);
 

@@ -1,18 +1,28 @@
 // lmt-plant: the simulated mount as a daemon. Publishes AxisState and SimClock every step and
 // applies the newest AxisCommand (zero-order hold).
-//   realtime: steps every 1 ms of wall time; the answer to state k is applied from step k if it
-//             arrives within 0.6 ms (else a deadline miss: the previous torque is held); a
-//             command watchdog brakes the axes and raises a fault when no valid command came for
-//             50 ms; deadline misses and latency (state published -> its answer) are reported.
+//   realtime: steps every 1 ms of wall time (clock_nanosleep, absolute: sim time stays on the
+//             wall clock; a period that starts a whole period late is an overrun, integrated all
+//             the same); the answer to state k is applied from step k if it arrives within 0.6 ms
+//             and before the next period starts (else a deadline miss: the previous torque is
+//             held); a command watchdog brakes the axes and raises a fault when no valid command
+//             came for 50 ms; deadline misses and latency (state published -> its answer, a full
+//             histogram) are reported. Nothing on the step thread allocates, logs or writes a
+//             file while the loop runs: the state file, the stats file and the percentiles are a
+//             background thread's (service::LoopStats). --rt-priority / --rt-cpu / --mlock.
 //   lockstep: waits for the answer to state k before integrating k -> k+1 (deterministic).
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <limits>
 #include <numbers>
 #include <thread>
+
+#include <time.h>
+
+#include <cerrno>
 
 #include "mirror/drive.hpp"
 #include "motion/limits.hpp"
@@ -20,6 +30,7 @@
 #include "service/bus.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/loop_stats.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
 
@@ -31,37 +42,11 @@ constexpr std::int64_t kWatchdogNs = 50'000'000;  // 50 ms without a valid comma
 constexpr std::uint64_t kStaleSteps = 10;          // realtime: older answers are not applied
 constexpr const char* kEstopFault = "emergency stop (latched in the plant until 'reset')";
 
-/// Latency from publishing state k to receiving its command, over a sliding window.
-class LatencyStats {
- public:
-  void add(double us) {
-    window_[n_++ % window_.size()] = us;
-  }
-  void update_percentiles() {
-    const std::size_t n = std::min(n_, window_.size());
-    if (n == 0) return;
-    std::vector<double> v(window_.begin(), window_.begin() + static_cast<long>(n));
-    auto pct = [&](double p) {
-      const auto k = static_cast<std::size_t>(p * static_cast<double>(n - 1));
-      std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
-      return v[k];
-    };
-    p50_ = pct(0.50);
-    p99_ = pct(0.99);
-  }
-  double p50() const { return p50_; }
-  double p99() const { return p99_; }
-
- private:
-  std::array<double, 2000> window_{};
-  std::size_t n_ = 0;
-  double p50_ = 0, p99_ = 0;
-};
-
 class PlantDaemon {
  public:
   PlantDaemon(const service::DaemonOptions& o, std::optional<TimeNs> start,
-              std::optional<std::filesystem::path> state_file, service::ShutdownSignal& shutdown)
+              std::optional<std::filesystem::path> state_file, std::optional<std::filesystem::path> stats_file,
+              service::ShutdownSignal& shutdown)
       : opts_(o),
         shutdown_(shutdown),
         env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
@@ -108,6 +93,21 @@ class PlantDaemon {
     steps_limit_ = o.duration_s ? std::lround(*o.duration_s / scenario_.step_s)
                                 : (o.scenario ? scenario_.steps() : -1);
     braked_ = !o.scenario;  // a scenario run starts moving at once; otherwise brakes on until commanded
+    stats_file_ = std::move(stats_file);
+    explicit_start_ = start.has_value() || o.scenario.has_value();
+    saved_q_[0] = scenario_.x0.q[0];
+    saved_q_[1] = scenario_.x0.q[1];
+    sim_t_ns_ = scenario_.start;
+    // Off the loop's thread: the state file every 100 ms; the windowed percentiles and the stats
+    // file once a second.
+    if (state_file_) background_.every(std::chrono::milliseconds(100), [this] { save_state(); });
+    background_.every(std::chrono::milliseconds(1000), [this] {
+      stats_.update_window();
+      if (!stats_file_) return;
+      if (const std::string err = save_json_file_atomically(*stats_file_, stats_.to_json(sim_t_ns_.load()));
+          !err.empty())
+        spdlog::error("--stats-file: {}", err);
+    });
   }
 
   ~PlantDaemon() { shutdown_.on_signal(nullptr); }  // the signal thread outlives this object
@@ -116,9 +116,10 @@ class PlantDaemon {
     spdlog::info("lmt-plant ready: mount '{}', domain {}, mode {}, start {}, step {} s{}", opts_.mount_id,
                  opts_.domain, opts_.mode, format_utc_iso8601(scenario_.start, 3), scenario_.step_s,
                  steps_limit_ >= 0 ? fmt::format(", {} steps", steps_limit_) : std::string());
+    background_.start();
     if (opts_.mode == "lockstep") run_lockstep();
     else run_realtime();
-    save_state();
+    background_.stop();  // its last run writes the state file
     spdlog::info("lmt-plant stopped at step {} (t = {:.3f} s), {} commands, {} rejected, {} deadline misses",
                  plant_.steps(), plant_.t(), commands_, rejected_, deadline_misses_);
     return 0;
@@ -151,13 +152,13 @@ class PlantDaemon {
     return s;
   }
 
-  /// Where the axes are, for a restart of this daemon: written (atomically) every 100 steps.
+  /// Where the axes are, for a restart of this daemon: written (atomically) every 100 ms by the
+  /// background thread, from what the step thread left in saved_q_ / sim_t_ns_.
   void save_state() {
     if (!state_file_) return;
-    const auto& x = plant_.true_state();
     const Json j{{"_doc", "lmt-plant: the axes' position when last saved (every 100 ms); read at start"},
-                 {"q_rad", {x.q[0], x.q[1]}},
-                 {"t_ns", now_ns()}};
+                 {"q_rad", {saved_q_[0].load(std::memory_order_relaxed), saved_q_[1].load(std::memory_order_relaxed)}},
+                 {"t_ns", sim_t_ns_.load(std::memory_order_relaxed)}};
     if (const std::string err = save_json_file_atomically(*state_file_, j); !err.empty())
       spdlog::error("--state-file: {}", err);
   }
@@ -199,8 +200,12 @@ class PlantDaemon {
     s.fault_reason = service::c_str(fault_);
     s.commands_received = commands_;
     s.deadline_misses = deadline_misses_;
-    s.latency_us_p50 = latency_.p50();
-    s.latency_us_p99 = latency_.p99();
+    const auto w = stats_.latency_window();
+    s.latency_us_p50 = w.p50;
+    s.latency_us_p99 = w.p99;
+    s.latency_us_p999 = w.p999;
+    s.latency_us_max = w.max;
+    s.overruns = stats_.overruns();
     state_writer_.write(s);
     lmt_SimClock c{};
     c.mount_id = s.mount_id;
@@ -315,6 +320,11 @@ class PlantDaemon {
       plant_.step(u_);
       check_end_stops();
     }
+    stats_.add_step();
+    const model::AxisState& x = plant_.true_state();
+    saved_q_[0].store(x.q[0], std::memory_order_relaxed);
+    saved_q_[1].store(x.q[1], std::memory_order_relaxed);
+    sim_t_ns_.store(now_ns(), std::memory_order_relaxed);
   }
 
   /// The hard end-stops, end_stop_margin_deg beyond the controller's soft limits: an axis at or
@@ -379,27 +389,53 @@ class PlantDaemon {
     report_until_stopped();
   }
 
+  /// Sleeps until the absolute CLOCK_MONOTONIC instant t_ns (steady_clock's clock).
+  static void sleep_until_ns(std::int64_t t_ns) {
+    const timespec ts{static_cast<time_t>(t_ns / 1'000'000'000), static_cast<long>(t_ns % 1'000'000'000)};
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+    }
+  }
+
   void run_realtime() {
-    // Each 1 ms period: publish state k, wait (at most the answer budget) for the command that
-    // answers it, apply the newest valid command (zero-order hold), integrate, sleep to the next
-    // period. An answer later than the budget is a deadline miss; the previous torque is held.
-    const auto period = std::chrono::nanoseconds(seconds_to_ns(scenario_.step_s));
+    // Each period k, scheduled at t0 + k h on CLOCK_MONOTONIC: publish state k, wait for the
+    // command answering it until 0.6 h after the publication but never past the next period's
+    // start, apply the newest valid command (zero-order hold), integrate, sleep (absolute) to
+    // the next period. A late answer is a deadline miss (the previous torque is held). A period
+    // that starts a whole period late is an overrun: it is integrated at once (no waiting), so
+    // the loop catches up and sim time t0 + k h never slips against the wall clock.
+    const std::int64_t period_ns = seconds_to_ns(scenario_.step_s);
     const std::int64_t budget_ns = seconds_to_ns(0.6 * scenario_.step_s);
-    auto next = std::chrono::steady_clock::now();
+    spdlog::info("step thread: {}", service::apply_realtime(opts_.realtime, "lmt-plant-step"));
+    std::int64_t next_ns = Clock::monotonic_ns();
+    if (!explicit_start_) {
+      // Sim time is UTC: period 0 is scheduled at the start instant on the wall clock (the time
+      // taken to start up is caught up at once).
+      next_ns += std::max<std::int64_t>(scenario_.start - Clock::wall_now(), -1'000'000'000);
+    }
     std::int64_t last_valid_ns = Clock::monotonic_ns();
     std::uint64_t applied_seq = 0;
     while (!shutdown_.stop_requested() && !done()) {
       const auto k = static_cast<std::uint64_t>(plant_.steps());
       const std::int64_t t_pub = Clock::monotonic_ns();
+      stats_.record_start_lateness_ns(t_pub - next_ns);
+      if (t_pub - next_ns >= period_ns) stats_.add_overrun();
       published_[k % published_.size()] = t_pub;
+      published_wall_[k % published_.size()] = dds_time();
       publish_state();
+      const std::int64_t deadline = std::min(t_pub + budget_ns, next_ns + period_ns);
       bool answered = false;
       for (;;) {
-        command_reader_.take_each([&](const lmt_AxisCommand& c) {
+        command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
           if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq > k) return;
           ++commands_;
-          if (k - c.seq < published_.size())
-            latency_.add(static_cast<double>(Clock::monotonic_ns() - published_[c.seq % published_.size()]) / 1e3);
+          if (k - c.seq < published_.size()) {
+            const std::size_t slot = c.seq % published_.size();
+            stats_.record_latency_ns(Clock::monotonic_ns() - published_[slot]);
+            // Per hop, on the wall clock the writer stamps (one host): state published -> the
+            // controller wrote its answer; that write -> taken here.
+            stats_.record_hop_ns(0, info.source_timestamp - published_wall_[slot]);
+            stats_.record_hop_ns(1, dds_time() - info.source_timestamp);
+          }
           if (!valid(c) || c.seq < applied_seq) return;
           if (k - c.seq > kStaleSteps) return;  // an answer to a state over 10 ms old is not applied
           last_valid_ns = Clock::monotonic_ns();
@@ -408,11 +444,14 @@ class PlantDaemon {
           apply(c);
         });
         take_mirror_commands(k);
-        const std::int64_t left = t_pub + budget_ns - Clock::monotonic_ns();
+        const std::int64_t left = deadline - Clock::monotonic_ns();
         if (answered || left <= 0 || shutdown_.stop_requested()) break;
-        waitset_.wait(std::chrono::nanoseconds(left));
+        waitset_.wait_any(std::chrono::nanoseconds(left));
       }
-      if (!answered) ++deadline_misses_;
+      if (!answered) {
+        ++deadline_misses_;
+        stats_.add_miss();
+      }
       if (!braked_ && Clock::monotonic_ns() - last_valid_ns > kWatchdogNs) {
         braked_ = true;
         fault_ = "watchdog: no valid AxisCommand for 50 ms; axes braked";
@@ -420,14 +459,12 @@ class PlantDaemon {
         events_.error("watchdog", fmt::format("{} (step {}, last applied seq {})", fault_, k, applied_seq));
       }
       mirror_watchdog();
-      if (k % 100 == 0) {
-        latency_.update_percentiles();
-        save_state();
-      }
       step();
-      next += period;
-      std::this_thread::sleep_until(next);
-      if (std::chrono::steady_clock::now() - next > std::chrono::milliseconds(100)) next = std::chrono::steady_clock::now();
+      next_ns += period_ns;
+      if (Clock::monotonic_ns() < next_ns) {
+        sleep_until_ns(next_ns);
+        stats_.record_wakeup_ns(Clock::monotonic_ns() - next_ns);
+      }
     }
     report_until_stopped();
   }
@@ -484,10 +521,16 @@ class PlantDaemon {
   std::string fault_;
   Eigen::Vector2d u_ = Eigen::Vector2d::Zero();
   std::uint64_t commands_ = 0, rejected_ = 0, deadline_misses_ = 0;
-  LatencyStats latency_;
   model::AxisState measured_;
   long measured_step_ = -1;
-  std::array<std::int64_t, 4096> published_{};
+  std::array<std::int64_t, 4096> published_{};       ///< monotonic ns each state was published
+  std::array<dds_time_t, 4096> published_wall_{};     ///< the same on the wall clock (per-hop figures)
+  bool explicit_start_ = false;                       ///< --start or a scenario: sim time is not UTC
+  std::array<std::atomic<double>, 2> saved_q_{};      ///< for the state file (background thread)
+  std::optional<std::filesystem::path> stats_file_;
+  service::LoopStats stats_;
+  std::atomic<std::int64_t> sim_t_ns_{0};  ///< for the background thread
+  service::Background background_;          ///< last: stopped before anything it reads goes
 };
 
 }  // namespace
@@ -497,7 +540,8 @@ int main(int argc, char** argv) {
   return service::run_main(
       "lmt-plant", "The simulated telescope mount on DDS.",
       {{"start", "UTC", "sim time starts at this instant, e.g. 2023-03-02T04:00:00Z (default: now)"},
-       {"state-file", "FILE", "keep the axes' position here (every 100 ms) and start from it (not with --scenario)"}},
+       {"state-file", "FILE", "keep the axes' position here (every 100 ms) and start from it (not with --scenario)"},
+       {"stats-file", "FILE", "write the loop's counters and latency histograms here once a second (JSON)"}},
       argc, argv,
       [&](const CommandLine& cli, const service::DaemonOptions& o) {
         std::optional<TimeNs> start;
@@ -510,7 +554,9 @@ int main(int argc, char** argv) {
         }
         std::optional<std::filesystem::path> state_file;
         if (auto f = cli.str("state-file")) state_file = *f;
-        PlantDaemon d(o, start, state_file, shutdown);
+        std::optional<std::filesystem::path> stats_file;
+        if (auto f = cli.str("stats-file")) stats_file = *f;
+        PlantDaemon d(o, start, state_file, stats_file, shutdown);
         return d.run();
       });
 }

@@ -1,0 +1,94 @@
+// common/util/histogram: the loop's full latency histogram against sorted samples; buckets tile
+// the axis; snapshot differences are the interval's histogram.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "util/histogram.hpp"
+
+using namespace lmt;
+
+TEST(LatencyHistogram, BucketsTileTheAxisWithoutGapsOrOverlaps) {
+  for (int b = 0; b + 1 < LatencyHistogram::kBuckets; ++b) {
+    ASSERT_LT(LatencyHistogram::lower_us(b), LatencyHistogram::upper_us(b)) << b;
+    ASSERT_EQ(LatencyHistogram::upper_us(b), LatencyHistogram::lower_us(b + 1)) << b;
+    // Every value inside a bucket maps to it, the edges included.
+    ASSERT_EQ(LatencyHistogram::bucket(LatencyHistogram::lower_us(b)), b);
+    ASSERT_EQ(LatencyHistogram::bucket(LatencyHistogram::upper_us(b) - 1), b);
+    // Relative width at most 1/64 above the linear range.
+    if (b >= LatencyHistogram::kLinear) {
+      ASSERT_LE(static_cast<double>(LatencyHistogram::upper_us(b) - LatencyHistogram::lower_us(b)) /
+                    static_cast<double>(LatencyHistogram::lower_us(b)),
+                1.0 / 64 + 1e-12);
+    }
+  }
+  EXPECT_EQ(LatencyHistogram::bucket(-5), 0);
+  EXPECT_EQ(LatencyHistogram::bucket(std::int64_t{1} << 40), LatencyHistogram::kBuckets - 1);
+}
+
+TEST(LatencyHistogram, PercentilesBoundTheSortedSamplesWithinOneBucket) {
+  std::mt19937_64 rng(11);
+  std::lognormal_distribution<double> dist(std::log(200e3), 0.8);  // ns, like a loop's latency
+  for (int trial = 0; trial < 5; ++trial) {
+    LatencyHistogram h;
+    std::vector<std::int64_t> v;
+    const int n = 1000 + 7000 * trial;
+    for (int i = 0; i < n; ++i) {
+      const auto ns = static_cast<std::int64_t>(dist(rng));
+      v.push_back(ns);
+      h.record_ns(ns);
+    }
+    std::sort(v.begin(), v.end());
+    const auto s = h.snapshot();
+    ASSERT_EQ(s.total, static_cast<std::uint64_t>(n));
+    EXPECT_EQ(s.max_ns, v.back());
+    double last = 0;
+    for (double p : {0.0, 0.5, 0.9, 0.99, 0.999, 1.0}) {
+      const auto rank = static_cast<std::size_t>(std::max(1.0, std::ceil(p * n))) - 1;
+      const double exact_us = static_cast<double>(v[rank]) / 1e3;
+      const double got = s.percentile_us(p);
+      // Never optimistic, and at most one bucket (1 us or 1.6 %) above.
+      EXPECT_GE(got, std::floor(exact_us)) << p;
+      EXPECT_LE(got, std::max(exact_us + 1, exact_us * (1 + 1.0 / 64) + 1)) << p;
+      EXPECT_GE(got, last) << "percentiles are monotonic";
+      last = got;
+    }
+  }
+}
+
+TEST(LatencyHistogram, TheDifferenceOfTwoSnapshotsIsTheInterval) {
+  LatencyHistogram h;
+  for (int i = 0; i < 1000; ++i) h.record_ns(5'000'000);  // 5 ms: an early transient
+  const auto a = h.snapshot();
+  for (int i = 0; i < 999; ++i) h.record_ns(100'000);
+  h.record_ns(700'000);
+  const auto d = h.snapshot().since(a);
+  EXPECT_EQ(d.total, 1000u);
+  EXPECT_EQ(d.percentile_us(0.5), 101);
+  EXPECT_EQ(d.percentile_us(0.999), 101);
+  EXPECT_NEAR(d.max_bucket_us(), 700, 700.0 / 64 + 1);
+  EXPECT_EQ(d.at_or_above_us(600), 1u);
+  EXPECT_EQ(d.at_or_above_us(50), 1000u);
+  EXPECT_EQ(LatencyHistogram::Snapshot{}.percentile_us(0.5), 0);
+}
+
+TEST(LatencyHistogram, AReaderOnAnotherThreadSeesMonotonicCounts) {
+  LatencyHistogram h;
+  std::atomic<bool> done{false};
+  std::thread writer([&] {
+    for (int i = 0; i < 200000; ++i) h.record_ns(i % 3000 * 1000);
+    done = true;
+  });
+  std::uint64_t last = 0;
+  while (!done) {
+    const auto s = h.snapshot();
+    ASSERT_GE(s.total, last);
+    last = s.total;
+  }
+  writer.join();
+  EXPECT_EQ(h.snapshot().total, 200000u);
+}
