@@ -2,7 +2,7 @@
 # Starts, stops and reports the LMT daemons of one DDS domain on this host (DESIGN.md §1, §6).
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
-#                   [--duration S] [--start UTC] [--run-dir DIR]
+#                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON]
 #
 # Executables come from $LMT_BIN (default <repo>/build/release/bin). The run directory (default
 # <repo>/run/domain-N) holds logs/<daemon>.log (the previous run's as .log.prev),
@@ -28,6 +28,19 @@ set -euo pipefail
 # whole run.
 DAEMONS=(lmt-telemetry lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller)
 
+# Realtime scheduling (issue 11; tests/bench/README.md has what each lever measured): the plant's
+# step thread at SCHED_FIFO $PLANT_RT_PRIORITY with its memory locked, and every daemon's DDS receive
+# thread at SCHED_FIFO 70 (--rt-recv, deploy/cyclonedds-rt.xml). Where that is not permitted the
+# daemons warn and run at normal scheduling. The two controllers run whole under
+# `chrt -f $CONTROLLER_RT_PRIORITY` (until their control threads raise themselves with --rt-priority):
+# a plant at SCHED_FIFO beside controllers at SCHED_OTHER sees them stall under a CPU load, and
+# its watchdog brakes. LMT_RT_PLANT=0 / LMT_RT_RECV=0 / LMT_RT_CONTROLLERS=0 leave one out.
+PLANT_RT_PRIORITY=${LMT_PLANT_RT_PRIORITY:-80}
+CONTROLLER_RT_PRIORITY=${LMT_CONTROLLER_RT_PRIORITY:-60}
+RT_PLANT="${LMT_RT_PLANT:-1}"
+RT_RECV="${LMT_RT_RECV:-1}"
+RT_CONTROLLERS="${LMT_RT_CONTROLLERS:-1}"
+
 READY_TIMEOUT_S=30
 STOP_TIMEOUT_S=5
 
@@ -44,6 +57,7 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --duration S     sim seconds, passed to every daemon               (up)
   --start UTC      sim time starts at this instant (no scenario; lmt-plant) (up)
   --run-dir DIR    logs/ and pids/ (default <repo>/run/domain-N)
+  --without NAME   do not start this daemon (e.g. lmt-telemetry, to measure what it costs) (up)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -69,10 +83,11 @@ scenario=""
 duration=""
 start=""
 run_dir=""
+without=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
-    --domain | --mode | --scenario | --duration | --start | --run-dir)
+    --domain | --mode | --scenario | --duration | --start | --run-dir | --without)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
   esac
@@ -83,6 +98,7 @@ while [ $# -gt 0 ]; do
     --duration) duration="$2" ;;
     --start) start="$2" ;;
     --run-dir) run_dir="$2" ;;
+    --without) without+=("$2") ;;
   esac
   shift 2
 done
@@ -91,6 +107,22 @@ if ! [[ "$domain" =~ ^[0-9]{1,3}$ ]] || [ $((10#$domain)) -gt 230 ]; then
   usage_error "--domain: '$domain' is not an integer in [0, 230]"
 fi
 domain=$((10#$domain))
+if [ ${#without[@]} -gt 0 ]; then
+  [ "$action" = up ] || usage_error "--without: only with up"
+  kept=()
+  for name in "${DAEMONS[@]}"; do
+    skip=0
+    for w in "${without[@]}"; do [ "$w" = "$name" ] && skip=1; done
+    [ "$skip" = 1 ] || kept+=("$name")
+  done
+  for w in "${without[@]}"; do
+    case "$w" in
+      lmt-telemetry | lmt-ephemeris | lmt-mirror-controller) ;;
+      *) usage_error "--without: '$w' is not one of: lmt-telemetry, lmt-ephemeris, lmt-mirror-controller" ;;
+    esac
+  done
+  DAEMONS=("${kept[@]}")
+fi
 case "$mode" in
   realtime | lockstep) ;;
   *) usage_error "--mode: '$mode' is not one of: realtime, lockstep" ;;
@@ -261,13 +293,23 @@ do_up() {
     [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
     # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
     [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/lmt-plant.json")
+    [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] && extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
+    [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
     # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
     # restart of either (state/).
     [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
     [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/lmt-ephemeris.json")
     [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
       extra+=(--state-file "$state_dir/lmt-mirror-controller.json")
-    setsid "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
+    local -a prefix=()
+    if [ "$RT_CONTROLLERS" != 0 ] && { [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; }; then
+      if chrt -f 1 true 2>/dev/null; then
+        prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
+      else
+        echo "stack.sh: warning: SCHED_FIFO not permitted; $name runs at normal scheduling" >&2
+      fi
+    fi
+    setsid ${prefix[@]+"${prefix[@]}"} "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
     echo "$pid" >"$pids_dir/$name.pid"
     started+=("$name")

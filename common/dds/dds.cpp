@@ -1,18 +1,60 @@
 #include "dds/dds.hpp"
 
+#include <pthread.h>
+#include <sched.h>
+#include <spdlog/spdlog.h>
+
 #include <cstdlib>
+#include <string>
 #include <filesystem>
 
 #include "util/config.hpp"
 
 namespace lmt::dds {
 
-void use_loopback_config() {
-  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') return;
-  const auto xml = default_deploy_dir() / "cyclonedds.xml";
+namespace {
+bool realtime_receive = false;
+
+std::string deploy_file_uri(const char* name) {
+  const auto xml = default_deploy_dir() / name;
   if (!std::filesystem::exists(xml))
     throw ConfigError("DDS configuration '" + xml.string() + "' not found; set CYCLONEDDS_URI or LMT_DEPLOY_DIR");
-  ::setenv("CYCLONEDDS_URI", ("file://" + std::filesystem::absolute(xml).string()).c_str(), 1);
+  return "file://" + std::filesystem::absolute(xml).string();
+}
+
+/// Whether this process may create a SCHED_FIFO thread (as Cyclone would for its recv thread).
+bool may_create_fifo_thread() {
+  pthread_attr_t attr;
+  pthread_attr_init(&attr);
+  sched_param p{};
+  p.sched_priority = 1;
+  pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
+  pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
+  pthread_attr_setschedparam(&attr, &p);
+  pthread_t t;
+  const int rc = pthread_create(&t, &attr, [](void*) -> void* { return nullptr; }, nullptr);
+  pthread_attr_destroy(&attr);
+  if (rc == 0) pthread_join(t, nullptr);
+  return rc == 0;
+}
+}  // namespace
+
+void use_loopback_config() {
+  const char* uri = std::getenv("CYCLONEDDS_URI");
+  std::string value = uri != nullptr && *uri != '\0' ? std::string(uri) : deploy_file_uri("cyclonedds.xml");
+  if (realtime_receive && value.find("cyclonedds-rt.xml") == std::string::npos)
+    value.append(1, ',').append(deploy_file_uri("cyclonedds-rt.xml"));
+  ::setenv("CYCLONEDDS_URI", value.c_str(), 1);
+}
+
+bool use_realtime_receive_thread() {
+  if (!may_create_fifo_thread()) {
+    spdlog::warn("--rt-recv: this process may not create SCHED_FIFO threads; Cyclone's receive thread keeps normal "
+                 "scheduling (grant LimitRTPRIO=70 or CAP_SYS_NICE)");
+    return false;
+  }
+  realtime_receive = true;
+  return true;
 }
 
 namespace {

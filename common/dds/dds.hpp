@@ -35,6 +35,12 @@ inline dds_return_t check(dds_return_t rc, const char* what) {
 /// Call before the first DDS entity is created; every LMT executable does.
 void use_loopback_config();
 
+/// Asks for Cyclone's receive thread at SCHED_FIFO (deploy/cyclonedds-rt.xml, appended to
+/// CYCLONEDDS_URI by use_loopback_config). Call before the first participant. When this process
+/// may not create SCHED_FIFO threads it warns and changes nothing (Cyclone would fail to create
+/// the participant). Returns whether the fragment is in force.
+bool use_realtime_receive_thread();
+
 /// Owns one DDS entity handle; deleting it deletes its children too.
 class Entity {
  public:

@@ -7,6 +7,7 @@
 
 #include <cstdio>
 
+#include "dds/dds.hpp"
 #include "util/log.hpp"
 
 namespace lmt::service {
@@ -21,7 +22,8 @@ std::vector<CommandLine::Flag> common_flags() {
           {"duration", "S", "lockstep: stop stepping after S sim seconds (default: the scenario's)"},
           {"rt-priority", "N", "SCHED_FIFO priority 1..99 of the loop's thread; 0: normal scheduling (default 0)"},
           {"rt-cpu", "N", "pin the loop's thread to CPU N (default: any)"},
-          {"mlock", "", "lock the process's memory (mlockall) against page faults", false}};
+          {"mlock", "", "lock the process's memory (mlockall) against page faults", false},
+          {"rt-recv", "", "Cyclone's receive thread at SCHED_FIFO 70 (deploy/cyclonedds-rt.xml)", false}};
 }
 
 DaemonOptions read_common(const CommandLine& cli) {
@@ -37,6 +39,7 @@ DaemonOptions read_common(const CommandLine& cli) {
   o.realtime.priority = static_cast<int>(cli.integer("rt-priority", 0, 99, 0));
   o.realtime.cpu = static_cast<int>(cli.integer("rt-cpu", -1, CPU_SETSIZE - 1, -1));
   o.realtime.lock_memory = cli.flag("mlock");
+  o.realtime.receive_thread = cli.flag("rt-recv");
   return o;
 }
 
@@ -84,6 +87,7 @@ int run_main(const std::string& program, const std::string& summary, std::vector
     }
     opts = read_common(cli);
     setup_logging(program, opts.log_level);
+    if (opts.realtime.receive_thread) dds::use_realtime_receive_thread();  // before any participant
   } catch (const std::exception& e) {
     std::fprintf(stderr, "%s: %s\n%s", program.c_str(), e.what(), cli.usage().c_str());
     return 2;

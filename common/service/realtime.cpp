@@ -4,6 +4,7 @@
 #include <sched.h>
 #include <spdlog/spdlog.h>
 #include <sys/mman.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
@@ -13,7 +14,8 @@ namespace lmt::service {
 
 std::string apply_realtime(const RealtimeOptions& o, const std::string& thread_name) {
   std::vector<std::string> in_force;
-  pthread_setname_np(pthread_self(), thread_name.substr(0, 15).c_str());
+  // A thread of its own gets the name (ps -L shows it); the main thread keeps the process's.
+  if (gettid() != getpid()) pthread_setname_np(pthread_self(), thread_name.substr(0, 15).c_str());
   if (o.lock_memory) {
     if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
       in_force.emplace_back("memory locked");

@@ -11,6 +11,7 @@ struct RealtimeOptions {
   int priority = 0;          ///< SCHED_FIFO priority 1..99 of the loop's thread; 0: normal scheduling
   int cpu = -1;              ///< pin the loop's thread to this CPU; -1: any
   bool lock_memory = false;  ///< mlockall(MCL_CURRENT | MCL_FUTURE): no page fault on the hot path
+  bool receive_thread = false;  ///< Cyclone's receive thread at SCHED_FIFO (deploy/cyclonedds-rt.xml)
 };
 
 /// Applies `o` to the calling thread (and mlockall to the process). Returns what is in force,

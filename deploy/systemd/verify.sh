@@ -46,6 +46,18 @@ for unit in "${units[@]}"; do
   fi
 done
 
+# The realtime settings the loop needs (issue 11): every service may raise its DDS receive
+# thread (LimitRTPRIO, --rt-recv); the plant its step thread and its locked memory.
+for unit in "${units[@]}"; do
+  case "$unit" in *.service) ;; *) continue ;; esac
+  for want in '^LimitRTPRIO=[0-9]' '^CPUSchedulingPolicy=' '^ExecStart=.* --rt-recv'; do
+    grep -q -- "$want" "$here/$unit" || { echo "verify.sh: $unit: no line matching '$want'" >&2; exit 1; }
+  done
+done
+for want in '^LimitMEMLOCK=infinity' '^ExecStart=.* --rt-priority [1-9][0-9]* --mlock'; do
+  grep -q -- "$want" "$here/lmt-plant.service" || { echo "verify.sh: lmt-plant.service: no line matching '$want'" >&2; exit 1; }
+done
+
 # verify exits non-zero on errors; warnings (printed) are failures too, so that they get fixed.
 out="$tmp/verify.out"
 status=0

@@ -40,6 +40,27 @@ namespace {
 
 constexpr std::int64_t kWatchdogNs = 50'000'000;  // 50 ms without a valid command -> brake
 constexpr std::uint64_t kStaleSteps = 10;          // realtime: older answers are not applied
+/// The realtime command watchdog: no valid command for 50 ms of wall time, counted over the
+/// periods in which the controller had its chance (the period started less than half a period
+/// late). A plant that was itself held (the VM or the OS: an overrun) does not blame the
+/// controller for it; after 4 x 50 ms without a valid command it fires whatever the reason.
+class CommandWatchdog {
+ public:
+  void valid(std::int64_t now_ns) {
+    last_valid_ns_ = now_ns;
+    chances_ = 0;
+  }
+  void period(bool on_time) { chances_ += on_time ? 1 : 0; }
+  bool expired(std::int64_t now_ns, std::int64_t period_ns) const {
+    const std::int64_t without = now_ns - last_valid_ns_;
+    return (without > kWatchdogNs && chances_ * period_ns >= kWatchdogNs) || without > 4 * kWatchdogNs;
+  }
+
+ private:
+  std::int64_t last_valid_ns_ = Clock::monotonic_ns();
+  std::int64_t chances_ = 0;
+};
+
 constexpr const char* kEstopFault = "emergency stop (latched in the plant until 'reset')";
 
 class PlantDaemon {
@@ -249,7 +270,7 @@ class PlantDaemon {
       if (c.seq < mirror_applied_seq_ || (opts_.mode == "realtime" && k - c.seq > kStaleSteps))
         return;
       mirror_applied_seq_ = c.seq;
-      mirror_last_valid_ns_ = Clock::monotonic_ns();
+      mirror_watchdog_.valid(Clock::monotonic_ns());
       mirror_seen_ = true;
       answered = answered || c.seq == k;
       if (!mirror_fault_.empty()) {
@@ -262,8 +283,9 @@ class PlantDaemon {
     return answered;
   }
 
-  void mirror_watchdog() {
-    if (mirror_seen_ && mirror_fault_.empty() && Clock::monotonic_ns() - mirror_last_valid_ns_ > kWatchdogNs)
+  void mirror_watchdog(bool on_time, std::int64_t period_ns) {
+    mirror_watchdog_.period(on_time);
+    if (mirror_seen_ && mirror_fault_.empty() && mirror_watchdog_.expired(Clock::monotonic_ns(), period_ns))
       latch_mirror_watchdog();
   }
   /// Lockstep: the same 50 ms, of simulated time -- the steps taken since the last valid
@@ -362,15 +384,17 @@ class PlantDaemon {
     wait_for_peers();
     while (!shutdown_.stop_requested() && !done()) {
       const auto k = static_cast<std::uint64_t>(plant_.steps());
+      mark_published(k);
       publish_state();
       bool answered = false;
       bool mirror_answered = !mirror_controller_alive();  // no mirror controller: nothing to wait for
       auto last_publish = Clock::monotonic_ns();
       while (!(answered && mirror_answered) && !shutdown_.stop_requested()) {
         waitset_.wait(std::chrono::milliseconds(200));
-        command_reader_.take_each([&](const lmt_AxisCommand& c) {
+        command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
           if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq != k) return;
           ++commands_;
+          record_latency(k, c.seq, info);
           if (valid(c)) apply(c);
           answered = true;
         });
@@ -387,6 +411,22 @@ class PlantDaemon {
       }
     }
     report_until_stopped();
+  }
+
+  /// Marks state k published now (for its answer's latency).
+  void mark_published(std::uint64_t k) {
+    published_[k % published_.size()] = Clock::monotonic_ns();
+    published_wall_[k % published_.size()] = dds_time();
+  }
+  /// The latency of an answer to state `seq` taken now, while the plant is at step k; and per
+  /// hop, on the wall clock the writer stamps (one host): state published -> the controller
+  /// wrote its answer; that write -> taken here.
+  void record_latency(std::uint64_t k, std::uint64_t seq, const dds_sample_info_t& info) {
+    if (k - seq >= published_.size()) return;
+    const std::size_t slot = seq % published_.size();
+    stats_.record_latency_ns(Clock::monotonic_ns() - published_[slot]);
+    stats_.record_hop_ns(0, info.source_timestamp - published_wall_[slot]);
+    stats_.record_hop_ns(1, dds_time() - info.source_timestamp);
   }
 
   /// Sleeps until the absolute CLOCK_MONOTONIC instant t_ns (steady_clock's clock).
@@ -412,15 +452,15 @@ class PlantDaemon {
       // taken to start up is caught up at once).
       next_ns += std::max<std::int64_t>(scenario_.start - Clock::wall_now(), -1'000'000'000);
     }
-    std::int64_t last_valid_ns = Clock::monotonic_ns();
+    CommandWatchdog watchdog;
     std::uint64_t applied_seq = 0;
     while (!shutdown_.stop_requested() && !done()) {
       const auto k = static_cast<std::uint64_t>(plant_.steps());
       const std::int64_t t_pub = Clock::monotonic_ns();
+      const bool on_time = t_pub - next_ns < period_ns / 2;
       stats_.record_start_lateness_ns(t_pub - next_ns);
       if (t_pub - next_ns >= period_ns) stats_.add_overrun();
-      published_[k % published_.size()] = t_pub;
-      published_wall_[k % published_.size()] = dds_time();
+      mark_published(k);
       publish_state();
       const std::int64_t deadline = std::min(t_pub + budget_ns, next_ns + period_ns);
       bool answered = false;
@@ -428,17 +468,10 @@ class PlantDaemon {
         command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
           if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq > k) return;
           ++commands_;
-          if (k - c.seq < published_.size()) {
-            const std::size_t slot = c.seq % published_.size();
-            stats_.record_latency_ns(Clock::monotonic_ns() - published_[slot]);
-            // Per hop, on the wall clock the writer stamps (one host): state published -> the
-            // controller wrote its answer; that write -> taken here.
-            stats_.record_hop_ns(0, info.source_timestamp - published_wall_[slot]);
-            stats_.record_hop_ns(1, dds_time() - info.source_timestamp);
-          }
+          record_latency(k, c.seq, info);
           if (!valid(c) || c.seq < applied_seq) return;
           if (k - c.seq > kStaleSteps) return;  // an answer to a state over 10 ms old is not applied
-          last_valid_ns = Clock::monotonic_ns();
+          watchdog.valid(Clock::monotonic_ns());
           applied_seq = c.seq;
           answered = answered || c.seq == k;
           apply(c);
@@ -452,13 +485,14 @@ class PlantDaemon {
         ++deadline_misses_;
         stats_.add_miss();
       }
-      if (!braked_ && Clock::monotonic_ns() - last_valid_ns > kWatchdogNs) {
+      watchdog.period(on_time);
+      if (!braked_ && watchdog.expired(Clock::monotonic_ns(), period_ns)) {
         braked_ = true;
         fault_ = "watchdog: no valid AxisCommand for 50 ms; axes braked";
         event_clock_.set_sim_time(now_ns());
         events_.error("watchdog", fmt::format("{} (step {}, last applied seq {})", fault_, k, applied_seq));
       }
-      mirror_watchdog();
+      mirror_watchdog(on_time, period_ns);
       step();
       next_ns += period_ns;
       if (Clock::monotonic_ns() < next_ns) {
@@ -512,7 +546,7 @@ class PlantDaemon {
   double mirror_v_ = 0;
   std::string mirror_fault_;
   std::uint64_t mirror_applied_seq_ = 0, mirror_rejected_ = 0;
-  std::int64_t mirror_last_valid_ns_ = 0;
+  CommandWatchdog mirror_watchdog_;
   bool mirror_seen_ = false;
   mirror::MirrorMeasurement mirror_measured_;
   long mirror_measured_step_ = -1;
