@@ -40,6 +40,12 @@ CONTROLLER_RT_PRIORITY=${LMT_CONTROLLER_RT_PRIORITY:-60}
 RT_PLANT="${LMT_RT_PLANT:-1}"
 RT_RECV="${LMT_RT_RECV:-1}"
 RT_CONTROLLERS="${LMT_RT_CONTROLLERS:-1}"
+# LMT_PLANT_CPU=N: the whole plant process (its step thread and its DDS receive thread) on CPU N,
+# so that the receive thread wakes the step thread on its own core (measured as a lever).
+PLANT_CPU="${LMT_PLANT_CPU:-}"
+# LMT_RECORDER_NICE=N: lmt-telemetry under `nice -n N` (its receive thread keeps its SCHED_FIFO;
+# its SQLite work yields to the loop).
+RECORDER_NICE="${LMT_RECORDER_NICE:-0}"
 
 READY_TIMEOUT_S=30
 STOP_TIMEOUT_S=5
@@ -293,8 +299,11 @@ do_up() {
     [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
     # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
     [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/lmt-plant.json")
-    [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] && extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
-    [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
+    [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
+      extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
+    # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
+    # threads in it starve everything else on 2 cores (tests/bench/README.md).
+    [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
     # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
     # restart of either (state/).
     [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
@@ -302,13 +311,16 @@ do_up() {
     [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
       extra+=(--state-file "$state_dir/lmt-mirror-controller.json")
     local -a prefix=()
-    if [ "$RT_CONTROLLERS" != 0 ] && { [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; }; then
+    if [ "$mode" = realtime ] && [ "$RT_CONTROLLERS" != 0 ] &&
+      { [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; }; then
       if chrt -f 1 true 2>/dev/null; then
         prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
       else
         echo "stack.sh: warning: SCHED_FIFO not permitted; $name runs at normal scheduling" >&2
       fi
     fi
+    [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
+    [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
     setsid ${prefix[@]+"${prefix[@]}"} "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
     echo "$pid" >"$pids_dir/$name.pid"

@@ -445,6 +445,8 @@ class PlantDaemon {
     // the loop catches up and sim time t0 + k h never slips against the wall clock.
     const std::int64_t period_ns = seconds_to_ns(scenario_.step_s);
     const std::int64_t budget_ns = seconds_to_ns(0.6 * scenario_.step_s);
+    // Realtime only: a lockstep plant never sleeps, and at SCHED_FIFO it would starve every
+    // normal thread on 2 cores (the recorder lost samples, lmtctl got no status: measured).
     spdlog::info("step thread: {}", service::apply_realtime(opts_.realtime, "lmt-plant-step"));
     std::int64_t next_ns = Clock::monotonic_ns();
     if (!explicit_start_) {

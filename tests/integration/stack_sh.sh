@@ -35,8 +35,9 @@ info="$("$bin/lmt-telemetry" info --db "${dbs[0]}")"
 echo "$info" | grep -q '"integrity": "ok"' || { echo "record not intact: $info"; exit 1; }
 states=$("$bin/lmt-telemetry" export --db "${dbs[0]}" --topic AxisState --format csv | wc -l)
 [ "$states" -gt 500 ] || { echo "only $states AxisState rows recorded"; exit 1; }
-"$bin/lmt-telemetry" export --db "${dbs[0]}" --topic ControllerStatus --format jsonl | grep -q '"mode":"MODE_TRACKING"' ||
+# grep reads the whole export (not -q): under pipefail, an early exit would fail the exporter with SIGPIPE.
+"$bin/lmt-telemetry" export --db "${dbs[0]}" --topic ControllerStatus --format jsonl | grep '"mode":"MODE_TRACKING"' >/dev/null ||
   { echo "no TRACKING status recorded"; exit 1; }
-"$bin/lmt-telemetry" export --db "${dbs[0]}" --topic OperatorCommand --format csv | grep -q ',track,' ||
+"$bin/lmt-telemetry" export --db "${dbs[0]}" --topic OperatorCommand --format csv | grep ',track,' >/dev/null ||
   { echo "the track command was not recorded"; exit 1; }
 echo "stack.sh: up, status, track, down, the run's record: ok"

@@ -164,7 +164,9 @@ TEST(Realtime, TenSecondsAtOneKilohertz) {
   std::printf("realtime: %.0f steps in %.2f s wall (%.1f Hz), deadline misses %llu, latency p50 %.1f us, p99 %.1f us\n",
               steps, wall, steps / wall, static_cast<unsigned long long>(b.deadline_misses - a.deadline_misses),
               b.p50, b.p99);
-  EXPECT_GT(steps / wall, 900.0);  // the loop keeps 1 kHz (within 10 %) on this machine
+  // Sim time stays on the wall clock: a period that overran is integrated (and counted), never
+  // dropped, so 10 s of wall time are 10 000 steps, less the two readings' jitter.
+  EXPECT_NEAR(steps / wall, 1000.0, 20.0);
   // Answers later than 0.6 ms are rare (0.4 % measured here); a tenth would mean a broken loop.
   EXPECT_LT(static_cast<double>(b.deadline_misses - a.deadline_misses), 0.1 * steps);
   EXPECT_GT(b.p50, 0.0);
