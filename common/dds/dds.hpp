@@ -35,6 +35,12 @@ inline dds_return_t check(dds_return_t rc, const char* what) {
 /// Call before the first DDS entity is created; every LMT executable does.
 void use_loopback_config();
 
+/// Asks for Cyclone's receive thread at SCHED_FIFO (deploy/cyclonedds-rt.xml, appended to
+/// CYCLONEDDS_URI by use_loopback_config). Call before the first participant. When this process
+/// may not create SCHED_FIFO threads it warns and changes nothing (Cyclone would fail to create
+/// the participant). Returns whether the fragment is in force.
+bool use_realtime_receive_thread();
+
 /// Owns one DDS entity handle; deleting it deletes its children too.
 class Entity {
  public:
@@ -144,12 +150,23 @@ class Reader : public Entity {
   /// Returns the number of valid samples.
   template <class F>
   std::size_t take_each(F&& f) {
-    return take_each(std::forward<F>(f), [](const auto&) {});
+    return take_each_with_info([&](const auto& sample, const dds_sample_info_t&) { f(sample); },
+                               [](const auto&) {});
   }
   /// The same, and disposed(const T& key) for each instance its writer disposed (only the key
   /// fields of `key` are set).
   template <class F, class G>
   std::size_t take_each(F&& f, G&& disposed) {
+    return take_each_with_info([&](const auto& sample, const dds_sample_info_t&) { f(sample); },
+                               std::forward<G>(disposed));
+  }
+  /// As take_each, with the sample's info (e.g. its source_timestamp: when the writer wrote it).
+  template <class F>
+  std::size_t take_each_with_info(F&& f) {
+    return take_each_with_info(std::forward<F>(f), [](const auto&) {});
+  }
+  template <class F, class G>
+  std::size_t take_each_with_info(F&& f, G&& disposed) {
     constexpr int kBatch = 64;
     std::size_t n_valid = 0;
     for (;;) {
@@ -167,8 +184,8 @@ class Reader : public Entity {
       for (dds_return_t i = 0; i < n; ++i) {
         if (info[i].valid_data) {
           ++n_valid;
-          if constexpr (std::is_void_v<T>) f(static_cast<const void*>(buf[i]));  // untyped: the C struct
-          else f(*static_cast<const T*>(buf[i]));
+          if constexpr (std::is_void_v<T>) f(static_cast<const void*>(buf[i]), info[i]);  // untyped: the C struct
+          else f(*static_cast<const T*>(buf[i]), info[i]);
         }
         // A dispose that arrives with unread data marks those samples; alone, it comes as an
         // invalid sample carrying the key.
@@ -223,6 +240,12 @@ class WaitSet : public Entity {
     const dds_duration_t t = timeout.count() < 0 ? DDS_INFINITY : timeout.count();
     const dds_return_t n = check(dds_waitset_wait(h_, xs, 16, t), "dds_waitset_wait");
     return std::vector<dds_attach_t>(xs, xs + n);
+  }
+  /// As wait, for a hot path: allocates nothing; returns the number of triggered conditions.
+  int wait_any(std::chrono::nanoseconds timeout) {
+    dds_attach_t xs[16];
+    const dds_duration_t t = timeout.count() < 0 ? DDS_INFINITY : timeout.count();
+    return check(dds_waitset_wait(h_, xs, 16, t), "dds_waitset_wait");
   }
 };
 

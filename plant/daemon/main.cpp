@@ -1,18 +1,28 @@
 // lmt-plant: the simulated mount as a daemon. Publishes AxisState and SimClock every step and
 // applies the newest AxisCommand (zero-order hold).
-//   realtime: steps every 1 ms of wall time; the answer to state k is applied from step k if it
-//             arrives within 0.6 ms (else a deadline miss: the previous torque is held); a
-//             command watchdog brakes the axes and raises a fault when no valid command came for
-//             50 ms; deadline misses and latency (state published -> its answer) are reported.
+//   realtime: steps every 1 ms of wall time (clock_nanosleep, absolute: sim time stays on the
+//             wall clock; a period that starts a whole period late is an overrun, integrated all
+//             the same); the answer to state k is applied from step k if it arrives within 0.6 ms
+//             and before the next period starts (else a deadline miss: the previous torque is
+//             held); a command watchdog brakes the axes and raises a fault when no valid command
+//             came for 50 ms; deadline misses and latency (state published -> its answer, a full
+//             histogram) are reported. Nothing on the step thread allocates, logs or writes a
+//             file while the loop runs: the state file, the stats file and the percentiles are a
+//             background thread's (service::LoopStats). --rt-priority / --rt-cpu / --mlock.
 //   lockstep: waits for the answer to state k before integrating k -> k+1 (deterministic).
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <limits>
 #include <numbers>
 #include <thread>
+
+#include <time.h>
+
+#include <cerrno>
 
 #include "mirror/drive.hpp"
 #include "motion/limits.hpp"
@@ -21,6 +31,7 @@
 #include "service/bus.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/loop_stats.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
 
@@ -43,37 +54,32 @@ struct MirrorFault {
   void clear() { latch(lmt_FAULT_NONE, ""); }
 };
 
-/// Latency from publishing state k to receiving its command, over a sliding window.
-class LatencyStats {
+/// The realtime command watchdog: no valid command for 50 ms of wall time, counted over the
+/// periods in which the controller had its chance (the period started less than half a period
+/// late). A plant that was itself held (the VM or the OS: an overrun) does not blame the
+/// controller for it; after 4 x 50 ms without a valid command it fires whatever the reason.
+class CommandWatchdog {
  public:
-  void add(double us) {
-    window_[n_++ % window_.size()] = us;
+  void valid(std::int64_t now_ns) {
+    last_valid_ns_ = now_ns;
+    chances_ = 0;
   }
-  void update_percentiles() {
-    const std::size_t n = std::min(n_, window_.size());
-    if (n == 0) return;
-    std::vector<double> v(window_.begin(), window_.begin() + static_cast<long>(n));
-    auto pct = [&](double p) {
-      const auto k = static_cast<std::size_t>(p * static_cast<double>(n - 1));
-      std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
-      return v[k];
-    };
-    p50_ = pct(0.50);
-    p99_ = pct(0.99);
+  void period(bool on_time) { chances_ += on_time ? 1 : 0; }
+  bool expired(std::int64_t now_ns, std::int64_t period_ns) const {
+    const std::int64_t without = now_ns - last_valid_ns_;
+    return (without > kWatchdogNs && chances_ * period_ns >= kWatchdogNs) || without > 4 * kWatchdogNs;
   }
-  double p50() const { return p50_; }
-  double p99() const { return p99_; }
 
  private:
-  std::array<double, 2000> window_{};
-  std::size_t n_ = 0;
-  double p50_ = 0, p99_ = 0;
+  std::int64_t last_valid_ns_ = Clock::monotonic_ns();
+  std::int64_t chances_ = 0;
 };
 
 class PlantDaemon {
  public:
   PlantDaemon(const service::DaemonOptions& o, std::optional<TimeNs> start,
-              std::optional<std::filesystem::path> state_file, service::ShutdownSignal& shutdown)
+              std::optional<std::filesystem::path> state_file, std::optional<std::filesystem::path> stats_file,
+              service::ShutdownSignal& shutdown)
       : opts_(o),
         shutdown_(shutdown),
         env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
@@ -120,6 +126,21 @@ class PlantDaemon {
     steps_limit_ = o.duration_s ? std::lround(*o.duration_s / scenario_.step_s)
                                 : (o.scenario ? scenario_.steps() : -1);
     if (scenario_.limits) interlock_.set_end_stops(limits_.end_stop_lo(), limits_.end_stop_hi());
+    stats_file_ = std::move(stats_file);
+    explicit_start_ = start.has_value() || o.scenario.has_value();
+    saved_q_[0] = scenario_.x0.q[0];
+    saved_q_[1] = scenario_.x0.q[1];
+    sim_t_ns_ = scenario_.start;
+    // Off the loop's thread: the state file every 100 ms; the windowed percentiles and the stats
+    // file once a second.
+    if (state_file_) background_.every(std::chrono::milliseconds(100), [this] { save_state(); });
+    background_.every(std::chrono::milliseconds(1000), [this] {
+      stats_.update_window();
+      if (!stats_file_) return;
+      if (const std::string err = save_json_file_atomically(*stats_file_, stats_.to_json(sim_t_ns_.load()));
+          !err.empty())
+        spdlog::error("--stats-file: {}", err);
+    });
   }
 
   ~PlantDaemon() { shutdown_.on_signal(nullptr); }  // the signal thread outlives this object
@@ -128,9 +149,10 @@ class PlantDaemon {
     spdlog::info("lmt-plant ready: mount '{}', domain {}, mode {}, start {}, step {} s{}", opts_.mount_id,
                  opts_.domain, opts_.mode, format_utc_iso8601(scenario_.start, 3), scenario_.step_s,
                  steps_limit_ >= 0 ? fmt::format(", {} steps", steps_limit_) : std::string());
+    background_.start();
     if (opts_.mode == "lockstep") run_lockstep();
     else run_realtime();
-    save_state();
+    background_.stop();  // its last run writes the state file
     spdlog::info("lmt-plant stopped at step {} (t = {:.3f} s), {} commands, {} rejected, {} deadline misses",
                  plant_.steps(), plant_.t(), commands_, rejected_, deadline_misses_);
     return 0;
@@ -163,13 +185,13 @@ class PlantDaemon {
     return s;
   }
 
-  /// Where the axes are, for a restart of this daemon: written (atomically) every 100 steps.
+  /// Where the axes are, for a restart of this daemon: written (atomically) every 100 ms by the
+  /// background thread, from what the step thread left in saved_q_ / sim_t_ns_.
   void save_state() {
     if (!state_file_) return;
-    const auto& x = plant_.true_state();
     const Json j{{"_doc", "lmt-plant: the axes' position when last saved (every 100 ms); read at start"},
-                 {"q_rad", {x.q[0], x.q[1]}},
-                 {"t_ns", now_ns()}};
+                 {"q_rad", {saved_q_[0].load(std::memory_order_relaxed), saved_q_[1].load(std::memory_order_relaxed)}},
+                 {"t_ns", sim_t_ns_.load(std::memory_order_relaxed)}};
     if (const std::string err = save_json_file_atomically(*state_file_, j); !err.empty())
       spdlog::error("--state-file: {}", err);
   }
@@ -212,8 +234,12 @@ class PlantDaemon {
     s.fault_code = static_cast<lmt_FaultCode>(interlock_.fault().code);
     s.commands_received = commands_;
     s.deadline_misses = deadline_misses_;
-    s.latency_us_p50 = latency_.p50();
-    s.latency_us_p99 = latency_.p99();
+    const auto w = stats_.latency_window();
+    s.latency_us_p50 = w.p50;
+    s.latency_us_p99 = w.p99;
+    s.latency_us_p999 = w.p999;
+    s.latency_us_max = w.max;
+    s.overruns = stats_.overruns();
     state_writer_.write(s);
     lmt_SimClock c{};
     c.mount_id = s.mount_id;
@@ -258,7 +284,7 @@ class PlantDaemon {
       if (c.seq < mirror_applied_seq_ || (opts_.mode == "realtime" && k - c.seq > kStaleSteps))
         return;
       mirror_applied_seq_ = c.seq;
-      mirror_last_valid_ns_ = Clock::monotonic_ns();
+      mirror_watchdog_.valid(Clock::monotonic_ns());
       mirror_seen_ = true;
       answered = answered || c.seq == k;
       if (mirror_fault_.latched()) {
@@ -278,8 +304,9 @@ class PlantDaemon {
     return answered;
   }
 
-  void mirror_watchdog() {
-    if (mirror_seen_ && !mirror_fault_.latched() && Clock::monotonic_ns() - mirror_last_valid_ns_ > kWatchdogNs)
+  void mirror_watchdog(bool on_time, std::int64_t period_ns) {
+    mirror_watchdog_.period(on_time);
+    if (mirror_seen_ && !mirror_fault_.latched() && mirror_watchdog_.expired(Clock::monotonic_ns(), period_ns))
       latch_mirror_watchdog();
   }
   /// Lockstep: the same 50 ms, of simulated time -- the steps taken since the last valid
@@ -331,6 +358,11 @@ class PlantDaemon {
       const model::AxisState& x = plant_.true_state();
       report(interlock_.check_end_stops(x.q, x.qd));
     }
+    stats_.add_step();
+    const model::AxisState& x = plant_.true_state();
+    saved_q_[0].store(x.q[0], std::memory_order_relaxed);
+    saved_q_[1].store(x.q[1], std::memory_order_relaxed);
+    sim_t_ns_.store(now_ns(), std::memory_order_relaxed);
   }
 
   bool done() const { return steps_limit_ >= 0 && plant_.steps() >= steps_limit_; }
@@ -345,15 +377,17 @@ class PlantDaemon {
     wait_for_peers();
     while (!shutdown_.stop_requested() && !done()) {
       const auto k = static_cast<std::uint64_t>(plant_.steps());
+      mark_published(k);
       publish_state();
       bool answered = false;
       bool mirror_answered = !mirror_controller_alive();  // no mirror controller: nothing to wait for
       auto last_publish = Clock::monotonic_ns();
       while (!(answered && mirror_answered) && !shutdown_.stop_requested()) {
         waitset_.wait(std::chrono::milliseconds(200));
-        command_reader_.take_each([&](const lmt_AxisCommand& c) {
+        command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
           if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq != k) return;
           ++commands_;
+          record_latency(k, c.seq, info);
           if (valid(c)) apply(c);
           answered = true;
         }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
@@ -372,51 +406,90 @@ class PlantDaemon {
     report_until_stopped();
   }
 
+  /// Marks state k published now (for its answer's latency).
+  void mark_published(std::uint64_t k) {
+    published_[k % published_.size()] = Clock::monotonic_ns();
+    published_wall_[k % published_.size()] = dds_time();
+  }
+  /// The latency of an answer to state `seq` taken now, while the plant is at step k; and per
+  /// hop, on the wall clock the writer stamps (one host): state published -> the controller
+  /// wrote its answer; that write -> taken here.
+  void record_latency(std::uint64_t k, std::uint64_t seq, const dds_sample_info_t& info) {
+    if (k - seq >= published_.size()) return;
+    const std::size_t slot = seq % published_.size();
+    stats_.record_latency_ns(Clock::monotonic_ns() - published_[slot]);
+    stats_.record_hop_ns(0, info.source_timestamp - published_wall_[slot]);
+    stats_.record_hop_ns(1, dds_time() - info.source_timestamp);
+  }
+
+  /// Sleeps until the absolute CLOCK_MONOTONIC instant t_ns (steady_clock's clock).
+  static void sleep_until_ns(std::int64_t t_ns) {
+    const timespec ts{static_cast<time_t>(t_ns / 1'000'000'000), static_cast<long>(t_ns % 1'000'000'000)};
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+    }
+  }
+
   void run_realtime() {
-    // Each 1 ms period: publish state k, wait (at most the answer budget) for the command that
-    // answers it, apply the newest valid command (zero-order hold), integrate, sleep to the next
-    // period. An answer later than the budget is a deadline miss; the previous torque is held.
-    const auto period = std::chrono::nanoseconds(seconds_to_ns(scenario_.step_s));
+    // Each period k, scheduled at t0 + k h on CLOCK_MONOTONIC: publish state k, wait for the
+    // command answering it until 0.6 h after the publication but never past the next period's
+    // start, apply the newest valid command (zero-order hold), integrate, sleep (absolute) to
+    // the next period. A late answer is a deadline miss (the previous torque is held). A period
+    // that starts a whole period late is an overrun: it is integrated at once (no waiting), so
+    // the loop catches up and sim time t0 + k h never slips against the wall clock.
+    const std::int64_t period_ns = seconds_to_ns(scenario_.step_s);
     const std::int64_t budget_ns = seconds_to_ns(0.6 * scenario_.step_s);
-    auto next = std::chrono::steady_clock::now();
-    std::int64_t last_valid_ns = Clock::monotonic_ns();
+    // Realtime only: a lockstep plant never sleeps, and at SCHED_FIFO it would starve every
+    // normal thread on 2 cores (the recorder lost samples, lmtctl got no status: measured).
+    spdlog::info("step thread: {}", service::apply_realtime(opts_.realtime, "lmt-plant-step"));
+    std::int64_t next_ns = Clock::monotonic_ns();
+    if (!explicit_start_) {
+      // Sim time is UTC: period 0 is scheduled at the start instant on the wall clock (the time
+      // taken to start up is caught up at once).
+      next_ns += std::max<std::int64_t>(scenario_.start - Clock::wall_now(), -1'000'000'000);
+    }
+    CommandWatchdog watchdog;
     std::uint64_t applied_seq = 0;
     while (!shutdown_.stop_requested() && !done()) {
       const auto k = static_cast<std::uint64_t>(plant_.steps());
       const std::int64_t t_pub = Clock::monotonic_ns();
-      published_[k % published_.size()] = t_pub;
+      const bool on_time = t_pub - next_ns < period_ns / 2;
+      stats_.record_start_lateness_ns(t_pub - next_ns);
+      if (t_pub - next_ns >= period_ns) stats_.add_overrun();
+      mark_published(k);
       publish_state();
+      const std::int64_t deadline = std::min(t_pub + budget_ns, next_ns + period_ns);
       bool answered = false;
       for (;;) {
-        command_reader_.take_each([&](const lmt_AxisCommand& c) {
+        command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
           if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq > k) return;
           ++commands_;
-          if (k - c.seq < published_.size())
-            latency_.add(static_cast<double>(Clock::monotonic_ns() - published_[c.seq % published_.size()]) / 1e3);
+          record_latency(k, c.seq, info);
           if (!valid(c) || c.seq < applied_seq) return;
           if (k - c.seq > kStaleSteps) return;  // an answer to a state over 10 ms old is not applied
-          last_valid_ns = Clock::monotonic_ns();
+          watchdog.valid(Clock::monotonic_ns());
           applied_seq = c.seq;
           answered = answered || c.seq == k;
           apply(c);
         }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
         take_mirror_commands(k);
-        const std::int64_t left = t_pub + budget_ns - Clock::monotonic_ns();
+        const std::int64_t left = deadline - Clock::monotonic_ns();
         if (answered || left <= 0 || shutdown_.stop_requested()) break;
-        waitset_.wait(std::chrono::nanoseconds(left));
+        waitset_.wait_any(std::chrono::nanoseconds(left));
       }
-      if (!answered) ++deadline_misses_;
-      if (!interlock_.braked() && Clock::monotonic_ns() - last_valid_ns > kWatchdogNs)
+      if (!answered) {
+        ++deadline_misses_;
+        stats_.add_miss();
+      }
+      watchdog.period(on_time);
+      if (!interlock_.braked() && watchdog.expired(Clock::monotonic_ns(), period_ns))
         report(interlock_.watchdog(fmt::format("no valid AxisCommand for 50 ms (last applied seq {})", applied_seq)));
-      mirror_watchdog();
-      if (k % 100 == 0) {
-        latency_.update_percentiles();
-        save_state();
-      }
+      mirror_watchdog(on_time, period_ns);
       step();
-      next += period;
-      std::this_thread::sleep_until(next);
-      if (std::chrono::steady_clock::now() - next > std::chrono::milliseconds(100)) next = std::chrono::steady_clock::now();
+      next_ns += period_ns;
+      if (Clock::monotonic_ns() < next_ns) {
+        sleep_until_ns(next_ns);
+        stats_.record_wakeup_ns(Clock::monotonic_ns() - next_ns);
+      }
     }
     report_until_stopped();
   }
@@ -464,17 +537,23 @@ class PlantDaemon {
   double mirror_v_ = 0;
   MirrorFault mirror_fault_;
   std::uint64_t mirror_applied_seq_ = 0, mirror_rejected_ = 0;
-  std::int64_t mirror_last_valid_ns_ = 0;
+  CommandWatchdog mirror_watchdog_;
   bool mirror_seen_ = false;
   mirror::MirrorMeasurement mirror_measured_;
   long mirror_measured_step_ = -1;
   long steps_limit_ = -1;
   plant::Interlock interlock_{!opts_.scenario};  ///< a scenario run starts moving at once; otherwise brakes on until commanded
   std::uint64_t commands_ = 0, rejected_ = 0, deadline_misses_ = 0;
-  LatencyStats latency_;
   model::AxisState measured_;
   long measured_step_ = -1;
-  std::array<std::int64_t, 4096> published_{};
+  std::array<std::int64_t, 4096> published_{};       ///< monotonic ns each state was published
+  std::array<dds_time_t, 4096> published_wall_{};     ///< the same on the wall clock (per-hop figures)
+  bool explicit_start_ = false;                       ///< --start or a scenario: sim time is not UTC
+  std::array<std::atomic<double>, 2> saved_q_{};      ///< for the state file (background thread)
+  std::optional<std::filesystem::path> stats_file_;
+  service::LoopStats stats_;
+  std::atomic<std::int64_t> sim_t_ns_{0};  ///< for the background thread
+  service::Background background_;          ///< last: stopped before anything it reads goes
 };
 
 }  // namespace
@@ -484,7 +563,8 @@ int main(int argc, char** argv) {
   return service::run_main(
       "lmt-plant", "The simulated telescope mount on DDS.",
       {{"start", "UTC", "sim time starts at this instant, e.g. 2023-03-02T04:00:00Z (default: now)"},
-       {"state-file", "FILE", "keep the axes' position here (every 100 ms) and start from it (not with --scenario)"}},
+       {"state-file", "FILE", "keep the axes' position here (every 100 ms) and start from it (not with --scenario)"},
+       {"stats-file", "FILE", "write the loop's counters and latency histograms here once a second (JSON)"}},
       argc, argv,
       [&](const CommandLine& cli, const service::DaemonOptions& o) {
         std::optional<TimeNs> start;
@@ -497,7 +577,9 @@ int main(int argc, char** argv) {
         }
         std::optional<std::filesystem::path> state_file;
         if (auto f = cli.str("state-file")) state_file = *f;
-        PlantDaemon d(o, start, state_file, shutdown);
+        std::optional<std::filesystem::path> stats_file;
+        if (auto f = cli.str("stats-file")) stats_file = *f;
+        PlantDaemon d(o, start, state_file, stats_file, shutdown);
         return d.run();
       });
 }

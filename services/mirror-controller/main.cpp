@@ -90,6 +90,9 @@ class MirrorControllerDaemon {
     publish_status();
     supervisor_.shutdown();  // stopped on purpose: the saved target ends with it
     save();
+    lmt_MirrorCommand key{};
+    key.mount_id = service::c_str(opts_.mount_id);
+    command_writer_.dispose(key);  // an orderly stop: the plant lets the mirror coast, not a fault
     spdlog::info("lmt-mirror-controller stopped after {} control steps", supervisor_.steps());
     return 0;
   }
