@@ -64,6 +64,11 @@ const char* severity_name(int s) {
   return s >= 0 && s <= 2 ? names[s] : "?";
 }
 
+const char* fault_code_name(int code) {
+  static const char* const names[] = {"NONE", "WATCHDOG", "ESTOP", "END_STOP", "SOFT_LIMIT", "STALL"};
+  return code >= 0 && code < 6 ? names[code] : "UNKNOWN";
+}
+
 double wrap360(double deg) {
   double a = std::fmod(deg, 360.0);
   if (a < 0) a += 360.0;
@@ -94,11 +99,15 @@ OJson status_json(const Snapshot& m, const std::string& mount_id) {
   const bool plant_fault = a && a->fault;
   j["fault"] = s.fault || plant_fault;
   j["fault_reason"] = s.fault ? s.fault_reason : plant_fault ? "plant: " + a->fault_reason : std::string();
+  j["fault_code"] = fault_code_name(s.fault_code);  // FAULT mode: what latched it; else the plant's
   if (a)
     j["loop"] = {{"steps", a->seq},
                  {"deadline_misses", a->deadline_misses},
                  {"latency_us_p50", a->latency_us_p50},
                  {"latency_us_p99", a->latency_us_p99},
+                 {"latency_us_p999", a->latency_us_p999},
+                 {"latency_us_max", a->latency_us_max},
+                 {"overruns", a->overruns},
                  {"commands_received", a->commands_received}};
   else
     j["loop"] = nullptr;
@@ -147,15 +156,16 @@ std::string status_text(const Snapshot& m, const std::string& mount_id) {
     appendf(o, "  %-9s %14.6f %14.6f %14.6f %12.3f\n", names[i], q[i] * kRadToDeg, qd[i] * kRadToDeg,
             i == 0 ? wrap360(s.ref[0] * kRadToDeg) : s.ref[1] * kRadToDeg, s.err_arcsec[i]);
   if (a)
-    appendf(o, "  loop: %llu steps, %llu deadline misses, latency p50 %.1f us, p99 %.1f us%s\n",
+    appendf(o, "  loop: %llu steps, %llu deadline misses, latency p50 %.1f us, p99 %.1f us, p99.9 %.1f us, max %.1f us%s\n",
             static_cast<unsigned long long>(a->seq), static_cast<unsigned long long>(a->deadline_misses),
-            a->latency_us_p50, a->latency_us_p99, a->braked ? ", braked" : "");
+            a->latency_us_p50, a->latency_us_p99, a->latency_us_p999, a->latency_us_max, a->braked ? ", braked" : "");
   if (s.estop) appendf(o, "  EMERGENCY STOP latched: axes braked until 'reset'\n");
   if (s.parked) appendf(o, "  parked: motion commands refused until 'unpark'\n");
   if (s.offset_arcsec[0] != 0 || s.offset_arcsec[1] != 0)
     appendf(o, "  pointing offset: az %.3f\", alt %.3f\"\n", s.offset_arcsec[0], s.offset_arcsec[1]);
+  if (s.mode == kModeFault) appendf(o, "  FAULT mode: %s\n", fault_code_name(s.fault_code));
   if (s.fault) appendf(o, "  FAULT (controller): %s\n", s.fault_reason.c_str());
-  if (a && a->fault) appendf(o, "  FAULT (plant): %s\n", a->fault_reason.c_str());
+  if (a && a->fault) appendf(o, "  FAULT (plant, %s): %s\n", fault_code_name(a->fault_code), a->fault_reason.c_str());
   if (!s.fault && !(a && a->fault)) appendf(o, "  fault: none\n");
   if (m.mirror) {
     const MirrorView& v = *m.mirror;

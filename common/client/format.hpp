@@ -22,6 +22,8 @@ const char* mirror_state_name(int state);
 const char* severity_name(int severity);
 /// An azimuth in [0, 360) deg.
 double wrap360(double deg);
+/// idl FaultCode as its name: NONE, WATCHDOG, ESTOP, END_STOP, SOFT_LIMIT, STALL.
+const char* fault_code_name(int code);
 
 /// ControllerStatus.
 struct StatusView {
@@ -30,6 +32,7 @@ struct StatusView {
   std::string controller, target, fault_reason;
   double q[2] = {0, 0}, qd[2] = {0, 0}, ref[2] = {0, 0}, err_arcsec[2] = {0, 0};
   bool on_target = false, fault = false, parked = false, estop = false;
+  int fault_code = 0;  ///< idl FaultCode: in FAULT mode what latched it, else the plant's
   double offset_arcsec[2] = {0, 0};
   std::uint64_t steps = 0, switches = 0;
 };
@@ -42,7 +45,9 @@ struct AxisView {
   bool braked = false, fault = false;
   std::string fault_reason;
   std::uint64_t commands_received = 0, deadline_misses = 0;
-  double latency_us_p50 = 0, latency_us_p99 = 0;
+  double latency_us_p50 = 0, latency_us_p99 = 0, latency_us_p999 = 0, latency_us_max = 0;
+  std::uint64_t overruns = 0;
+  int fault_code = 0;
 };
 
 /// MirrorStatus.

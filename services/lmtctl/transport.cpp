@@ -121,6 +121,7 @@ class StatusMonitor {
       }
       v.on_target = s.on_target;
       v.fault = s.fault;
+      v.fault_code = static_cast<int>(s.fault_code);
       v.parked = s.parked;
       v.estop = s.estop;
       v.offset_arcsec[0] = s.offset_arcsec[0];
@@ -151,6 +152,10 @@ class StatusMonitor {
       v.deadline_misses = s.deadline_misses;
       v.latency_us_p50 = s.latency_us_p50;
       v.latency_us_p99 = s.latency_us_p99;
+      v.latency_us_p999 = s.latency_us_p999;
+      v.latency_us_max = s.latency_us_max;
+      v.overruns = s.overruns;
+      v.fault_code = static_cast<int>(s.fault_code);
       axis = std::move(v);  // samples come oldest first: the last one is the latest
     });
     clock_reader_.take_each([&](const lmt_SimClock& s) {

@@ -181,6 +181,8 @@ Snapshot tracking_snapshot() {
   a.deadline_misses = 3;
   a.latency_us_p50 = 190.25;
   a.latency_us_p99 = 425.5;
+  a.latency_us_p999 = 601.0;
+  a.latency_us_max = 1250.5;
   a.commands_received = 1499;
   m.axis = a;
   m.clock = ClockView{a.t_ns, 1500, 0.001};
@@ -195,7 +197,7 @@ TEST(LmtctlFormat, StatusJsonHasTheDocumentedFieldsInOrderFromTheRightSamples) {
   const std::vector<std::string> documented = {
       "mount_id", "t_s",     "utc",    "mode",          "controller", "target",   "q_deg",
       "qd_deg_s", "ref_deg", "err_arcsec", "on_target", "parked",     "estop",    "offset_arcsec",
-      "fault",    "fault_reason", "loop", "braked",     "controller_steps", "switches", "status_utc",
+      "fault",    "fault_reason", "fault_code", "loop", "braked",     "controller_steps", "switches", "status_utc",
       "status_age_s", "mirror"};
   EXPECT_EQ(keys, documented);
   EXPECT_DOUBLE_EQ(j["t_s"].get<double>(), 1.5);
@@ -208,6 +210,9 @@ TEST(LmtctlFormat, StatusJsonHasTheDocumentedFieldsInOrderFromTheRightSamples) {
   EXPECT_EQ(j["fault_reason"], "");
   EXPECT_EQ(j["loop"]["steps"], 1500);
   EXPECT_EQ(j["loop"]["deadline_misses"], 3);
+  EXPECT_EQ(j["loop"]["latency_us_p999"], 601.0);
+  EXPECT_EQ(j["loop"]["latency_us_max"], 1250.5);
+  EXPECT_EQ(j["fault_code"], "NONE");
   EXPECT_EQ(j["braked"], false);
   EXPECT_EQ(j["status_utc"], "2023-03-02T04:00:00.500Z");
   EXPECT_DOUBLE_EQ(j["status_age_s"].get<double>(), 0.123);
@@ -246,7 +251,7 @@ TEST(LmtctlFormat, StatusTextForAPerson) {
   std::string t = status_text(m, "lmt1");
   EXPECT_EQ(t.rfind("mount lmt1  2023-03-02T04:00:01.500Z  t = 1.500 s\n", 0), 0u) << t;
   EXPECT_NE(t.find("  mode TRACKING  law idc  target Regulus  on target: yes\n"), std::string::npos) << t;
-  EXPECT_NE(t.find("  loop: 1500 steps, 3 deadline misses, latency p50 190.2 us, p99 425.5 us\n"), std::string::npos)
+  EXPECT_NE(t.find("  loop: 1500 steps, 3 deadline misses, latency p50 190.2 us, p99 425.5 us, p99.9 601.0 us, max 1250.5 us\n"), std::string::npos)
       << t;
   EXPECT_NE(t.find("  fault: none\n"), std::string::npos) << t;
   EXPECT_EQ(t.find("stale"), std::string::npos) << t;
