@@ -213,20 +213,22 @@ TEST(MirrorRestart, AKilledControllerResumesItsFocalLengthAndACleanStopDoesNot) 
     EXPECT_DOUBLE_EQ(saved.at("focal_length_m").get<double>(), 1.0);
     EXPECT_TRUE(saved.at("ended").get<bool>()) << saved.dump();
   }
-  ASSERT_TRUE(mw.wait_plant(
-      [](const MirrorWatch::Plant& p) { return p.fault && p.reason.rfind("watchdog:", 0) == 0; }, 20))
-      << st.log("lmt-plant");
+  // An orderly stop is not a fault: the controller disposed its instance, the plant lets the
+  // mirror coast and says so (INFO), and its watchdog does not latch.
+  ASSERT_TRUE(obs.wait_event("mirror_controller_stopped", 10)) << obs.event_text() << st.log("lmt-plant");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_FALSE(mw.plant().fault) << mw.plant().reason;
   (void)mw.take_status();
   st.start("lmt-mirror-controller", mirror_args, "mc3");
   ASSERT_TRUE(st.wait_log("mc3", "had ended")) << st.log("mc3");
   seen.clear();
-  ASSERT_TRUE(wait_status(mw, "FAULT", 20, &seen)) << joined(seen) << "\n" << st.log("mc3");
+  ASSERT_TRUE(wait_status(mw, "STOPPED", 20, &seen)) << joined(seen) << "\n" << st.log("mc3");
   std::this_thread::sleep_for(std::chrono::seconds(1));
-  EXPECT_TRUE(mw.plant().fault) << "the fault is the operator's to clear";
+  EXPECT_FALSE(mw.plant().fault);
   EXPECT_EQ(count_events(obs, "recovered"), 1) << obs.event_text();
-  std::printf("after a clean SIGTERM stop the next controller did not resume (plant fault '%s', controller FAULT, "
-              "rate %.6f rad/s)\n",
-              mw.plant().reason.c_str(), mw.plant().omega);
+  std::printf("after a clean SIGTERM stop: plant coasting without a fault, the next controller did not resume "
+              "(STOPPED, rate %.6f rad/s)\n",
+              mw.plant().omega);
 }
 
 TEST(MirrorRestart, AStalledControllerRecoversByItself) {
