@@ -21,6 +21,7 @@ ControllerBank::ControllerBank(const model::MountModel& model, const Controllers
   for (std::size_t i = 0; i < laws_.size(); ++i) {
     laws_[i] = make_controller(controller_names()[i], model);
     if (config.gains.contains(controller_names()[i])) laws_[i]->configure(config.gains.at(controller_names()[i]));
+    laws_[i]->set_torque_limit(u_max_);
   }
   active_ = index_of(config.initial);
 }

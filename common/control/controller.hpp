@@ -39,6 +39,10 @@ class Controller {
   virtual void activate(double t, const AxisState& x, const Reference& r, const std::optional<Vec2>& last_u) = 0;
   /// The law's torque for state x at time t (before saturation).
   virtual Vec2 update(double t, const AxisState& x, const Reference& r) = 0;
+  /// The torque limit |u_i| <= u_max,i the bank applies after the law (erratum 5). A law with
+  /// internal state uses it to account for what was applied rather than what it asked for
+  /// (anti-windup); a stateless law ignores it. Set by the bank at construction.
+  virtual void set_torque_limit(const Vec2& u_max) { (void)u_max; }
 };
 
 /// The law names, in a fixed order.

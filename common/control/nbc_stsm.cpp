@@ -52,6 +52,7 @@ void NbcStsm::configure(const Json& gains) {
   const std::string disc = r.one_of_or("discretisation", {"implicit", "explicit"}, implicit_ ? "implicit" : "explicit");
   const double period = r.number_or("period_s", Range{0.0, 0.1, true, false}, period_s_);
   const double observer = r.number_or("observer_s", Range{0.0, 10.0, true, false}, observer_s_);
+  const bool observer_on = r.boolean_or("observer", observer_);
   r.finish();
   for (int i = 0; i < 2; ++i) {
     const StaCondition c = sta_condition(lambda[i], alpha[i], delta[i]);
@@ -70,6 +71,7 @@ void NbcStsm::configure(const Json& gains) {
   implicit_ = disc == "implicit";
   period_s_ = period;
   observer_s_ = observer;
+  observer_ = observer_on;
 }
 
 Json NbcStsm::gains() const {
@@ -79,7 +81,8 @@ Json NbcStsm::gains() const {
               {"delta", {delta_[0], delta_[1]}},
               {"discretisation", implicit_ ? "implicit" : "explicit"},
               {"period_s", period_s_},
-              {"observer_s", observer_s_}};
+              {"observer_s", observer_s_},
+              {"observer", observer_}};
 }
 
 Vec2 NbcStsm::sliding_variable(const AxisState& x, const Reference& r) const {
@@ -136,39 +139,65 @@ void NbcStsm::activate(double t, const AxisState& x, const Reference& r, const s
   have_prev_ = true;
   first_ = true;
   phi_.setZero();
+  sat_dir_.setZero();
 }
 
 Vec2 NbcStsm::update(double t, const AxisState& x, const Reference& r) {
   const Vec2 s = sliding_variable(x, r);
-  Vec2 v;
+  Vec2 v, w_next = w_;
   if (implicit_) {
     // The step the torque is held for: the last interval (the loop's period), period_s at first.
     const double dt = t - t_prev_;
     const double h = (!first_ && dt > 0.0) ? dt : period_s_;
-    if (!first_ && dt > 0.0) {
-      // What the last step's prediction s+ = s + h v missed is the perturbation phi of ds/dt
-      // (eq. 70): estimate it, low-passed over observer_s, and cancel it.
+    if (observer_ && !first_ && dt > 0.0) {
+      // Beyond the paper: what the last step's prediction s+ = s + h v missed is the perturbation
+      // phi of ds/dt (eq. 70); it is estimated, low-passed over observer_s, and cancelled. v_prev_
+      // is the virtual input the torque actually applied amounts to (after saturation), so a
+      // torque shortfall is not read as a disturbance.
       const double a = std::min(1.0, dt / observer_s_);
       for (int i = 0; i < 2; ++i) phi_[i] += a * ((s[i] - s_prev_[i]) / dt - v_prev_[i] - phi_[i]);
     }
     for (int i = 0; i < 2; ++i) {
       const ImplicitSta st = implicit_sta_step(s[i], w_[i], lambda_[i], alpha_[i], h);
-      w_[i] = st.w_next;
+      w_next[i] = st.w_next;
       v[i] = st.v - phi_[i];
     }
-    } else {
+  } else {
     if (have_prev_) {
       const double dt = t - t_prev_;
-      for (int i = 0; i < 2; ++i) w_[i] -= alpha_[i] * sign(s_prev_[i]) * dt;  // dw/dt = -alpha sign(s), eq. 68
+      for (int i = 0; i < 2; ++i) {
+        const double dw = -alpha_[i] * sign(s_prev_[i]) * dt;  // dw/dt = -alpha sign(s), eq. 68
+        if (!(dw * sat_dir_[i] > 0)) w_next[i] += dw;           // anti-windup: not further into the limit
+      }
     }
-    for (int i = 0; i < 2; ++i) v[i] = -lambda_[i] * std::sqrt(std::abs(s[i])) * sign(s[i]) + w_[i];  // eq. 68
+    for (int i = 0; i < 2; ++i) v[i] = -lambda_[i] * std::sqrt(std::abs(s[i])) * sign(s[i]) + w_next[i];  // eq. 68
   }
+  const Vec2 u = torque(x, r, v);
+  sat_dir_.setZero();
+  if (u_max_) {
+    const Vec2 u_sat = saturate(u, *u_max_);
+    if (!(u_sat == u)) {
+      // Saturated: what the mount receives is u_sat. The virtual input it amounts to (eq. 68's u
+      // inverted) is what the perturbation estimate must compare with, and w does not integrate
+      // further in the direction of the limit (conditional integration).
+      const model::Terms k = model_.terms(x.q, trig_);
+      const Vec2 a = k.D.ldlt().solve(u_sat - model_.coriolis(k, x.qd) - model_.gravity(k));
+      const Vec2 v_applied = a - r.qdd + k_.cwiseProduct(x.qd - r.qd);
+      for (int i = 0; i < 2; ++i) {
+        const double excess = u[i] - u_sat[i];
+        sat_dir_[i] = static_cast<double>((excess > 0) - (excess < 0));
+        if (implicit_ && (w_next[i] - w_[i]) * sat_dir_[i] > 0) w_next[i] = w_[i];
+      }
+      v = v_applied;
+    }
+  }
+  w_ = w_next;
   s_prev_ = s;
   t_prev_ = t;
   have_prev_ = true;
   first_ = false;
   v_prev_ = v;
-  return torque(x, r, v);
+  return u;  // the bank saturates it (and reports the saturation)
 }
 
 }  // namespace lmt::control

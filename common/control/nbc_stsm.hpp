@@ -41,16 +41,22 @@ class NbcStsm final : public Controller {
   explicit NbcStsm(const model::MountModel& model);
   std::string_view name() const override { return "nbc-stsm"; }
   /// {"k_per_s": [k1, k2] > 0, "lambda": [..] > 0, "alpha": [..] > 0, "delta": [..] >= 0,
-  ///  "discretisation": "implicit" | "explicit", "period_s": (0, 0.1], "observer_s": (0, 10]};
+  ///  "discretisation": "implicit" | "explicit", "period_s": (0, 0.1], "observer_s": (0, 10],
+  ///  "observer": true | false};
   /// rejected unless eq. 81 (derived form) holds on each axis; the message gives the bound.
   /// implicit: implicit_sta_step over the interval since the last update (period_s at the first),
   /// with the perturbation of ds/dt estimated from what the last step's prediction missed
   /// (low-passed over observer_s) and cancelled, so that a constant perturbation leaves s -> 0;
   /// explicit: forward Euler of eq. 68, w integrated with the sign of the previous step's s.
+  /// The perturbation estimate is not in the paper; "observer": false turns it off (the implicit
+  /// step alone: inside its band w+ = -s/h, which does not integrate a constant perturbation).
+  /// Saturation (set_torque_limit): the estimate compares with the virtual input the saturated
+  /// torque amounts to, and w stops integrating towards the limit on a saturated axis.
   void configure(const Json& gains) override;
   Json gains() const override;
   void activate(double t, const AxisState& x, const Reference& r, const std::optional<Vec2>& last_u) override;
   Vec2 update(double t, const AxisState& x, const Reference& r) override;
+  void set_torque_limit(const Vec2& u_max) override { u_max_ = u_max; }
 
   /// Sliding variable s = z2 of eq. 67.
   Vec2 sliding_variable(const AxisState& x, const Reference& r) const;
@@ -67,6 +73,9 @@ class NbcStsm final : public Controller {
   bool implicit_ = true;
   double period_s_ = 0.001;
   double observer_s_ = 0.02;
+  bool observer_ = true;                ///< the perturbation estimate (beyond the paper) on
+  std::optional<Vec2> u_max_;           ///< the bank's torque limit, when set
+  Vec2 sat_dir_ = Vec2::Zero();         ///< sign of the last step's excess over the limit, 0: none
   Vec2 phi_ = Vec2::Zero();     ///< implicit: the perturbation of ds/dt, estimated
   Vec2 v_prev_ = Vec2::Zero();  ///< the virtual input v commanded at the last update
   bool first_ = true;
