@@ -44,7 +44,7 @@ class CsvWriter {
     double az = std::fmod(ref[0] * kDeg, 360.0);
     if (az < 0) az += 360.0;
     std::fprintf(file_, "%.3f,%s,%.9f,%.9f,%.9f,%.9f,%.6e,%.6e,%.6e,%.6e\n", t, utc.c_str(), az, ref[1] * kDeg,
-                 q[0] * kDeg, q[1] * kDeg, wrap_pi(ref[0] - q[0]) * kDeg, wrap_pi(ref[1] - q[1]) * kDeg, u[0], u[1]);
+                 q[0] * kDeg, q[1] * kDeg, (ref[0] - q[0]) * kDeg, (ref[1] - q[1]) * kDeg, u[0], u[1]);  // unwrapped
   }
 
   void close() {
