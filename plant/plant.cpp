@@ -18,6 +18,8 @@ model::TelescopeParams ParamsScale::apply(const model::TelescopeParams& nominal)
   p.lcm2 *= lcm2;
   p.I1 *= I1;
   p.I2 *= I2;
+  p.l1 *= l1;
+  p.B2 *= B2;
   return p;
 }
 
@@ -56,8 +58,36 @@ PlantConfig PlantConfig::from_json(const Json& j, const std::string& context) {
     c.friction.coulomb_nm = {fc[0], fc[1]};
     c.friction.coulomb_velocity_rad_s =
         f.number_or("coulomb_velocity_rad_s", Range{1e-4, 1.0, false, false}, c.friction.coulomb_velocity_rad_s);
+    const auto fs = f.numbers_or("stribeck_nm", 2, Range::non_negative(), {0, 0});
+    c.friction.stribeck_nm = {fs[0], fs[1]};
+    c.friction.stribeck_velocity_rad_s =
+        f.number_or("stribeck_velocity_rad_s", Range{1e-4, 1.0, false, false}, c.friction.stribeck_velocity_rad_s);
     f.finish();
   }
+  if (r.has("wind")) {
+    ObjectReader w = r.child("wind");
+    Wind& wd = c.wind;
+    wd.mean_speed_m_s = w.number("mean_speed_m_s", Range::closed(0, 60));
+    wd.turbulence_intensity = w.number_or("turbulence_intensity", Range::closed(0, 1), wd.turbulence_intensity);
+    wd.length_scale_m = w.number_or("length_scale_m", Range{0.0, 2000.0, true, false}, wd.length_scale_m);
+    wd.area_m2 = w.number("area_m2", Range::closed(0, 100));
+    wd.drag_coefficient = w.number_or("drag_coefficient", Range::closed(0, 3), wd.drag_coefficient);
+    wd.air_density_kg_m3 = w.number_or("air_density_kg_m3", Range::closed(0.5, 1.5), wd.air_density_kg_m3);
+    const auto arm = w.numbers("lever_arm_m", 2, Range::closed(-10, 10));
+    wd.lever_arm_m = {arm[0], arm[1]};
+    wd.modes = static_cast<int>(w.integer_or("modes", 1, 10000, wd.modes));
+    wd.seed = static_cast<std::uint64_t>(w.integer_or("seed", 0, INT64_MAX, 1));
+    w.finish();
+  }
+  if (r.has("ripple")) {
+    ObjectReader p = r.child("ripple");
+    const auto a = p.numbers("fraction", 2, Range::closed(0, 0.5));
+    const auto n = p.numbers("periods_per_rev", 2, Range::closed(0, 1e5));
+    c.ripple.fraction = {a[0], a[1]};
+    c.ripple.periods_per_rev = {n[0], n[1]};
+    p.finish();
+  }
+  c.delay_steps = static_cast<int>(r.integer_or("delay_steps", 0, 100, 0));
   if (r.has("encoder")) {
     ObjectReader e = r.child("encoder");
     const auto cpr = e.numbers_or("counts_per_rev", 2, Range::closed(0, 1e12), {0, 0});
@@ -78,6 +108,8 @@ PlantConfig PlantConfig::from_json(const Json& j, const std::string& context) {
     c.params_scale.lcm2 = s.number_or("lcm2", scale, 1);
     c.params_scale.I1 = s.number_or("I1", scale, 1);
     c.params_scale.I2 = s.number_or("I2", scale, 1);
+    c.params_scale.l1 = s.number_or("l1", scale, 1);
+    c.params_scale.B2 = s.number_or("B2", scale, 1);
     s.finish();
   }
   r.finish();
@@ -89,8 +121,51 @@ MountPlant::MountPlant(const model::TelescopeParams& nominal, const PlantConfig&
       config_(config),
       h_(config.step_s),
       x_(x0),
-      simple_(config.disturbances.empty() && !config.friction.enabled()),
-      rng_(config.encoder.seed) {}
+      simple_(config.disturbances.empty() && !config.friction.enabled() && !config.wind.enabled() &&
+              !config.ripple.enabled()),
+      rng_(config.encoder.seed),
+      queue_(static_cast<std::size_t>(config.delay_steps), Vec2::Zero()) {
+  const Wind& w = config_.wind;
+  if (!w.enabled()) return;
+  // von Karman along-wind spectrum, one-sided, f in Hz; modes log-spaced, each carrying S df.
+  std::mt19937_64 rng(w.seed);
+  std::uniform_real_distribution<double> phase(0.0, 2.0 * std::numbers::pi);
+  const double U = w.mean_speed_m_s, sigma = w.turbulence_intensity * U, LU = w.length_scale_m / U;
+  const double f0 = 0.002, f1 = 20.0, r = std::pow(f1 / f0, 1.0 / w.modes);
+  for (int n = 0; n < w.modes; ++n) {
+    const double fa = f0 * std::pow(r, n), fb = fa * r, f = std::sqrt(fa * fb);
+    const double S = 4.0 * sigma * sigma * LU / std::pow(1.0 + 70.8 * (f * LU) * (f * LU), 5.0 / 6.0);
+    wind_modes_.push_back({std::sqrt(2.0 * S * (fb - fa)), 2.0 * std::numbers::pi * f, phase(rng)});
+  }
+}
+
+double MountPlant::wind_force_at(std::size_t k) {
+  const Wind& w = config_.wind;
+  while (wind_force_.size() <= k) {
+    const double t = 0.01 * static_cast<double>(wind_force_.size());
+    double u = w.mean_speed_m_s;
+    for (const auto& m : wind_modes_) u += m[0] * std::cos(m[1] * t + m[2]);
+    wind_force_.push_back(0.5 * w.air_density_kg_m3 * w.drag_coefficient * w.area_m2 * u * std::abs(u));
+  }
+  return wind_force_[k];
+}
+
+Vec2 MountPlant::wind(double t) {
+  if (!config_.wind.enabled() || t < 0) return Vec2::Zero();
+  const double x = t / 0.01;
+  const auto k = static_cast<std::size_t>(x);
+  const double a = x - static_cast<double>(k);
+  const double F = (1.0 - a) * wind_force_at(k) + a * wind_force_at(k + 1);
+  return config_.wind.lever_arm_m * F;
+}
+
+Vec2 MountPlant::delivered(const Vec2& u, const Vec2& q) const {
+  const Ripple& p = config_.ripple;
+  if (!p.enabled()) return u;
+  Vec2 d;
+  for (int i = 0; i < 2; ++i) d[i] = u[i] * (1.0 + p.fraction[i] * std::sin(p.periods_per_rev[i] * q[i]));
+  return d;
+}
 
 Vec2 MountPlant::disturbance(double t) const {
   Vec2 d = Vec2::Zero();
@@ -106,10 +181,21 @@ Vec2 MountPlant::friction(const Vec2& qd) const {
   Vec2 tau;
   for (int i = 0; i < 2; ++i)
     tau[i] = -f.viscous_nms_per_rad[i] * qd[i] - f.coulomb_nm[i] * std::tanh(qd[i] / f.coulomb_velocity_rad_s);
+  if (f.stribeck_nm.any())
+    for (int i = 0; i < 2; ++i) {
+      const double v = qd[i] / f.stribeck_velocity_rad_s;
+      tau[i] -= f.stribeck_nm[i] * std::exp(-v * v) * std::tanh(qd[i] / f.coulomb_velocity_rad_s);
+    }
   return tau;
 }
 
-double MountPlant::step(const Vec2& u) {
+double MountPlant::step(const Vec2& u_commanded) {
+  Vec2 u = u_commanded;
+  if (!queue_.empty()) {  // held in the queue for delay_steps steps
+    u = queue_.front();
+    queue_.erase(queue_.begin());
+    queue_.push_back(u_commanded);
+  }
   const double t0 = t();
   const Vec4 x = model::pack(x_);
   const model::SinCosNear trig(x[1]);  // the stages' q2 stay within h * qdot2 of the start
@@ -124,7 +210,10 @@ double MountPlant::step(const Vec2& u) {
     next = model::rk4_step([&](double, const Vec4& s) { return rhs(s, u); }, t0, x, h_);
   } else {
     next = model::rk4_step(
-        [&](double t, const Vec4& s) { return rhs(s, u + disturbance(t) + friction(s.tail<2>())); }, t0, x, h_);
+        [&](double t, const Vec4& s) {
+          return rhs(s, delivered(u, s.head<2>()) + disturbance(t) + friction(s.tail<2>()) + wind(t));
+        },
+        t0, x, h_);
   }
   x_ = model::unpack(next);
   ++k_;

@@ -791,7 +791,13 @@ TEST(PlantConfigJson, RejectsInvalidFieldsNamingThem) {
       {R"({"encoder": {"noise": 1}})", "plant.encoder: unknown field(s): noise"},
       {R"({"params_scale": {"m1": 0.05}})", "plant.params_scale.m1"},
       {R"({"params_scale": {"I2": 11}})", "plant.params_scale.I2"},
-      {R"({"params_scale": {"l1": 1.1}})", "plant.params_scale: unknown field(s): l1"},
+      {R"({"params_scale": {"l2": 1.1}})", "plant.params_scale: unknown field(s): l2"},
+      {R"({"params_scale": {"B2": 0.01}})", "plant.params_scale.B2"},
+      {R"({"friction": {"stribeck_nm": [-1, 0]}})", "plant.friction.stribeck_nm"},
+      {R"({"wind": {"mean_speed_m_s": 10, "area_m2": 0.1}})", "plant.wind.lever_arm_m"},
+      {R"({"wind": {"mean_speed_m_s": 70, "area_m2": 0.1, "lever_arm_m": [0, 0]}})", "plant.wind.mean_speed_m_s"},
+      {R"({"ripple": {"fraction": [0.6, 0], "periods_per_rev": [1, 1]}})", "plant.ripple.fraction"},
+      {R"({"delay_steps": -1})", "plant.delay_steps"},
       {R"({"step_s": 0})", "plant.step_s: 0 is outside the allowed range (0, 0.1]"},
       {R"({"step_s": 0.5})", "plant.step_s"},
       {R"({"step_s": "0.001"})", "plant.step_s: expected a number"},
@@ -859,5 +865,90 @@ TEST(PlantConfigJson, RejectsAxisNumbersThatOnlyLookLikeOneOrTwoAfterTruncation)
     }
     const std::string msg = config_error(parsed);
     EXPECT_NE(msg.find("plant.disturbances[0].axes"), std::string::npos) << "accepted; message: '" << msg << "'";
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// What a real mount adds for the robustness study: Stribeck friction, wind, ripple, delay.
+TEST(MountPlantFriction, StribeckExcessActsNearRestAndVanishesAtSpeed) {
+  PlantConfig cfg;
+  cfg.friction.coulomb_nm = {2.0, 1.0};
+  cfg.friction.stribeck_nm = {1.0, 0.5};
+  cfg.friction.stribeck_velocity_rad_s = 0.01;
+  cfg.friction.coulomb_velocity_rad_s = 1e-4;
+  const MountPlant plant(kTable1, cfg, AxisState{});
+  // Just above rest: static friction F_c + F_s; well above v_st: Coulomb alone.
+  EXPECT_NEAR(plant.friction(Vec2(1e-3, 1e-3))[0], -3.0, 0.05);
+  EXPECT_NEAR(plant.friction(Vec2(1e-3, 1e-3))[1], -1.5, 0.03);
+  EXPECT_NEAR(plant.friction(Vec2(0.1, 0.1))[0], -2.0, 1e-12);
+  EXPECT_NEAR(plant.friction(Vec2(-0.1, -0.1))[1], 1.0, 1e-12);
+  for (double v = 1e-3; v < 0.1; v *= 1.2) {  // decreasing in magnitude with speed (Stribeck)
+    EXPECT_GT(-plant.friction(Vec2(v, v))[0], -plant.friction(Vec2(1.2 * v, 1.2 * v))[0] - 1e-12);
+  }
+}
+
+TEST(MountPlantWind, GustsHaveTheConfiguredMeanAndVarianceAndAreReproducibleBySeed) {
+  PlantConfig cfg;
+  cfg.wind.mean_speed_m_s = 10.0;
+  cfg.wind.turbulence_intensity = 0.15;
+  cfg.wind.length_scale_m = 30.0;
+  cfg.wind.area_m2 = 0.1;
+  cfg.wind.lever_arm_m = {0.05, 0.02};
+  cfg.wind.modes = 400;
+  MountPlant a(kTable1, cfg, AxisState{}), b(kTable1, cfg, AxisState{});
+  cfg.wind.seed = 2;
+  MountPlant c(kTable1, cfg, AxisState{});
+  const double q = 0.5 * 1.2 * 1.2 * 0.1;  // 1/2 rho C_d A
+  const double U = 10.0, sigma = 1.5;
+  // Mean force 1/2 rho C_d A (U^2 + sigma^2), fluctuation ~ rho C_d A U sigma (to first order).
+  double sum = 0, sum2 = 0, diff = 0;
+  const int n = 200000;  // 2000 s at 10 ms: ~ 700 integral time scales L/U
+  for (int k = 0; k < n; ++k) {
+    const double t = 0.01 * k + 0.003;
+    const Vec2 tau = a.wind(t);
+    ASSERT_EQ(tau, b.wind(t));  // same seed, same gusts
+    ASSERT_NEAR(tau[1] / tau[0], 0.4, 1e-12);  // one force, two lever arms
+    const double F = tau[0] / 0.05;
+    sum += F;
+    sum2 += F * F;
+    diff = std::max(diff, std::abs(c.wind(t)[0] - tau[0]));
+  }
+  const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
+  std::printf("wind force: mean %.4f N (expected %.4f), sd %.4f N (expected ~%.4f)\n", mean, q * (U * U + sigma * sigma),
+              sd, 2 * q * U * sigma);
+  EXPECT_NEAR(mean, q * (U * U + sigma * sigma), 0.03 * q * U * U);
+  EXPECT_NEAR(sd, 2 * q * U * sigma, 0.15 * 2 * q * U * sigma);
+  EXPECT_GT(diff, 0.1 * sd);  // another seed, other gusts
+  PlantConfig calm = cfg;
+  calm.wind.mean_speed_m_s = 0;
+  MountPlant d(kTable1, calm, AxisState{});
+  EXPECT_EQ(d.wind(3.0), Vec2::Zero());
+}
+
+TEST(MountPlantRipple, DeliveredTorqueCarriesTheRippleOfThePosition) {
+  PlantConfig cfg;
+  cfg.ripple.fraction = {0.02, 0.05};
+  cfg.ripple.periods_per_rev = {48, 24};
+  const MountPlant plant(kTable1, cfg, AxisState{});
+  const Vec2 u(10.0, -2.0), q(0.3, 1.1);
+  const Vec2 d = plant.delivered(u, q);
+  EXPECT_DOUBLE_EQ(d[0], 10.0 * (1 + 0.02 * std::sin(48 * 0.3)));
+  EXPECT_DOUBLE_EQ(d[1], -2.0 * (1 + 0.05 * std::sin(24 * 1.1)));
+  EXPECT_EQ(plant.delivered(Vec2::Zero(), q), Vec2::Zero());
+}
+
+TEST(MountPlantDelay, OneStepOfDelayAppliesThePreviousCommandBitForBit) {
+  PlantConfig delayed;
+  delayed.delay_steps = 1;
+  const AxisState x0 = state(0.1, 0.7, 0.0, 0.0);
+  MountPlant a(kTable1, delayed, x0), b(kTable1, PlantConfig{}, x0);
+  Vec2 prev = Vec2::Zero();
+  for (int k = 0; k < 500; ++k) {
+    const Vec2 u(std::sin(0.01 * k), 0.3 * std::cos(0.02 * k));
+    a.step(u);
+    b.step(prev);
+    prev = u;
+    ASSERT_EQ(a.true_state().q, b.true_state().q) << k;
+    ASSERT_EQ(a.true_state().qd, b.true_state().qd) << k;
   }
 }
