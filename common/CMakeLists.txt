@@ -10,7 +10,7 @@ target_link_libraries(lmt_model PUBLIC lmt_util Eigen3::Eigen)
 
 # control: the three control laws behind one interface and the bank that switches them.
 add_library(lmt_control control/controller.cpp control/tida_pbc.cpp control/idc.cpp
-            control/nbc_stsm.cpp control/bank.cpp)
+            control/nbc_stsm.cpp control/bank.cpp control/design.cpp)
 target_link_libraries(lmt_control PUBLIC lmt_model)
 
 # astro: catalogue, site, observed place through ERFA, reference sampling and interpolation,
@@ -58,3 +58,7 @@ endforeach()
 configure_file(telemetry/topics.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp @ONLY)
 add_library(lmt_telemetry telemetry/schema.cpp telemetry/database.cpp telemetry/export.cpp ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp)
 target_link_libraries(lmt_telemetry PUBLIC lmt_util lmt_idl CycloneDDS::ddsc SQLite::SQLite3)
+
+# study: laws x conditions over the batch closed loop (lmt-study), reproducible by seed.
+add_library(lmt_study study/study.cpp)
+target_link_libraries(lmt_study PUBLIC lmt_simulation)

@@ -1,4 +1,5 @@
 add_subdirectory(lmt-sim)
+add_subdirectory(lmt-study)
 add_subdirectory(ephemeris)
 add_subdirectory(axis-controller)
 add_subdirectory(lmtctl)
