@@ -3,6 +3,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "control/design.hpp"
+
 namespace lmt::sim {
 namespace {
 constexpr double kRad = std::numbers::pi / 180.0;
@@ -68,6 +70,13 @@ Scenario Scenario::from_json(const Json& j, const std::string& context) {
     s.metrics.disturbance_on_s = on;
     s.metrics.disturbance_off_s = off;
   }
+  if (r.has("gain_design")) {
+    ObjectReader g = r.child("gain_design");
+    const auto f = g.numbers("bandwidth_hz", 2, Range{0.0, 100.0, true, false});
+    s.bandwidth_hz = Eigen::Vector2d(f[0], f[1]);
+    s.design_altitude_deg = g.number_or("altitude_deg", Range::closed(0.0, 90.0), s.design_altitude_deg);
+    g.finish();
+  }
   if (r.has("controller")) s.controller = r.one_of("controller", control::controller_names());
   if (r.has("mirror")) {
     ObjectReader m = r.child("mirror");
@@ -90,6 +99,18 @@ Environment Environment::load(const std::filesystem::path& config_dir, const std
   env.mirror = mirror::MirrorConfig::load(config_dir / "mirror.json");
   env.catalogue = astro::Catalogue::load_csv(deploy_dir / "catalogue" / "bright_stars.csv");
   return env;
+}
+
+control::ControllersConfig controllers_for(const Scenario& scenario, const Environment& env) {
+  control::ControllersConfig c = env.controllers;
+  if (!scenario.bandwidth_hz) return c;
+  try {
+    const model::MountModel m(env.telescope.params);
+    c.gains.merge_patch(control::bandwidth_gains(m, *scenario.bandwidth_hz, scenario.design_altitude_deg * kRad));
+  } catch (const ConfigError& e) {
+    throw ConfigError(scenario.name + ": gain_design." + e.what());
+  }
+  return c;
 }
 
 astro::Star resolve_target(const Target& target, const astro::Catalogue& catalogue) {

@@ -41,6 +41,11 @@ struct Scenario {
   /// seed's experiment, which drives the laws from rest straight onto the star (up to 33 deg/s)
   /// and, in the disturbance run, lets the unresisted 5 N m push the altitude far past the zenith.
   bool limits = true;
+  /// "gain_design": {"bandwidth_hz": [f1, f2], "altitude_deg": A}: every law's gains from one
+  /// position-loop bandwidth per axis (control::bandwidth_gains at altitude A, default 60 deg),
+  /// replacing controllers.json's for this run.
+  std::optional<Eigen::Vector2d> bandwidth_hz;
+  double design_altitude_deg = 60.0;
 
   long steps() const;
   static Scenario load(const std::filesystem::path& path);
@@ -58,6 +63,9 @@ struct Environment {
   /// `deploy_dir`.
   static Environment load(const std::filesystem::path& config_dir, const std::filesystem::path& deploy_dir);
 };
+
+/// env.controllers with the scenario's gain design (if any) applied; ConfigError names the field.
+control::ControllersConfig controllers_for(const Scenario& scenario, const Environment& env);
 
 /// The star the scenario names, resolved against the catalogue.
 astro::Star resolve_target(const Target& target, const astro::Catalogue& catalogue);

@@ -120,7 +120,7 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
                        std::string_view controller)
     : reference_(reference),
       controller_model_(env.telescope.params),
-      bank_(controller_model_, with_initial(env.controllers, controller), env.telescope.limits.u_max),
+      bank_(controller_model_, with_initial(controllers_for(scenario, env), controller), env.telescope.limits.u_max),
       plant_(env.telescope.params, scenario.plant, scenario.x0),
       metrics_(scenario.metrics),
       h_(scenario.step_s) {

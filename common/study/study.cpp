@@ -182,10 +182,22 @@ RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Envi
     p.m1 /= k.m1, p.m2 /= k.m2, p.lcm1 /= k.lcm1, p.lcm2 /= k.lcm2, p.I1 /= k.I1, p.I2 /= k.I2, p.l1 /= k.l1,
         p.B2 /= k.B2;
   }
+  // Gains: controllers.json < the scenario's gain_design < the condition's bandwidth < its gains.
+  try {
+    run.env.controllers = sim::controllers_for(run.scenario, run.env);
+  } catch (const ConfigError& e) {
+    throw ConfigError(context + ": " + e.what());
+  }
+  run.scenario.bandwidth_hz.reset();
   if (c.bandwidth_hz) {
     const model::MountModel m(run.env.telescope.params);
-    const double alt = 60.0 * kRad;  // the controllers.json design altitude
-    run.env.controllers.gains.merge_patch(control::bandwidth_gains(m, Eigen::Vector2d::Constant(*c.bandwidth_hz), alt));
+    const double alt = run.scenario.design_altitude_deg * kRad;
+    try {
+      run.env.controllers.gains.merge_patch(
+          control::bandwidth_gains(m, Eigen::Vector2d::Constant(*c.bandwidth_hz), alt));
+    } catch (const ConfigError& e) {
+      throw ConfigError(context + ": " + e.what());
+    }
   }
   if (!c.gains.empty()) run.env.controllers.gains.merge_patch(c.gains);
   // Validate the gains now, naming the condition (a bank checks every law's gains).
@@ -438,6 +450,34 @@ void write_outputs(const Study& study, const StudyResult& result, const std::fil
     for (std::size_t k = 0; k < n; ++k)
       gp << (k ? ", " : "") << "'rms.dat' using " << 2 + i * n + k << (k == 0 ? ":xtic(1)" : "") << " title '"
          << study.laws[k] << "'";
+    gp << "\n";
+  }
+  // A sweep of the gain design: the largest deviation against the bandwidth, per law and axis.
+  const bool sweep = std::all_of(study.conditions.begin(), study.conditions.end(),
+                                 [](const Condition& c) { return c.bandwidth_hz.has_value(); });
+  if (sweep) {
+    std::ostringstream dev;
+    dev << "# bandwidth_hz, then per law max |error| on q1 and q2 over the metrics' window (arcsec)\n# bandwidth";
+    for (const auto& law : study.laws) dev << " " << law << "_q1 " << law << "_q2";
+    dev << "\n";
+    for (const auto& c : study.conditions) {
+      dev << *c.bandwidth_hz;
+      for (const auto& law : study.laws)
+        for (std::size_t i = 0; i < 2; ++i) {
+          const double v = result.cells.at(law).at(c.name).max_arcsec[i];
+          dev << " " << (std::isfinite(v) ? v : 1e9);
+        }
+      dev << "\n";
+    }
+    write("deviation.dat", dev.str());
+    gp << "set style data linespoints\nunset style histogram\nset logscale xy\nset xtics auto norotate\n"
+       << "set format x '%g'\nset xlabel 'position-loop bandwidth (Hz)'\nset ylabel 'max |error| (arcsec)'\n"
+       << "set key top right\nset output 'deviation.svg'\nset title '" << study.name
+       << ": largest deviation against the bandwidth of the gain design'\nplot ";
+    for (std::size_t k = 0; k < n; ++k)
+      for (int i = 0; i < 2; ++i)
+        gp << (k || i ? ", " : "") << "'deviation.dat' using 1:" << 2 + 2 * k + static_cast<std::size_t>(i) << " title '"
+           << study.laws[k] << " q" << i + 1 << "' lw 2 dt " << (i + 1);
     gp << "\n";
   }
   write("study.gp", gp.str());

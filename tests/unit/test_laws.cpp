@@ -14,6 +14,7 @@
 
 #include "control/nbc_stsm.hpp"
 #include "control/tida_pbc.hpp"
+#include "control/design.hpp"
 #include "model/rk4.hpp"
 #include "sim/simulation.hpp"
 
@@ -279,4 +280,71 @@ TEST(Csv, ErrorsAreUnwrapped) {
   std::filesystem::remove(path);
   EXPECT_EQ(rows, 1200);
   EXPECT_GT(max_err, 360.0);
+}
+
+TEST(BandwidthDesign, TidaPbcsRealLoopGetsTheDesignedDoublePoleAndTooLowABandwidthIsRefused) {
+  // bandwidth_gains subtracts the gravity gradient from tIDA-PBC's K: the altitude step response
+  // at the design altitude is then critically damped at w (no overshoot, 1 % at 6.638 / w).
+  const model::MountModel m(env().telescope.params);
+  const double q2 = 60.0 * kDeg, f = 3.0, w = 2 * std::numbers::pi * f;
+  const Json g = control::bandwidth_gains(m, Eigen::Vector2d(f, f), q2);
+  control::TidaPbc tida(m);
+  tida.configure(g.at("tida-pbc"));
+  const auto e = altitude_step(tida, q2, 2.0);
+  const double undershoot = -*std::min_element(e.begin(), e.end()) / e.front();
+  std::size_t k = e.size();
+  while (k > 0 && std::abs(e[k - 1]) < 0.01 * e.front()) --k;
+  std::printf("tida-pbc at %.0f Hz: overshoot %.2e, 1 %% at %.4f s (critically damped: %.4f s)\n", f, undershoot,
+              k * 1e-3, 6.638 / w);
+  EXPECT_LT(undershoot, 1e-3);
+  EXPECT_NEAR(k * 1e-3, 6.638 / w, 0.01);
+  EXPECT_DOUBLE_EQ(g["idc"]["omega_rad_s"][1].get<double>(), w);
+  EXPECT_NEAR(g["nbc-stsm"]["k_per_s"][1].get<double>(), std::log(100.0) / 6.638 * w, 1e-12);
+  try {
+    (void)control::bandwidth_gains(m, Eigen::Vector2d(1.0, 0.5), q2);
+    ADD_FAILURE() << "0.5 Hz accepted";
+  } catch (const ConfigError& err) {
+    EXPECT_NE(std::string(err.what()).find("q2"), std::string::npos) << err.what();
+  }
+}
+
+TEST(BandwidthDesign, TheShippedDisturbanceScenarioKeepsEveryAxisOnItsSideOfTheZenith) {
+  // regulus-disturbance-bandwidth.json: 5 Hz, starting on the track. No axis turns over, the
+  // torque stays inside the limits, and the measured ranking is the one common/control/README.md
+  // states: NBC-STSM (with its observer) deviates least; tIDA-PBC and IDC deviate alike on
+  // altitude (8.9 deg, = d / (D22 w^2 - dg/dq)); on azimuth IDC less, through D^-1's coupling of the
+  // simultaneous altitude torque.
+  const Scenario s = Scenario::load(default_deploy_dir() / "scenarios" / "regulus-disturbance-bandwidth.json");
+  ASSERT_TRUE(s.bandwidth_hz);
+  const auto ref = make_reference(s, env());
+  std::map<std::string, RunResult> r;
+  for (const auto& law : control::controller_names()) {
+    double q2_max = -1e9, q2_min = 1e9;
+    class Range final : public StepObserver {
+     public:
+      double& lo;
+      double& hi;
+      Range(double& l, double& h) : lo(l), hi(h) {}
+      void step(long, double, const model::AxisState&, const control::Reference&, const Eigen::Vector2d&,
+                const ClosedLoop& loop) override {
+        lo = std::min(lo, loop.plant().true_state().q[1]);
+        hi = std::max(hi, loop.plant().true_state().q[1]);
+      }
+      void end(long, double, const model::AxisState&, const ClosedLoop&) override {}
+    } range(q2_min, q2_max);
+    RunOptions o;
+    o.observer = &range;
+    r[law] = run_closed_loop(s, env(), ref, law, o);
+    std::printf("%-9s q2 in [%.2f, %.2f] deg, max deviation %.4f / %.3f deg, max torque %.2f / %.2f N m\n", law.c_str(),
+                q2_min / kDeg, q2_max / kDeg, r[law].axes[0].max_deviation_deg, r[law].axes[1].max_deviation_deg,
+                r[law].axes[0].max_abs_torque_nm, r[law].axes[1].max_abs_torque_nm);
+    EXPECT_GT(q2_min, 0.0) << law;
+    EXPECT_LT(q2_max, 90.0 * kDeg) << law;
+    EXPECT_LT(r[law].axes[0].max_abs_torque_nm, env().telescope.limits.u_max[0]) << law;
+    EXPECT_LT(r[law].axes[1].max_abs_torque_nm, env().telescope.limits.u_max[1]) << law;
+    EXPECT_TRUE(r[law].axes[1].recovery_time_s) << law;
+  }
+  EXPECT_LT(r["nbc-stsm"].axes[1].max_deviation_deg, r["idc"].axes[1].max_deviation_deg / 3);
+  EXPECT_NEAR(r["tida-pbc"].axes[1].max_deviation_deg, r["idc"].axes[1].max_deviation_deg, 0.05);
+  EXPECT_LT(r["idc"].axes[0].max_deviation_deg, r["tida-pbc"].axes[0].max_deviation_deg / 2);
 }
