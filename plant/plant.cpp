@@ -136,15 +136,30 @@ MountPlant::MountPlant(const model::TelescopeParams& nominal, const PlantConfig&
     const double fa = f0 * std::pow(r, n), fb = fa * r, f = std::sqrt(fa * fb);
     const double S = 4.0 * sigma * sigma * LU / std::pow(1.0 + 70.8 * (f * LU) * (f * LU), 5.0 / 6.0);
     wind_modes_.push_back({std::sqrt(2.0 * S * (fb - fa)), 2.0 * std::numbers::pi * f, phase(rng)});
+    wind_rot_.push_back({std::cos(wind_modes_.back()[1] * 0.01), std::sin(wind_modes_.back()[1] * 0.01)});
   }
+  wind_state_.resize(wind_modes_.size());
 }
 
 double MountPlant::wind_force_at(std::size_t k) {
   const Wind& w = config_.wind;
   while (wind_force_.size() <= k) {
-    const double t = 0.01 * static_cast<double>(wind_force_.size());
+    // Mode n at grid point j: cos(w_n 0.01 j + phi_n), advanced by one rotation per point and
+    // recomputed exactly every 256 points (the recurrence's rounding stays below 1e-13).
+    const std::size_t j = wind_force_.size();
+    const bool exact = j % 256 == 0;
     double u = w.mean_speed_m_s;
-    for (const auto& m : wind_modes_) u += m[0] * std::cos(m[1] * t + m[2]);
+    for (std::size_t n = 0; n < wind_modes_.size(); ++n) {
+      auto& st = wind_state_[n];
+      const auto& m = wind_modes_[n];
+      if (exact) {
+        const double a = m[1] * 0.01 * static_cast<double>(j) + m[2];
+        st = {std::cos(a), std::sin(a)};
+      } else {
+        st = {st[0] * wind_rot_[n][0] - st[1] * wind_rot_[n][1], st[1] * wind_rot_[n][0] + st[0] * wind_rot_[n][1]};
+      }
+      u += m[0] * st[0];
+    }
     wind_force_.push_back(0.5 * w.air_density_kg_m3 * w.drag_coefficient * w.area_m2 * u * std::abs(u));
   }
   return wind_force_[k];
@@ -211,7 +226,9 @@ double MountPlant::step(const Vec2& u_commanded) {
   } else {
     next = model::rk4_step(
         [&](double t, const Vec4& s) {
-          return rhs(s, delivered(u, s.head<2>()) + disturbance(t) + friction(s.tail<2>()) + wind(t));
+          Vec2 tau = delivered(u, s.head<2>()) + disturbance(t) + wind(t);
+          if (config_.friction.enabled()) tau += friction(s.tail<2>());
+          return rhs(s, tau);
         },
         t0, x, h_);
   }

@@ -138,6 +138,7 @@ class MountPlant {
   // Wind: the modes (amplitude, 2 pi f, phase) and the force on the 10 ms grid, extended on demand.
   std::vector<std::array<double, 3>> wind_modes_;
   std::vector<double> wind_force_;
+  std::vector<std::array<double, 2>> wind_rot_, wind_state_;  ///< per mode: one grid step's rotation, cos/sin now
   double wind_force_at(std::size_t k);
 };
 

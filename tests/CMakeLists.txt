@@ -29,7 +29,7 @@ lmt_unit_test(test_telemetry lmt_telemetry)
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)
   find_package(benchmark REQUIRED)
   add_executable(bench_sim bench/bench_sim.cpp)
-  target_link_libraries(bench_sim PRIVATE lmt_simulation benchmark::benchmark)
+  target_link_libraries(bench_sim PRIVATE lmt_study benchmark::benchmark)
   # A smoke run so the benchmark cannot rot; the numbers themselves are read from its output.
   add_test(NAME bench_sim_smoke COMMAND bench_sim --benchmark_min_time=0.05)
   set_tests_properties(bench_sim_smoke PROPERTIES LABELS bench)

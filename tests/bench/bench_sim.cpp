@@ -2,12 +2,14 @@
 // against a bare RK4 loop of the same model, in the same run. Prints the ratios at the end.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 
 #include "model/rk4.hpp"
 #include "ratio_reporter.hpp"
 #include "sim/simulation.hpp"
+#include "study/study.hpp"
 
 using namespace lmt;
 
@@ -73,6 +75,33 @@ void BM_ClosedLoop(benchmark::State& state, const char* law) {
 BENCHMARK_CAPTURE(BM_ClosedLoop, tida_pbc, "tida-pbc");
 BENCHMARK_CAPTURE(BM_ClosedLoop, idc, "idc");
 BENCHMARK_CAPTURE(BM_ClosedLoop, nbc_stsm, "nbc-stsm");
+
+// One run of the robustness study (deploy/studies/robustness.json, 30 s of its base scenario,
+// metrics from 20 s): the closed loop plus the study's per-step collector, under a condition's
+// plant. One run per iteration, on one core; items are simulated steps.
+void BM_StudyRun(benchmark::State& state, const char* condition, const char* law) {
+  static const study::Study s = [] {
+    study::Study x = study::Study::load(default_deploy_dir() / "studies" / "robustness.json");
+    x.duration_s = 30;
+    return x;
+  }();
+  static const Json scenario_json = load_json_file(s.scenario);
+  const auto& f = Fixture::get();
+  const auto it = std::find_if(s.conditions.begin(), s.conditions.end(),
+                               [&](const study::Condition& c) { return c.name == condition; });
+  const study::RunSetup run = study::make_run(s, scenario_json, f.env, *it, 0);
+  long steps = 0;
+  for (auto _ : state) {
+    const study::RunMetrics m = study::run_one(run, f.reference, law, s.steady_from_s);
+    benchmark::DoNotOptimize(m.rms_arcsec);
+    steps += m.steps;
+  }
+  state.SetItemsProcessed(steps);
+}
+BENCHMARK_CAPTURE(BM_StudyRun, nominal_nbc_stsm, "nominal", "nbc-stsm")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_StudyRun, wind10_nbc_stsm, "wind-10", "nbc-stsm")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_StudyRun, all_nbc_stsm, "all", "nbc-stsm")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_StudyRun, all_tida_pbc, "all", "tida-pbc")->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
