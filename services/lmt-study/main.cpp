@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
                    {"threads", "N", "runs in parallel (default: hardware threads)"},
                    {"seeds", "N", "at most N seeds per condition (a reduced study; default: the file's)"},
                    {"duration", "S", "override the study's duration_s (a reduced study)"},
+                   {"bandwidth", "HZ", "every condition without its own bandwidth_hz: gains of that design"},
                    {"config-dir", "DIR", "telescope.json, controllers.json, site.json, mirror.json (default deploy/config)"},
                    {"log-level", "LEVEL", "trace, debug, info, warn, error, critical, off (default info)"}});
   study::Study s;
@@ -36,6 +37,10 @@ int main(int argc, char** argv) {
     env = sim::Environment::load(cli.str("config-dir", (deploy / "config").string()), deploy);
     s = study::Study::load(*file);
     for (auto& c : s.conditions) c.seeds = static_cast<int>(std::min<long>(c.seeds, max_seeds));
+    const double bandwidth = cli.number("bandwidth", Range{0.0, 100.0, false, false}, 0.0);
+    if (bandwidth > 0)
+      for (auto& c : s.conditions)
+        if (!c.bandwidth_hz) c.bandwidth_hz = bandwidth;
     if (duration > 0) {
       if (!(s.steady_from_s < duration))
         throw ConfigError("--duration: must be above the study's steady_from_s = " + std::to_string(s.steady_from_s));
