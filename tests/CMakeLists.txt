@@ -46,6 +46,11 @@ if(NOT LMT_SANITIZE)
   target_compile_definitions(test_lmt_sim PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   add_dependencies(test_lmt_sim lmt-sim)
   gtest_discover_tests(test_lmt_sim PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+  add_executable(test_lmt_study integration/test_lmt_study.cpp)
+  target_link_libraries(test_lmt_study PRIVATE lmt_util GTest::gtest_main)
+  target_compile_definitions(test_lmt_study PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_lmt_study lmt-study)
+  gtest_discover_tests(test_lmt_study PROPERTIES LABELS integration TIMEOUT 120)
 endif()
 
 # Multi-process tests of the distributed system: each on its own DDS domain (111-130).
