@@ -2,33 +2,21 @@
 // the schema, study.md and the figures, shows its progress, and bad command lines or
 // study files exit 2 naming the flag or field.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cstdlib>
-#include <filesystem>
-#include <fstream>
-#include <string>
-
+#include "harness.hpp"
 #include "util/config.hpp"
-
-namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int status;
-  std::string output;
-};
+namespace fs = std::filesystem;
 
-Result run(const std::string& args) {
-  const fs::path out = fs::temp_directory_path() / ("lmt-study-test-" + std::to_string(::getpid()) + ".log");
-  const std::string cmd = std::string(LMT_BIN_DIR) + "/lmt-study " + args + " > " + out.string() + " 2>&1";
-  const int rc = std::system(cmd.c_str());
-  std::ifstream in(out);
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  fs::remove(out);
-  return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, text};
+// lmt-study with `args`, stdout and stderr together.
+lmt::testing::CommandResult run(const std::string& args) {
+  const fs::path log = fs::temp_directory_path() / ("lmt-study-test-" + std::to_string(::getpid()) + ".log");
+  const int rc = std::system((lmt::testing::bin("lmt-study").string() + " " + args + " > " + log.string() + " 2>&1").c_str());
+  lmt::testing::CommandResult r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, lmt::testing::read_file(log), ""};
+  fs::remove(log);
+  return r;
 }
 
 fs::path study(const std::string& name) { return lmt::default_deploy_dir() / "studies" / (name + ".json"); }
@@ -43,10 +31,10 @@ struct TempDir {
 
 TEST(LmtStudy, AReducedShippedStudyWritesTheSchemaTheTablesAndTheFigures) {
   TempDir out;
-  const Result r = run("--study " + study("robustness").string() + " --out " + out.path.string() +
+  const auto r = run("--study " + study("robustness").string() + " --out " + out.path.string() +
                        " --seeds 1 --duration 21 --threads 2");
-  ASSERT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("[42/42]"), std::string::npos) << "progress of the 3 x 14 runs";
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_NE(r.out.find("[42/42]"), std::string::npos) << "progress of the 3 x 14 runs";
   const lmt::Json j = lmt::load_json_file(out.path / "study.json");
   EXPECT_EQ(j["laws"].size(), 3u);
   EXPECT_EQ(j["conditions"].size(), 14u);
@@ -63,19 +51,19 @@ TEST(LmtStudy, AReducedShippedStudyWritesTheSchemaTheTablesAndTheFigures) {
 TEST(LmtStudy, BadCommandLinesAndStudyFilesExitTwoNamingTheProblem) {
   TempDir out;
   EXPECT_EQ(run("").status, 2);
-  const Result seeds = run("--study " + study("robustness").string() + " --seeds 0");
+  const auto seeds = run("--study " + study("robustness").string() + " --seeds 0");
   EXPECT_EQ(seeds.status, 2);
-  EXPECT_NE(seeds.output.find("--seeds"), std::string::npos) << seeds.output;
-  const Result dur = run("--study " + study("robustness").string() + " --duration 10");
+  EXPECT_NE(seeds.out.find("--seeds"), std::string::npos) << seeds.out;
+  const auto dur = run("--study " + study("robustness").string() + " --duration 10");
   EXPECT_EQ(dur.status, 2);
-  EXPECT_NE(dur.output.find("steady_from_s"), std::string::npos) << dur.output;
+  EXPECT_NE(dur.out.find("steady_from_s"), std::string::npos) << dur.out;
   const fs::path bad = out.path / "bad.json";
   lmt::Json j = lmt::load_json_file(study("robustness"));
   j["scenario"] = (lmt::default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json").string();
   j["conditions"][1]["plant"]["friction"]["coulomb_nm"] = {-1, 0};
   std::ofstream(bad) << j.dump();
-  const Result file = run("--study " + bad.string() + " --out " + (out.path / "o").string());
+  const auto file = run("--study " + bad.string() + " --out " + (out.path / "o").string());
   EXPECT_EQ(file.status, 2);
-  EXPECT_NE(file.output.find("conditions[1].plant.friction.coulomb_nm"), std::string::npos) << file.output;
+  EXPECT_NE(file.out.find("conditions[1].plant.friction.coulomb_nm"), std::string::npos) << file.out;
   EXPECT_FALSE(fs::exists(out.path / "o" / "study.json"));
 }
