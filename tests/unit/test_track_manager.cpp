@@ -5,8 +5,9 @@
 // a saved track is resumed on the same branch with the same id, or not at all when it is over.
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cmath>
-#include <regex>
+#include <optional>
 #include <string>
 
 #include <spdlog/fmt/fmt.h>
@@ -54,6 +55,17 @@ service::TrackArgs args(const astro::Star& s, std::optional<double> duration_s =
 std::vector<Sample> take(TrackManager& m, TimeNs until, std::size_t max = 100000) {
   bool more = false;
   return m.due(until, max, more);
+}
+
+/// The whole number that follows `prefix` in `text`; nullopt when there is none.
+std::optional<double> number_after(const std::string& text, const std::string& prefix) {
+  const auto at = text.find(prefix);
+  if (at == std::string::npos) return std::nullopt;
+  const std::size_t from = at + prefix.size();
+  std::size_t to = from;
+  while (to < text.size() && std::isdigit(static_cast<unsigned char>(text[to]))) ++to;
+  if (to == from) return std::nullopt;
+  return std::stod(text.substr(from, to - from));
 }
 
 /// What a refused track must leave as it was.
@@ -186,18 +198,19 @@ TEST(TrackManager, EveryRefusalSaysWhyAndLeavesTheCurrentTrackStreaming) {
   // Sets 20-odd minutes from now: an explicit hour is refused with the longest duration that works.
   const std::string sets =
       expect_refused(m, args(equator_at_hour_angle(85.0), 3600.0), at(5), "track.duration_s: target 'equator star' sets below 0 deg");
-  std::smatch mt;
-  ASSERT_TRUE(std::regex_search(sets, mt, std::regex(R"(shorten duration_s to at most (\d+) s)"))) << sets;
-  EXPECT_GT(std::stod(mt[1].str()), 600);
-  EXPECT_LT(std::stod(mt[1].str()), 2400);
+  const auto shorten = number_after(sets, "shorten duration_s to at most ");
+  ASSERT_TRUE(shorten) << sets;
+  EXPECT_GT(*shorten, 600);
+  EXPECT_LT(*shorten, 2400);
 
   // Culminating 0.02 deg from the zenith 300 s from now: the keyhole, with its window and what works.
   const std::string hole =
       expect_refused(m, args(on_meridian(305, 0.02), 600.0), at(5), "the zenith keyhole");
   EXPECT_NE(hole.find("give duration_s at most"), std::string::npos) << hole;
   EXPECT_NE(hole.find("or track it after"), std::string::npos) << hole;
-  ASSERT_TRUE(std::regex_search(hole, mt, std::regex(R"(give duration_s at most (\d+) s)"))) << hole;
-  const double before_hole = std::stod(mt[1].str());
+  const auto before = number_after(hole, "give duration_s at most ");
+  ASSERT_TRUE(before) << hole;
+  const double before_hole = *before;
   EXPECT_GT(before_hole, 200);
   EXPECT_LT(before_hole, 300);
   // The duration it suggests is accepted.
@@ -220,9 +233,9 @@ TEST(TrackManager, NoWrapTurnThatFitsIsRefusedWithTheLongestDurationThatDoes) {
   m.track(args(on_meridian(600, 30.0), 300.0), now0());  // north: far from the range's ends
   take(m, at(1));
   const std::string why = expect_refused(m, args(star, 3600.0), at(1), "no turn of the cable wrap keeps");
-  std::smatch mt;
-  ASSERT_TRUE(std::regex_search(why, mt, std::regex(R"(the longest duration_s any wrap allows is (\d+) s)"))) << why;
-  const double longest = std::stod(mt[1].str());
+  const auto allowed = number_after(why, "the longest duration_s any wrap allows is ");
+  ASSERT_TRUE(allowed) << why;
+  const double longest = *allowed;
   EXPECT_GT(longest, 600);
   EXPECT_LT(longest, 3000);
   EXPECT_NO_THROW(m.track(args(star, longest - 5), at(1)));
