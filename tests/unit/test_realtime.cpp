@@ -1,6 +1,8 @@
 // common/util/histogram: the loop's full latency histogram against sorted samples; buckets tile
-// the axis; snapshot differences are the interval's histogram.
+// the axis; snapshot differences are the interval's histogram. service::apply_realtime.
 #include <gtest/gtest.h>
+#include <pthread.h>
+#include <sched.h>
 
 #include <algorithm>
 #include <cmath>
@@ -8,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include "service/realtime.hpp"
 #include "util/histogram.hpp"
 
 using namespace lmt;
@@ -91,4 +94,46 @@ TEST(LatencyHistogram, AReaderOnAnotherThreadSeesMonotonicCounts) {
   }
   writer.join();
   EXPECT_EQ(h.snapshot().total, 200000u);
+}
+
+// service::apply_realtime: what it cannot do is a warning and normal scheduling, never a failure.
+TEST(Realtime, NothingAskedChangesNothing) {
+  std::string in_force;
+  int policy = -1;
+  std::thread t([&] {
+    in_force = service::apply_realtime({}, "test");
+    sched_param p{};
+    pthread_getschedparam(pthread_self(), &policy, &p);
+  });
+  t.join();
+  EXPECT_EQ(in_force, "normal scheduling");
+  EXPECT_EQ(policy, SCHED_OTHER);
+}
+
+TEST(Realtime, ACpuThatDoesNotExistIsAWarningNotAFailure) {
+  std::string in_force;
+  std::thread t([&] { in_force = service::apply_realtime({.priority = 0, .cpu = CPU_SETSIZE - 1}, "test"); });
+  t.join();
+  EXPECT_EQ(in_force, "normal scheduling");  // not pinned, and said so in the log
+}
+
+TEST(Realtime, SchedFifoWhereItIsPermittedAndOnlyOnTheCallingThread) {
+  std::string in_force;
+  int policy = -1;
+  std::thread t([&] {
+    in_force = service::apply_realtime({.priority = 10}, "test");
+    sched_param p{};
+    pthread_getschedparam(pthread_self(), &policy, &p);
+  });
+  t.join();
+  int mine = -1;
+  sched_param p{};
+  pthread_getschedparam(pthread_self(), &mine, &p);
+  EXPECT_EQ(mine, SCHED_OTHER);  // the caller's thread only
+  if (in_force == "normal scheduling") {
+    EXPECT_EQ(policy, SCHED_OTHER);  // not permitted here: it warned and carried on
+  } else {
+    EXPECT_EQ(in_force, "SCHED_FIFO 10");
+    EXPECT_EQ(policy, SCHED_FIFO);
+  }
 }
