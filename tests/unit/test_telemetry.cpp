@@ -74,7 +74,8 @@ TEST(Schema, EveryIdlStructIsATopicWithItsMembersInOrder) {
   EXPECT_EQ(a.columns(), (std::vector<std::string>{"mount_id", "t_ns", "seq", "q_0", "q_1", "qd_0", "qd_1",
                                                    "tau_applied_0", "tau_applied_1", "braked", "fault", "fault_reason",
                                                    "commands_received", "deadline_misses", "latency_us_p50",
-                                                   "latency_us_p99"}));
+                                                   "latency_us_p99", "latency_us_p999", "latency_us_max",
+                                                   "overruns"}));
   EXPECT_EQ(a.find("t_ns")->kind, Kind::Int);
   EXPECT_EQ(a.find("seq")->kind, Kind::UInt);
   EXPECT_EQ(a.find("q")->kind, Kind::Real);
