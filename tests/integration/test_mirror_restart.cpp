@@ -222,13 +222,16 @@ TEST(MirrorRestart, AKilledControllerResumesItsFocalLengthAndACleanStopDoesNot) 
   st.start("lmt-mirror-controller", mirror_args, "mc3");
   ASSERT_TRUE(st.wait_log("mc3", "had ended")) << st.log("mc3");
   seen.clear();
-  ASSERT_TRUE(wait_status(mw, "STOPPED", 20, &seen)) << joined(seen) << "\n" << st.log("mc3");
+  // It takes the coasting mirror over at the rate it finds, not at the saved 1 m.
+  const auto taken = wait_status(mw, "SETTLING", 20, &seen);
+  ASSERT_TRUE(taken) << joined(seen) << "\n" << st.log("mc3");
+  EXPECT_GT(std::abs(taken->target - 1.0), 0.01) << "the saved target was resumed";
   std::this_thread::sleep_for(std::chrono::seconds(1));
   EXPECT_FALSE(mw.plant().fault);
   EXPECT_EQ(count_events(obs, "recovered"), 1) << obs.event_text();
-  std::printf("after a clean SIGTERM stop: plant coasting without a fault, the next controller did not resume "
-              "(STOPPED, rate %.6f rad/s)\n",
-              mw.plant().omega);
+  std::printf("after a clean SIGTERM stop: plant coasting without a fault, the next controller did not resume the "
+              "saved target (took over at f = %.4f m, rate %.6f rad/s)\n",
+              taken->target, mw.plant().omega);
 }
 
 TEST(MirrorRestart, AStalledControllerRecoversByItself) {
