@@ -156,7 +156,6 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
       interlock_(false),
       metrics_(scenario.metrics),
       h_(scenario.step_s) {
-  log_.start = scenario.start;
   if (scenario.mirror_focal_length_m) mirror_.emplace(env.mirror, *scenario.mirror_focal_length_m);
   if (scenario.limits) {
     const motion::SoftLimits limits(env.telescope.limits);

@@ -144,7 +144,6 @@ class ClosedLoop {
 
  private:
   struct Log : supervisor::Outputs {
-    TimeNs start = 0;
     double t_s = 0;  ///< of the step in progress
     std::vector<AckRecord> acks;
     std::vector<EventRecord> events;
