@@ -3,6 +3,12 @@
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
 #                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON]
+#                   [--mounts ID,ID,...] [--mount-config ID=DIR]
+#
+# A fleet (--mounts lmt1,lmt2): each mount gets its own plant, ephemeris, axis controller and
+# mirror controller (instances named DAEMON@ID: logs/lmt-plant@lmt2.log, pids/, state/, stats/),
+# all on the one domain and keyed by mount id; one lmt-telemetry records them all. Without
+# --mounts the stack is the single mount lmt1 under the plain daemon names.
 #
 # Executables come from $LMT_BIN (default <repo>/build/release/bin). The run directory (default
 # <repo>/run/domain-N) holds logs/<daemon>.log (the previous run's as .log.prev),
@@ -27,6 +33,8 @@ set -euo pipefail
 # Start order; `down` stops them in reverse. The recorder first and last, so that it holds the
 # whole run.
 DAEMONS=(lmt-telemetry lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller)
+# One of these for the whole domain (every mount); the others run once per mount.
+SHARED_DAEMONS=(lmt-telemetry)
 
 # Realtime scheduling (issue 11; tests/bench/README.md has what each lever measured): the plant's
 # step thread at SCHED_FIFO $PLANT_RT_PRIORITY with its memory locked, and every daemon's DDS receive
@@ -47,7 +55,7 @@ PLANT_CPU="${LMT_PLANT_CPU:-}"
 # its SQLite work yields to the loop).
 RECORDER_NICE="${LMT_RECORDER_NICE:-0}"
 
-READY_TIMEOUT_S=30
+READY_TIMEOUT_S="${LMT_READY_TIMEOUT_S:-30}"  # more for a large fleet on a small machine
 STOP_TIMEOUT_S=5
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -64,6 +72,9 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --start UTC      sim time starts at this instant (no scenario; lmt-plant) (up)
   --run-dir DIR    logs/ and pids/ (default <repo>/run/domain-N)
   --without NAME   do not start this daemon (e.g. lmt-telemetry, to measure what it costs) (up)
+  --mounts IDS     a fleet: comma-separated mount ids, each with its own plant, ephemeris and
+                   controllers; one recorder for all (default: the single mount lmt1)  (up)
+  --mount-config ID=DIR  mount ID's daemons take --config DIR (default deploy/config)  (up)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -90,10 +101,12 @@ duration=""
 start=""
 run_dir=""
 without=()
+mounts_arg=""
+mount_configs=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
-    --domain | --mode | --scenario | --duration | --start | --run-dir | --without)
+    --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
   esac
@@ -105,6 +118,8 @@ while [ $# -gt 0 ]; do
     --start) start="$2" ;;
     --run-dir) run_dir="$2" ;;
     --without) without+=("$2") ;;
+    --mounts) mounts_arg="$2" ;;
+    --mount-config) mount_configs+=("$2") ;;
   esac
   shift 2
 done
@@ -147,6 +162,60 @@ telemetry_dir="$run_dir/telemetry"
 state_dir="$run_dir/state"
 stats_dir="$run_dir/stats"
 
+# ---- mounts ------------------------------------------------------------------------------------
+mounts=(lmt1)
+fleet=0
+if [ -n "$mounts_arg" ]; then
+  IFS=, read -r -a mounts <<<"$mounts_arg"
+  fleet=1
+  [ ${#mounts[@]} -gt 0 ] || usage_error "--mounts: no mount id given"
+  seen=","
+  for m in "${mounts[@]}"; do
+    [[ "$m" =~ ^[A-Za-z0-9_.-]{1,64}$ ]] ||
+      usage_error "--mounts: '$m' is not a mount id (1 to 64 of A-Z a-z 0-9 _ . -, comma-separated)"
+    case "$seen" in *",$m,"*) usage_error "--mounts: '$m' is given twice" ;; esac
+    seen="$seen$m,"
+  done
+fi
+declare -A mount_config=()
+for mc in "${mount_configs[@]+"${mount_configs[@]}"}"; do
+  [ "$action" = up ] || usage_error "--mount-config: only with up"
+  id="${mc%%=*}"
+  dir="${mc#*=}"
+  [ "$id" != "$mc" ] && [ -n "$dir" ] || usage_error "--mount-config: '$mc' is not ID=DIR"
+  case " ${mounts[*]} " in *" $id "*) ;; *) usage_error "--mount-config: '$id' is not one of the mounts (${mounts[*]})" ;; esac
+  [ -d "$dir" ] || usage_error "--mount-config: '$dir' (mount $id) is not a directory"
+  mount_config[$id]="$(cd "$dir" && pwd)"
+done
+
+# True when daemon $1 runs once for the whole domain (every mount).
+is_shared() {
+  local s
+  for s in "${SHARED_DAEMONS[@]}"; do [ "$s" = "$1" ] && return 0; done
+  return 1
+}
+
+# The instances to start, in start order: the shared daemons, then each mount's daemons
+# (DAEMON@ID in a fleet, the plain daemon name for the single mount).
+INSTANCES=()
+for name in "${DAEMONS[@]}"; do is_shared "$name" && INSTANCES+=("$name"); done
+for m in "${mounts[@]}"; do
+  for name in "${DAEMONS[@]}"; do
+    is_shared "$name" && continue
+    if [ "$fleet" = 1 ]; then INSTANCES+=("$name@$m"); else INSTANCES+=("$name"); fi
+  done
+done
+# down and status without --mounts: the instances recorded in the run directory, in start order.
+if [ "$fleet" = 0 ] && [ "$action" != up ] && [ -d "$pids_dir" ]; then
+  recorded=()
+  for name in "${DAEMONS[@]}"; do
+    for f in "$pids_dir/$name.pid" "$pids_dir/$name@"*.pid; do
+      [ -f "$f" ] && { f="${f##*/}"; recorded+=("${f%.pid}"); }
+    done
+  done
+  [ ${#recorded[@]} -gt 0 ] && INSTANCES=("${recorded[@]}")
+fi
+
 # ---- processes ---------------------------------------------------------------------------------
 # Milliseconds on the wall clock (for the timeouts; $SECONDS counts whole seconds only).
 now_ms() {
@@ -166,10 +235,11 @@ alive() {
   [ -n "$state" ] && [ "$state" != Z ]
 }
 
-# True when process $2 is alive and is daemon $1: one word of its command line (argv[0], or the
-# script an interpreter runs) is the daemon's path. A recycled pid is not taken for the daemon.
+# True when process $2 is alive and is daemon $1 (or its instance $1@ID): one word of its command
+# line (argv[0], or the script an interpreter runs) is the daemon's path. A recycled pid is not
+# taken for the daemon.
 is_daemon() {
-  local name="$1" pid="$2" word
+  local name="${1%%@*}" pid="$2" word
   alive "$pid" || return 1
   while IFS= read -r -d '' word; do
     [ "${word##*/}" = "$name" ] && return 0
@@ -267,7 +337,7 @@ up_failed() {
 
 do_up() {
   local name pid
-  for name in "${DAEMONS[@]}"; do
+  for name in "${INSTANCES[@]}"; do
     pid="$(running_pid "$name")"
     if [ -n "$pid" ]; then
       echo "stack.sh: a stack is already up in $run_dir ($name, pid $pid);" \
@@ -289,16 +359,23 @@ do_up() {
   [ -n "$duration" ] && args+=(--duration "$duration")
 
   trap 'up_failed "interrupted"' INT TERM
-  local log
-  for name in "${DAEMONS[@]}"; do
-    log="$logs_dir/$name.log"
+  local log inst mount
+  for inst in "${INSTANCES[@]}"; do
+    name="${inst%%@*}"
+    mount="${inst#*@}"
+    [ "$mount" = "$inst" ] && mount="${mounts[0]}"
+    log="$logs_dir/$inst.log"
     [ -f "$log" ] && mv -f "$log" "$log.prev"
     # setsid without -f execs in place (we are not a process group leader): $! is the daemon.
     local -a extra=()
-    [ "$name" = lmt-plant ] && [ -n "$start" ] && extra=(--start "$start")
-    [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
+    if ! is_shared "$name"; then
+      extra+=(--mount-id "$mount")
+      [ -n "${mount_config[$mount]:-}" ] && extra+=(--config "${mount_config[$mount]}")
+    fi
+    [ "$name" = lmt-plant ] && [ -n "$start" ] && extra+=(--start "$start")
+    [ "$name" = lmt-telemetry ] && extra+=(--dir "$telemetry_dir")
     # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
-    [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/lmt-plant.json")
+    [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/$inst.json")
     [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
       extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
     # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
@@ -306,10 +383,10 @@ do_up() {
     [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
     # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
     # restart of either (state/).
-    [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
-    [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/lmt-ephemeris.json")
+    [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/$inst.json")
+    [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/$inst.json")
     [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
-      extra+=(--state-file "$state_dir/lmt-mirror-controller.json")
+      extra+=(--state-file "$state_dir/$inst.json")
     local -a prefix=()
     if [ "$mode" = realtime ] && [ "$RT_CONTROLLERS" != 0 ] &&
       { [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; }; then
@@ -323,16 +400,16 @@ do_up() {
     [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
     setsid ${prefix[@]+"${prefix[@]}"} "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
-    echo "$pid" >"$pids_dir/$name.pid"
-    started+=("$name")
-    echo "stack.sh: started $name (pid $pid), log $log"
+    echo "$pid" >"$pids_dir/$inst.pid"
+    started+=("$inst")
+    echo "stack.sh: started $inst (pid $pid), log $log"
   done
 
   # Every daemon logs a line with the word "ready" when it is up.
   local deadline=$(($(now_ms) + READY_TIMEOUT_S * 1000)) pending
   while :; do
     pending=()
-    for name in "${DAEMONS[@]}"; do
+    for name in "${INSTANCES[@]}"; do
       pid="$(recorded_pid "$name")"
       if grep -qw ready "$logs_dir/$name.log" 2>/dev/null; then continue; fi
       alive "$pid" || up_failed "$name (pid $pid) exited (status $(exit_status "$pid")) before it was ready"
@@ -344,31 +421,34 @@ do_up() {
   done
   echo "stack.sh: every daemon is ready; waiting for the controller's status"
 
-  # The controller publishes its status and the plant its state, and the controller has answered
-  # the plant's states (controller_steps > 0): the two are matched and the loop runs.
-  local out err
+  # For each mount: the controller publishes its status and the plant its state, and the
+  # controller has answered the plant's states (controller_steps > 0): the two are matched and
+  # the loop runs.
+  local out err m
   out="$(mktemp)"
   err="$(mktemp)"
-  while :; do
-    for name in "${DAEMONS[@]}"; do
-      pid="$(recorded_pid "$name")"
-      alive "$pid" || { rm -f "$out" "$err"; up_failed "$name (pid $pid) exited (status $(exit_status "$pid"))"; }
+  for m in "${mounts[@]}"; do
+    while :; do
+      for name in "${INSTANCES[@]}"; do
+        pid="$(recorded_pid "$name")"
+        alive "$pid" || { rm -f "$out" "$err"; up_failed "$name (pid $pid) exited (status $(exit_status "$pid"))"; }
+      done
+      if "$bin/lmtctl" --domain "$domain" --mount-id "$m" status --json --timeout 2 >"$out" 2>"$err" && [ -s "$out" ] &&
+        ! grep -q '"t_s":null' "$out" && grep -Eq '"controller_steps":[1-9]' "$out"; then
+        break
+      fi
+      if [ "$(now_ms)" -ge "$deadline" ]; then
+        echo "---- lmtctl status (mount $m):" >&2
+        cat "$out" "$err" >&2
+        rm -f "$out" "$err"
+        up_failed "within ${READY_TIMEOUT_S} s, no controller status of mount $m showing the plant's state and the controller's steps"
+      fi
+      sleep 0.2
     done
-    if "$bin/lmtctl" --domain "$domain" status --json --timeout 2 >"$out" 2>"$err" && [ -s "$out" ] &&
-      ! grep -q '"t_s":null' "$out" && grep -Eq '"controller_steps":[1-9]' "$out"; then
-      break
-    fi
-    if [ "$(now_ms)" -ge "$deadline" ]; then
-      echo "---- lmtctl status:" >&2
-      cat "$out" "$err" >&2
-      rm -f "$out" "$err"
-      up_failed "within ${READY_TIMEOUT_S} s, no controller status showing the plant's state and the controller's steps"
-    fi
-    sleep 0.2
   done
   rm -f "$out" "$err"
   trap - INT TERM
-  echo "stack.sh: stack up on domain $domain (mode $mode), run dir $run_dir"
+  echo "stack.sh: stack up on domain $domain (mode $mode, mounts ${mounts[*]}), run dir $run_dir"
 }
 
 do_down() {
@@ -376,22 +456,22 @@ do_down() {
     echo "stack.sh: nothing recorded in $run_dir; nothing to stop"
     return 0
   fi
-  stop_daemons "${DAEMONS[@]}"
+  stop_daemons "${INSTANCES[@]}"
   echo "stack.sh: down (domain $domain, run dir $run_dir)"
 }
 
 do_status() {
   local name pid all=0
   echo "stack on domain $domain, run dir $run_dir"
-  for name in "${DAEMONS[@]}"; do
+  for name in "${INSTANCES[@]}"; do
     pid="$(recorded_pid "$name")"
     if [ -n "$pid" ] && is_daemon "$name" "$pid"; then
-      printf '  %-22s running  pid %s\n' "$name" "$pid"
+      printf '  %-28s running  pid %s\n' "$name" "$pid"
     elif [ -n "$pid" ]; then
-      printf '  %-22s not running (stale pid file: %s)\n' "$name" "$pid"
+      printf '  %-28s not running (stale pid file: %s)\n' "$name" "$pid"
       all=3
     else
-      printf '  %-22s not running\n' "$name"
+      printf '  %-28s not running\n' "$name"
       all=3
     fi
   done

@@ -138,3 +138,9 @@ if(LMT_FUZZ)
            ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus)
   set_tests_properties(fuzz_inputs_short PROPERTIES LABELS fuzz TIMEOUT 300)
 endif()
+
+# deploy/stack.sh up --mounts (domain 83). Issue 15.
+if(NOT LMT_SANITIZE)
+  add_test(NAME fleet_stack_sh COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/fleet_stack_sh.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+  set_tests_properties(fleet_stack_sh PROPERTIES LABELS integration TIMEOUT 120 RUN_SERIAL TRUE)
+endif()

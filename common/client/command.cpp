@@ -20,8 +20,9 @@ const char* const kUsage =
     "  --command-id ID    send the command under this id (default: host-pid-monotonic_ns-counter)\n"
     "  --log-level L      trace, debug, info, warn, error, critical, off (default warn)\n"
     "commands:\n"
-    "  status [--watch]                        ControllerStatus + latest AxisState and SimClock;\n"
-    "                                          --watch: once per second until SIGINT/SIGTERM\n"
+    "  status [--watch] [--all]                ControllerStatus + latest AxisState and SimClock;\n"
+    "                                          --watch: once per second until SIGINT/SIGTERM;\n"
+    "                                          --all: one row per mount seen on the domain\n"
     "  track --star NAME [--duration S]        track a catalogue star        (lmt-ephemeris)\n"
     "  track --ra DEG --dec DEG [--duration S] track ICRS coordinates        (lmt-ephemeris)\n"
     "  slew --az DEG --alt DEG                 slew to a fixed az/alt        (lmt-axis-controller)\n"
@@ -73,6 +74,7 @@ std::vector<CommandLine::Flag> all_flags() {
           {"command-id", "ID", "command id"},
           {"log-level", "L", "log level (default warn)"},
           {"watch", "", "status: print once per second", false},
+          {"all", "", "status: every mount on the domain, one row each", false},
           {"star", "NAME", "track: catalogue star"},
           {"ra", "DEG", "track: right ascension"},
           {"dec", "DEG", "track: declination"},
@@ -112,7 +114,8 @@ Plan make_plan(const CommandLine& cli) {
 
   std::vector<std::string> own_flags;
   std::size_t n_words = 1;
-  if (c == "status" || c == "events") own_flags = {"watch"};
+  if (c == "status") own_flags = {"watch", "all"};
+  else if (c == "events") own_flags = {"watch"};
   else if (c == "track") own_flags = {"star", "ra", "dec", "duration"};
   else if (c == "slew") own_flags = {"az", "alt"};
   else if (c == "controller") n_words = 2;
@@ -139,6 +142,8 @@ Plan make_plan(const CommandLine& cli) {
 
   if (c == "status" || c == "events") {
     plan.watch = cli.flag("watch");
+    plan.all = c == "status" && cli.flag("all");
+    if (plan.all && cli.has("mount-id")) throw ConfigError("status --all: every mount is shown; --mount-id does not apply");
   } else if (c == "wait") {
     if (words[1] != "on-target") throw ConfigError("wait: '" + words[1] + "' is not one of: on-target");
   } else if (c == "track") {

@@ -40,6 +40,7 @@ struct Plan {
   std::string command;  ///< status | wait | events | an OperatorCommand name
   OJson args = OJson::object();
   bool watch = false;
+  bool all = false;  ///< status --all: every mount seen on the domain
 };
 
 /// Every flag lmtctl knows (global and per command).

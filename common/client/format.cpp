@@ -183,6 +183,39 @@ std::string status_print(const Snapshot& m, const Options& o) {
   return o.json ? status_json(m, o.mount_id).dump() + "\n" : status_text(m, o.mount_id);
 }
 
+OJson fleet_json(const Fleet& f) {
+  OJson j;
+  j["mounts"] = OJson::array();
+  for (const auto& [id, snap] : f) j["mounts"].push_back(status_json(snap, id));
+  j["count"] = f.size();
+  return j;
+}
+
+std::string fleet_text(const Fleet& f) {
+  std::string o;
+  appendf(o, "%-12s %-9s %-9s %-14s %11s %10s %10s %10s %-3s %-10s %10s %7s\n", "mount", "mode", "law", "target",
+          "az [deg]", "alt [deg]", "err az\"", "err alt\"", "on", "fault", "steps", "misses");
+  for (const auto& [id, m] : f) {
+    const StatusView& s = *m.status;
+    const AxisView* a = m.axis ? &*m.axis : nullptr;
+    const double* q = a ? a->q : s.q;
+    const bool plant_fault = a && a->fault;
+    const char* fault = s.mode == kModeFault || s.fault ? fault_code_name(s.fault_code)
+                        : plant_fault                   ? fault_code_name(a->fault_code)
+                                                        : "-";
+    appendf(o, "%-12s %-9s %-9s %-14s %11.5f %10.5f %10.3f %10.3f %-3s %-10s %10s %7s%s\n", id.c_str(),
+            mode_name(s.mode), s.controller.empty() ? "-" : s.controller.c_str(),
+            s.target.empty() ? "-" : s.target.c_str(), wrap360(q[0] * kRadToDeg), q[1] * kRadToDeg, s.err_arcsec[0],
+            s.err_arcsec[1], s.on_target ? "yes" : "no", fault,
+            a ? std::to_string(a->seq).c_str() : "-", a ? std::to_string(a->deadline_misses).c_str() : "-",
+            m.status_age_s > 2.0 ? "  (stale)" : "");
+  }
+  if (f.empty()) appendf(o, "(no mount)\n");
+  return o;
+}
+
+std::string fleet_print(const Fleet& f, bool json) { return json ? fleet_json(f).dump() + "\n" : fleet_text(f); }
+
 std::string on_target_text(const StatusView& s, const std::string& mount_id) {
   std::string o;
   appendf(o, "mount %s on target (%s, err %.3f\", %.3f\")\n", mount_id.c_str(), mode_name(s.mode), s.err_arcsec[0],
@@ -198,10 +231,14 @@ std::string not_on_target_message(const StatusView& s, const Options& opts) {
   return o;
 }
 
-std::string no_status_message(const Options& opts) {
+std::string no_status_message(const Options& opts, bool all) {
   std::string o;
-  appendf(o, "lmtctl: no ControllerStatus from mount '%s' on domain %d within %s s (is lmt-axis-controller running?)\n",
-          opts.mount_id.c_str(), opts.domain, num(opts.timeout_s).c_str());
+  if (all)
+    appendf(o, "lmtctl: no ControllerStatus from any mount on domain %d within %s s (is lmt-axis-controller running?)\n",
+            opts.domain, num(opts.timeout_s).c_str());
+  else
+    appendf(o, "lmtctl: no ControllerStatus from mount '%s' on domain %d within %s s (is lmt-axis-controller running?)\n",
+            opts.mount_id.c_str(), opts.domain, num(opts.timeout_s).c_str());
   return o;
 }
 

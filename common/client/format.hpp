@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "client/command.hpp"
 #include "util/time.hpp"
@@ -83,10 +85,21 @@ std::string status_text(const Snapshot& m, const std::string& mount_id);
 /// One print of `status`: JSON on one line, or the text.
 std::string status_print(const Snapshot& m, const Options& o);
 
+/// status --all: every mount seen on the domain, in mount-id order (each Snapshot has a status).
+using Fleet = std::vector<std::pair<std::string, Snapshot>>;
+/// {"mounts": [status_json of each mount], "count": N}.
+OJson fleet_json(const Fleet& f);
+/// A table for a person: a header and one row per mount (mode, law, target, q, error, on target,
+/// fault, the plant's steps and deadline misses).
+std::string fleet_text(const Fleet& f);
+/// One print of `status --all`: JSON on one line, or the table.
+std::string fleet_print(const Fleet& f, bool json);
+
 /// wait on-target: the success line, and the message (stderr) when the timeout ran out.
 std::string on_target_text(const StatusView& s, const std::string& mount_id);
 std::string not_on_target_message(const StatusView& s, const Options& o);
-std::string no_status_message(const Options& o);
+/// No status within --timeout: from the mount, or (all) from any mount on the domain.
+std::string no_status_message(const Options& o, bool all = false);
 
 /// One Event.
 struct EventView {

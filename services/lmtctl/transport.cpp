@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <optional>
 #include <string>
 #include <utility>
@@ -86,12 +87,24 @@ class Waiter {
 };
 
 // ------------------------------------------------------------------------------------------------
-// Status: the mount's ControllerStatus, latest AxisState and SimClock (copied out of the loans).
+// Status: the mount's ControllerStatus, latest AxisState and SimClock (copied out of the loans);
+// with `all`, those of every mount seen on the domain.
+
+/// What arrived from one mount.
+struct MountSeen {
+  std::optional<client::StatusView> status;
+  std::optional<client::AxisView> axis;
+  std::optional<client::ClockView> clock;
+  std::optional<client::MirrorView> mirror;
+  std::int64_t status_rx_ns = 0, first_status_rx_ns = 0;
+  std::size_t status_count = 0;
+};
 
 class StatusMonitor {
  public:
-  explicit StatusMonitor(Context& ctx)
-      : ctx_(ctx),
+  explicit StatusMonitor(Context& ctx, bool all = false)
+      : all_(all),
+        ctx_(ctx),
         status_reader_(ctx.bus.participant, ctx.bus.controller_status, dds::qos::status()),
         axis_reader_(ctx.bus.participant, ctx.bus.axis_state, dds::qos::axis_state(false)),  // no deadline
         clock_reader_(ctx.bus.participant, ctx.bus.sim_clock, dds::qos::sim_clock()),
@@ -101,12 +114,14 @@ class StatusMonitor {
     waiter_.attach(status_ready_, 1);  // AxisState (1 kHz) is taken when we look, not waited on
   }
 
-  /// Takes everything that arrived; returns how many new ControllerStatus samples of the mount.
+  /// Takes everything that arrived; returns how many new ControllerStatus samples of the mount
+  /// (with `all`: of every mount).
   std::size_t poll() {
-    const std::string& id = ctx_.opts.mount_id;
     std::size_t n = 0;
+    const std::int64_t now = Clock::monotonic_ns();
     status_reader_.take_each([&](const lmt_ControllerStatus& s) {
-      if (s.mount_id == nullptr || id != s.mount_id) return;
+      MountSeen* seen = mount(s.mount_id);
+      if (seen == nullptr) return;
       client::StatusView v;
       v.t_ns = s.t_ns;
       v.mode = static_cast<int>(s.mode);
@@ -128,16 +143,15 @@ class StatusMonitor {
       v.offset_arcsec[1] = s.offset_arcsec[1];
       v.steps = s.steps;
       v.switches = s.switches;
-      status = std::move(v);
+      seen->status = std::move(v);
+      seen->status_rx_ns = now;
+      if (seen->first_status_rx_ns == 0) seen->first_status_rx_ns = now;
+      ++seen->status_count;
       ++n;
     });
-    if (n > 0) {
-      status_rx_ns = Clock::monotonic_ns();
-      if (first_status_rx_ns == 0) first_status_rx_ns = status_rx_ns;
-      status_count += n;
-    }
     axis_reader_.take_each([&](const lmt_AxisState& s) {
-      if (s.mount_id == nullptr || id != s.mount_id) return;
+      MountSeen* seen = mount(s.mount_id);
+      if (seen == nullptr) return;
       client::AxisView v;
       v.t_ns = s.t_ns;
       v.seq = s.seq;
@@ -156,15 +170,15 @@ class StatusMonitor {
       v.latency_us_max = s.latency_us_max;
       v.overruns = s.overruns;
       v.fault_code = static_cast<int>(s.fault_code);
-      axis = std::move(v);  // samples come oldest first: the last one is the latest
+      seen->axis = std::move(v);  // samples come oldest first: the last one is the latest
     });
     clock_reader_.take_each([&](const lmt_SimClock& s) {
-      if (s.mount_id == nullptr || id != s.mount_id) return;
-      clock = client::ClockView{s.t_ns, s.step, s.step_s};
+      if (MountSeen* seen = mount(s.mount_id)) seen->clock = client::ClockView{s.t_ns, s.step, s.step_s};
     });
     mirror_reader_.take_each([&](const lmt_MirrorStatus& s) {
-      if (s.mount_id == nullptr || id != s.mount_id) return;
-      mirror = client::MirrorView{static_cast<int>(s.state), s.omega_rad_s,        s.omega_ref_rad_s,
+      MountSeen* seen = mount(s.mount_id);
+      if (seen == nullptr) return;
+      seen->mirror = client::MirrorView{static_cast<int>(s.state), s.omega_rad_s,        s.omega_ref_rad_s,
                           s.focal_length_m,        s.focal_length_target_m, s.focal_error_um,
                           s.depth_of_focus_um,     s.ready,                 s.fault,
                           str_or_empty(s.fault_reason)};
@@ -176,13 +190,15 @@ class StatusMonitor {
   /// SimClock up to 1 s more (never past the deadline). False: no status (or interrupted).
   bool wait_first(std::int64_t deadline) {
     poll();
-    while (!status && !ctx_.stopped() && Clock::monotonic_ns() < deadline) {
+    while (!any_status() && !ctx_.stopped() && Clock::monotonic_ns() < deadline) {
       waiter_.wait(deadline, std::chrono::milliseconds(100));
       poll();
     }
-    if (!status) return false;
+    if (!any_status()) return false;
+    // With `all`, the whole second: the other mounts' participants are discovered meanwhile, and
+    // their transient-local status arrives with them.
     const std::int64_t extra = std::min(deadline, Clock::monotonic_ns() + 1000 * kMs);
-    while ((!axis || !clock) && !ctx_.stopped() && Clock::monotonic_ns() < extra) {
+    while ((all_ || !me_.axis || !me_.clock) && !ctx_.stopped() && Clock::monotonic_ns() < extra) {
       waiter_.wait(extra, std::chrono::milliseconds(10));
       poll();
     }
@@ -202,19 +218,41 @@ class StatusMonitor {
     poll();
   }
 
-  double status_age_s() const { return static_cast<double>(Clock::monotonic_ns() - status_rx_ns) / 1e9; }
-
   /// What one status print shows, as of now.
-  client::Snapshot snapshot() const { return {status, axis, clock, mirror, status_age_s()}; }
+  client::Snapshot snapshot() const { return snapshot_of(me_); }
 
-  std::optional<client::StatusView> status;
-  std::optional<client::AxisView> axis;
-  std::optional<client::ClockView> clock;
-  std::optional<client::MirrorView> mirror;
-  std::int64_t status_rx_ns = 0, first_status_rx_ns = 0;
-  std::size_t status_count = 0;
+  /// status --all: every mount with a ControllerStatus, in mount-id order.
+  client::Fleet fleet() const {
+    client::Fleet f;
+    for (const auto& [id, seen] : mounts_)
+      if (seen.status) f.emplace_back(id, snapshot_of(seen));
+    return f;
+  }
+
+  /// The addressed mount (--mount-id), and, with `all`, whether any mount has a status yet.
+  const MountSeen& me() const { return me_; }
+  bool any_status() const {
+    if (me_.status) return true;
+    for (const auto& [id, seen] : mounts_)
+      if (seen.status) return true;
+    return false;
+  }
 
  private:
+  static client::Snapshot snapshot_of(const MountSeen& m) {
+    const double age = static_cast<double>(Clock::monotonic_ns() - m.status_rx_ns) / 1e9;
+    return {m.status, m.axis, m.clock, m.mirror, age};
+  }
+  /// Where a sample of `id` goes: the addressed mount's, with `all` any mount's, else nowhere.
+  MountSeen* mount(const char* id) {
+    if (id == nullptr) return nullptr;
+    if (!all_) return ctx_.opts.mount_id == id ? &me_ : nullptr;
+    return &mounts_[id];
+  }
+
+  bool all_;
+  MountSeen me_;                            ///< the addressed mount (not with `all`)
+  std::map<std::string, MountSeen> mounts_;  ///< with `all`: every mount seen
   Context& ctx_;
   dds::Reader<lmt_ControllerStatus> status_reader_;
   dds::Reader<lmt_AxisState> axis_reader_;
@@ -224,15 +262,18 @@ class StatusMonitor {
   Waiter waiter_;
 };
 
-int run_status(Context& ctx, bool watch) {
-  StatusMonitor m(ctx);
+int run_status(Context& ctx, bool watch, bool all) {
+  StatusMonitor m(ctx, all);
   if (!m.wait_first(Clock::monotonic_ns() + ctx.timeout_ns())) {
     if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
-    err(client::no_status_message(ctx.opts));
+    err(client::no_status_message(ctx.opts, all));
     return kExitNothing;
   }
   if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
-  out(client::status_print(m.snapshot(), ctx.opts));
+  const auto print = [&] {
+    out(all ? client::fleet_print(m.fleet(), ctx.opts.json) : client::status_print(m.snapshot(), ctx.opts));
+  };
+  print();
   if (!watch) return kExitOk;
   std::int64_t next = Clock::monotonic_ns();
   for (;;) {
@@ -240,7 +281,7 @@ int run_status(Context& ctx, bool watch) {
     m.sleep_until(next);
     if (ctx.stopped()) return kExitOk;
     if (!ctx.opts.json) out("\n");
-    out(client::status_print(m.snapshot(), ctx.opts));
+    print();
   }
 }
 
@@ -259,13 +300,14 @@ int run_wait_on_target(Context& ctx) {
   for (;;) {
     if (ctx.stopped()) return kExitInterrupted;
     const auto now = Clock::monotonic_ns();
-    if (m.status->on_target && (m.status_count >= 2 || now - m.first_status_rx_ns >= confirm_ns)) {
+    const MountSeen& me = m.me();
+    if (me.status->on_target && (me.status_count >= 2 || now - me.first_status_rx_ns >= confirm_ns)) {
       out(ctx.opts.json ? client::status_json(m.snapshot(), ctx.opts.mount_id).dump() + "\n"
-                        : client::on_target_text(*m.status, ctx.opts.mount_id));
+                        : client::on_target_text(*me.status, ctx.opts.mount_id));
       return kExitOk;
     }
     if (now >= deadline) {
-      err(client::not_on_target_message(*m.status, ctx.opts));
+      err(client::not_on_target_message(*me.status, ctx.opts));
       return kExitNothing;
     }
     m.wait_status(deadline, std::chrono::milliseconds(50));
@@ -416,7 +458,7 @@ int run_command(Context& ctx, const Plan& plan) {
 
 int execute(const Plan& plan, const Options& o, service::ShutdownSignal& shutdown) {
   Context ctx(o, shutdown);
-  if (plan.command == "status") return run_status(ctx, plan.watch);
+  if (plan.command == "status") return run_status(ctx, plan.watch, plan.all);
   if (plan.command == "wait") return run_wait_on_target(ctx);
   if (plan.command == "events") return run_events(ctx, plan.watch);
   return run_command(ctx, plan);

@@ -3,6 +3,7 @@
 // text and as --json, from the samples' views.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
@@ -69,6 +70,9 @@ TEST(LmtctlCommand, EachCommandBecomesItsNameAndJsonArguments) {
   }
   EXPECT_TRUE(plan({"status", "--watch"}).watch);
   EXPECT_TRUE(plan({"events", "--watch"}).watch);
+  EXPECT_TRUE(plan({"status", "--all"}).all);
+  EXPECT_TRUE(plan({"status", "--all", "--watch"}).watch);
+  EXPECT_FALSE(plan({"status"}).all);
 }
 
 TEST(LmtctlCommand, GlobalFlagsGoAnywhereAndHaveDefaults) {
@@ -126,6 +130,8 @@ TEST(LmtctlCommand, BadCommandLinesAreRefusedNamingTheFlagOrWord) {
       {{"--domain", "231", "status"}, "--domain"},
       {{"--mount-id", "", "status"}, "--mount-id: 1 to 64 characters"},
       {{"--command-id", "", "status"}, "--command-id: must not be empty"},
+      {{"--mount-id", "lmt2", "status", "--all"}, "status --all: every mount is shown; --mount-id does not apply"},
+      {{"events", "--all"}, "--all is not a flag of 'events'"},
   };
   for (const auto& [words, needle] : cases) {
     const std::string what = refusal(words);
@@ -281,6 +287,37 @@ TEST(LmtctlFormat, StatusTextForAPerson) {
   const std::string line = status_print(tracking_snapshot(), o);
   EXPECT_EQ(line.back(), '\n');
   EXPECT_EQ(OJson::parse(line), status_json(tracking_snapshot(), "lmt1"));
+}
+
+TEST(LmtctlFormat, StatusAllHasOneRowAndOneObjectPerMount) {
+  Snapshot a = tracking_snapshot();
+  Snapshot b = tracking_snapshot();
+  b.status->mode = kModeFault;
+  b.status->fault = true;
+  b.status->fault_code = 2;  // ESTOP
+  b.status->on_target = false;
+  b.axis->seq = 777;
+  const Fleet f = {{"lmt1", a}, {"lmt2", b}};
+  const OJson j = fleet_json(f);
+  ASSERT_EQ(j["count"], 2);
+  ASSERT_EQ(j["mounts"].size(), 2u);
+  EXPECT_EQ(j["mounts"][0], status_json(a, "lmt1"));
+  EXPECT_EQ(j["mounts"][1], status_json(b, "lmt2"));
+  EXPECT_EQ(j["mounts"][1]["mode"], "FAULT");
+  const std::string line = fleet_print(f, true);
+  EXPECT_EQ(line.back(), '\n');
+  EXPECT_EQ(OJson::parse(line), j);
+
+  const std::string t = fleet_text(f);
+  EXPECT_EQ(std::count(t.begin(), t.end(), '\n'), 3) << t;  // the header and two rows
+  EXPECT_EQ(t.rfind("mount ", 0), 0u) << t;
+  const auto row2 = t.find("\nlmt2 ");
+  ASSERT_NE(row2, std::string::npos) << t;
+  EXPECT_NE(t.find("TRACKING"), std::string::npos) << t;
+  EXPECT_NE(t.find("FAULT", row2), std::string::npos) << t;
+  EXPECT_NE(t.find("ESTOP", row2), std::string::npos) << t;
+  EXPECT_NE(t.find(" 777 ", row2), std::string::npos) << t;
+  EXPECT_EQ(fleet_text({}), std::string("mount        mode      law       target            az [deg]  alt [deg]    err az\"   err alt\" on  fault           steps  misses\n(no mount)\n"));
 }
 
 TEST(LmtctlFormat, WaitEventsAndAcks) {
