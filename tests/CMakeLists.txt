@@ -139,8 +139,25 @@ if(LMT_FUZZ)
   set_tests_properties(fuzz_inputs_short PROPERTIES LABELS fuzz TIMEOUT 300)
 endif()
 
+# A fleet: two mounts on one domain, each its own daemons, one recorder (domains 81-82); and
 # deploy/stack.sh up --mounts (domain 83). Issue 15.
 if(NOT LMT_SANITIZE)
+  add_executable(test_fleet integration/test_fleet.cpp)
+  target_link_libraries(test_fleet PRIVATE lmt_simulation lmt_telemetry lmt_service GTest::gtest_main)
+  target_compile_definitions(test_fleet PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_fleet lmt-plant lmt-ephemeris lmt-axis-controller lmt-telemetry lmt-report lmt-sim lmtctl)
+  gtest_discover_tests(test_fleet PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
   add_test(NAME fleet_stack_sh COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/fleet_stack_sh.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
   set_tests_properties(fleet_stack_sh PROPERTIES LABELS integration TIMEOUT 120 RUN_SERIAL TRUE)
+endif()
+
+# The stack across three hosts as network namespaces (root; tests/integration/netns): lockstep,
+# loss, shaping and a partition on the links. Its own domain inside the namespaces. Issue 15.
+if(NOT LMT_SANITIZE)
+  add_executable(test_netns integration/netns/test_netns.cpp)
+  target_link_libraries(test_netns PRIVATE lmt_simulation lmt_telemetry lmt_service GTest::gtest_main)
+  target_compile_definitions(test_netns PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+                             LMT_NETNS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/integration/netns")
+  add_dependencies(test_netns lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmt-telemetry lmtctl)
+  gtest_discover_tests(test_netns PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 endif()

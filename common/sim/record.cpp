@@ -238,7 +238,7 @@ Record::Record(const fs::path& db, RecordOptions options) : path_(db) {
 
   // The mount: the only one with AxisState rows, unless named.
   {
-    Statement s = db_->prepare("SELECT DISTINCT mount_id FROM AxisState");
+    Statement s = db_->prepare("SELECT DISTINCT mount_id FROM AxisState ORDER BY mount_id");
     std::vector<std::string> mounts;
     while (s.step()) mounts.push_back(text(s.get(), 0));
     if (mounts.empty()) throw TelemetryError(db.string() + ": no AxisState rows: the record holds no control step");

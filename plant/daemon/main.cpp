@@ -31,6 +31,7 @@
 #include "service/bus.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/mount_writers.hpp"
 #include "service/loop_stats.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
@@ -96,6 +97,8 @@ class PlantDaemon {
             .deadline_missed = {},
             .liveliness_changed =
                 [this](const dds_liveliness_changed_status_t& st) {
+                  // Only this mount's controller: the status counts every mount's (a fleet).
+                  if (!command_writers_.changed(st)) return;
                   if (st.not_alive_count_change > 0)
                     events_.warning("controller_lost",
                                     fmt::format("an AxisCommand writer lost its liveliness (500 ms): {} alive, {} not "
@@ -385,7 +388,9 @@ class PlantDaemon {
       while (!(answered && mirror_answered) && !shutdown_.stop_requested()) {
         waitset_.wait(std::chrono::milliseconds(200));
         command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
-          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq != k) return;
+          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id) return;
+          command_writers_.wrote(info.publication_handle);
+          if (c.seq != k) return;
           ++commands_;
           record_latency(k, c.seq, info);
           if (valid(c)) apply(c);
@@ -461,7 +466,9 @@ class PlantDaemon {
       bool answered = false;
       for (;;) {
         command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
-          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq > k) return;
+          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id) return;
+          command_writers_.wrote(info.publication_handle);
+          if (c.seq > k) return;
           ++commands_;
           record_latency(k, c.seq, info);
           if (!valid(c) || c.seq < applied_seq) return;
@@ -526,6 +533,7 @@ class PlantDaemon {
   service::EventPort events_;              ///< before the listener that publishes through it
   dds::Writer<lmt_AxisState> state_writer_;
   dds::Writer<lmt_SimClock> clock_writer_;
+  service::MountWriters command_writers_;  ///< this mount's AxisCommand writers (liveliness); before the listener
   dds::Listener command_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_AxisCommand> command_reader_;
   mirror::MirrorDrive mirror_;

@@ -16,6 +16,7 @@
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/mount_writers.hpp"
 #include "sim/simulation.hpp"
 #include "supervisor/axis_supervisor.hpp"
 
@@ -52,7 +53,7 @@ class AxisControllerDaemon : public sv::Outputs {
                 },
             .liveliness_changed =
                 [this](const dds_liveliness_changed_status_t& st) {
-                  plant_alive_ = static_cast<int>(st.alive_count);  // handled by the control thread
+                  plant_writers_.changed(st);  // this mount's plant only; the control thread reads it
                 },
             .publication_matched = {},
             .subscription_matched = {},
@@ -100,15 +101,17 @@ class AxisControllerDaemon : public sv::Outputs {
       // a scenario references wait in the reader until the first AxisState has told the time.
       if (scenario_ || seen_state_) take_references();
       commands_.poll();
-      state_reader_.take_each([&](const lmt_AxisState& s) {
-        if (s.mount_id != nullptr && opts_.mount_id == s.mount_id) pending.push_back(measured(s));
+      state_reader_.take_each_with_info([&](const lmt_AxisState& s, const dds_sample_info_t& info) {
+        if (s.mount_id == nullptr || opts_.mount_id != s.mount_id) return;
+        plant_writers_.wrote(info.publication_handle);
+        pending.push_back(measured(s));
       });
       // Lockstep answers every state in order; realtime answers only the newest (older answers
       // would be stale by the time they arrive).
       if (!lockstep_ && pending.size() > 1) pending.erase(pending.begin(), pending.end() - 1);
       for (const auto& s : pending) answer(s);
       pending.clear();
-      supervisor_.plant_liveliness(plant_alive_.load());
+      supervisor_.plant_liveliness(plant_writers_.alive());
     }
     status(supervisor_.status());
     lmt_AxisCommand key{};
@@ -236,7 +239,7 @@ class AxisControllerDaemon : public sv::Outputs {
   service::Bus bus_;
   Clock clock_;
   service::EventPort events_;
-  std::atomic<int> plant_alive_{0};                      ///< AxisState writers alive (from the listener, a DDS thread)
+  service::MountWriters plant_writers_;  ///< this mount's AxisState writers alive (listener: a DDS thread)
   std::atomic<std::uint32_t> state_deadline_misses_{0};  ///< from the listener (a DDS thread)
   dds::Listener state_listener_;                         ///< before the reader it is attached to
   dds::Reader<lmt_AxisState> state_reader_;

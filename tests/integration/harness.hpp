@@ -54,7 +54,10 @@ class Stack {
   const fs::path& dir() const { return dir_; }
 
   /// Starts `program` with --domain and `args`; returns its pid. Output goes to <dir>/<label>.log.
-  pid_t start(const std::string& program, std::vector<std::string> args, const std::string& label = "") {
+  /// `prefix`: a command that execs the program in place (the pid stays the daemon's), e.g.
+  /// {"ip", "netns", "exec", NS, "env", "CYCLONEDDS_URI=...", } to run it in a network namespace.
+  pid_t start(const std::string& program, std::vector<std::string> args, const std::string& label = "",
+              const std::vector<std::string>& prefix = {}) {
     const std::string tag = label.empty() ? program : label;
     const fs::path log = dir_ / (tag + ".log");
     args.insert(args.begin(), {"--domain", std::to_string(domain_)});
@@ -71,10 +74,12 @@ class Stack {
       }
       std::vector<char*> argv;
       const std::string path = bin(program).string();
+      for (const auto& p : prefix) argv.push_back(const_cast<char*>(p.c_str()));
       argv.push_back(const_cast<char*>(path.c_str()));
       for (auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
       argv.push_back(nullptr);
-      ::execv(path.c_str(), argv.data());
+      if (prefix.empty()) ::execv(path.c_str(), argv.data());
+      else ::execvp(argv[0], argv.data());
       ::_exit(127);
     }
     procs_[pid] = tag;

@@ -26,11 +26,13 @@ inline const sim::Environment& env() {
   return e;
 }
 
-/// Watches AxisState and ControllerStatus of mount lmt1 on a domain from a thread of the test.
+/// Watches AxisState, ControllerStatus and Events on a domain from a thread of the test: of one
+/// mount when `mount_id` is given (a fleet), else of every sample (a single-mount stack).
 class Observer {
  public:
-  explicit Observer(int domain)
-      : bus_(domain, false),
+  explicit Observer(int domain, std::string mount_id = "")
+      : mount_id_(std::move(mount_id)),
+        bus_(domain, false),
         states_(bus_.participant, bus_.axis_state, dds::qos::axis_state(false)),
         status_(bus_.participant, bus_.controller_status, dds::qos::status()),
         events_reader_(bus_.participant, bus_.event, dds::qos::events()),
@@ -114,6 +116,7 @@ class Observer {
   void loop() {
     while (!stop_) {
       states_.take_each([this](const lmt_AxisState& s) {
+        if (!mine(s.mount_id)) return;
         std::lock_guard<std::mutex> l(m_);
         if (s.braked && !last_.braked && last_.n_states > 0) brakes_.push_back({s.seq, s.t_ns});
         last_.seq = s.seq;
@@ -129,6 +132,7 @@ class Observer {
       });
       status_.take_each([this](const lmt_ControllerStatus& s) {
         static const char* modes[] = {"IDLE", "SLEWING", "TRACKING", "HOLDING", "FAULT"};
+        if (!mine(s.mount_id)) return;
         std::lock_guard<std::mutex> l(m_);
         last_.mode = modes[s.mode];
         last_.controller = s.controller;
@@ -143,6 +147,7 @@ class Observer {
         max_err_ = std::max({max_err_, std::abs(s.err_arcsec[0]), std::abs(s.err_arcsec[1])});
       });
       events_reader_.take_each([this](const lmt_Event& e) {
+        if (!mine(e.mount_id)) return;
         std::lock_guard<std::mutex> l(m_);
         events_.push_back({e.source ? e.source : "", e.code ? e.code : "", e.text ? e.text : "",
                            static_cast<int>(e.severity)});
@@ -150,6 +155,8 @@ class Observer {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
   }
+  bool mine(const char* id) const { return mount_id_.empty() || (id != nullptr && mount_id_ == id); }
+  std::string mount_id_;
   service::Bus bus_;
   dds::Reader<lmt_AxisState> states_;
   dds::Reader<lmt_ControllerStatus> status_;

@@ -7,6 +7,7 @@
 #include <regex>
 #include <thread>
 
+#include "fleet_support.hpp"
 #include "harness.hpp"
 #include "telemetry/database.hpp"
 #include "telemetry/export.hpp"
@@ -19,15 +20,7 @@ namespace fs = std::filesystem;
 namespace {
 
 /// Rows of a table, or -1 while the file or table does not exist yet.
-std::int64_t rows(const fs::path& db, const std::string& sql) {
-  try {
-    telemetry::Database d(db, true);
-    telemetry::Statement q = d.prepare(sql);
-    return q.step() ? sqlite3_column_int64(q.get(), 0) : -1;
-  } catch (const std::exception&) {
-    return -1;
-  }
-}
+std::int64_t rows(const fs::path& db, const std::string& sql) { return lmt::testing::query_int(db, sql); }
 
 fs::path scenario(Stack& st, double duration_s) {
   Json sc = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");

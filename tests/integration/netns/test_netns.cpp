@@ -1,0 +1,321 @@
+// The stack across three hosts, as network namespaces made by tests/integration/netns/topology.sh:
+// drive (lmt-plant), control (axis controller, ephemeris, mirror controller), ops (lmt-telemetry,
+// lmtctl, and this test's observer), on one switch, each host with its own generated Cyclone
+// config (its eth0, the three peers, no multicast). Nothing leaves those namespaces. Faults are
+// made on the links: nftables loss (numgen random), a tc tbf shaper, an nftables partition.
+// The namespaces and every process are removed when a test ends, also when it fails; a run killed
+// outright is cleaned by the next one (topology.sh gc). Without root/netns the tests fail and say why.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <sched.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <memory>
+#include <thread>
+
+#include "../fleet_support.hpp"
+
+using namespace lmt;
+using namespace lmt::testing;
+
+namespace {
+
+constexpr int kDomain = 7;  // inside the namespaces: no other test sees it
+const std::string kMount = "lmt1";
+
+/// tests/integration/netns/topology.sh, run to completion; its output.
+CommandResult topology(const std::vector<std::string>& args) {
+  std::string cmd = std::string(LMT_NETNS_DIR) + "/topology.sh";
+  for (const auto& a : args) cmd += " '" + a + "'";
+  const fs::path out = fs::temp_directory_path() / ("lmtn-topology-" + std::to_string(::getpid()) + ".out");
+  const int rc = std::system((cmd + " > " + out.string() + " 2>&1").c_str());
+  CommandResult r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, read_file(out), ""};
+  fs::remove(out);
+  return r;
+}
+
+/// The three namespaces of one test (named after this process), removed by the destructor. Make
+/// it before the Stack: the daemons are stopped before their namespaces go.
+class Topology {
+ public:
+  Topology()
+      : name_("lmtn" + std::to_string(::getpid())),
+        dir_(fs::temp_directory_path() / ("lmt-netns-" + std::to_string(::getpid()))) {
+    topology({"gc"});  // what a run killed outright left behind
+    const CommandResult up = topology({"up", name_, dir_.string()});
+    ok_ = up.status == 0;
+    message_ = up.out;
+  }
+  ~Topology() {
+    if (ok_) topology({"down", name_});
+    fs::remove_all(dir_);
+  }
+  Topology(const Topology&) = delete;
+  Topology& operator=(const Topology&) = delete;
+
+  bool ok() const { return ok_; }
+  const std::string& message() const { return message_; }
+  /// The prefix that runs a program on `host` (exec in place: the pid is the program's).
+  std::vector<std::string> on(const std::string& host) const {
+    return {std::string(LMT_NETNS_DIR) + "/topology.sh", "exec", name_, host, dir_.string()};
+  }
+  /// A fault on a host's link (topology.sh loss / partition / shape); true when applied.
+  bool fault(const std::vector<std::string>& args) const {
+    std::vector<std::string> a = {args[0], name_};
+    a.insert(a.end(), args.begin() + 1, args.end());
+    const CommandResult r = topology(a);
+    if (r.status != 0) ADD_FAILURE() << "topology.sh " << args[0] << ": " << r.out;
+    return r.status == 0;
+  }
+  /// tx + rx bytes of the host's eth0 so far.
+  std::uint64_t bytes(const std::string& host) const {
+    const CommandResult r = topology({"stats", name_, host});
+    unsigned long long tx = 0, rx = 0;
+    std::sscanf(r.out.c_str(), "%llu %llu", &tx, &rx);
+    return tx + rx;
+  }
+  /// Runs `f` on a thread inside `host`'s network namespace, with that host's Cyclone config: a
+  /// DDS participant made there (with the threads it starts) lives on that host.
+  void inside(const std::string& host, const std::function<void()>& f) const {
+    ::setenv("CYCLONEDDS_URI", ("file://" + (dir_ / ("cyclone-" + host + ".xml")).string()).c_str(), 1);
+    std::string error;
+    std::thread t([&] {
+      const std::string path = "/var/run/netns/" + name_ + "-" + host;
+      const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+      if (fd < 0 || ::setns(fd, CLONE_NEWNET) != 0) {
+        error = "cannot enter " + path + ": " + std::strerror(errno);
+      } else {
+        f();
+      }
+      if (fd >= 0) ::close(fd);
+    });
+    t.join();
+    if (!error.empty()) ADD_FAILURE() << error;
+  }
+  CommandResult lmtctl(Stack& st, const std::vector<std::string>& args) const {
+    std::string cmd;
+    for (const auto& p : on("ops")) cmd += "'" + p + "' ";
+    cmd += bin("lmtctl").string() + " --domain " + std::to_string(kDomain);
+    for (const auto& a : args) cmd += " '" + a + "'";
+    const fs::path out = st.dir() / "lmtctl.out", err = st.dir() / "lmtctl.err";
+    const int rc = std::system((cmd + " > " + out.string() + " 2> " + err.string()).c_str());
+    return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, read_file(out), read_file(err)};
+  }
+
+ private:
+  std::string name_;
+  fs::path dir_;
+  bool ok_ = false;
+  std::string message_;
+};
+
+#define ASSERT_TOPOLOGY(topo) ASSERT_TRUE(topo.ok()) << "the three-host topology could not be made: " << topo.message()
+
+/// An observer of the mount's samples, on the ops host.
+std::unique_ptr<Observer> observer_on_ops(const Topology& topo) {
+  std::unique_ptr<Observer> o;
+  topo.inside("ops", [&] { o = std::make_unique<Observer>(kDomain, kMount); });
+  return o;
+}
+
+}  // namespace
+
+TEST(Netns, LockstepAcrossThreeHostsReproducesLmtSimAndTheRecordOnOpsHoldsEveryStep) {
+  Topology topo;
+  Stack st(kDomain, "netns-lockstep");
+  ASSERT_TOPOLOGY(topo);
+  const fs::path scf = st.dir() / "scenario.json";
+  const Json sc = lockstep_scenario(scf, "tida-pbc", 5.0);
+  const fs::path db = st.dir() / "ops.db";
+  const auto lock = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = {"--mode", "lockstep", "--scenario", scf.string()};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  const pid_t rec = st.start("lmt-telemetry", lock({"--db", db.string()}), "", topo.on("ops"));
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
+  auto obs = observer_on_ops(topo);
+  st.start("lmt-plant", lock({}), "", topo.on("drive"));
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "AxisState: 1 writer matched")) << st.log("lmt-telemetry");
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "MirrorState: 1 writer matched")) << st.log("lmt-telemetry");
+  const auto t0 = std::chrono::steady_clock::now();
+  for (const char* d : {"lmt-ephemeris", "lmt-axis-controller"}) st.start(d, lock({}), "", topo.on("control"));
+  ASSERT_TRUE(st.wait_log("lmt-plant", "run complete", 120)) << st.log("lmt-plant") << st.log("lmt-axis-controller");
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_EQ(st.stop(rec), 0) << st.log("lmt-telemetry");
+
+  const auto batch = batch_run(sc, "tida-pbc");
+  const auto d = obs->last();
+  const double dq = (d.q - batch.final_state.q).cwiseAbs().maxCoeff();
+  const double dqd = (d.qd - batch.final_state.qd).cwiseAbs().maxCoeff();
+  std::printf("lockstep across hosts: %llu steps in %.2f s (%.0f steps/s, including discovery); |dq| = %.3e rad, "
+              "|dqd| = %.3e rad/s against lmt-sim\n",
+              static_cast<unsigned long long>(d.seq), wall, static_cast<double>(d.seq) / wall, dq, dqd);
+  EXPECT_EQ(d.seq, 5000u);
+  EXPECT_LE(dq, 1e-9);
+  EXPECT_LE(dqd, 1e-9);
+  const StreamRecord r = axis_record(db, kMount);
+  std::printf("record on ops: %s\n", describe(r).c_str());
+  EXPECT_TRUE(r.complete()) << describe(r);
+  EXPECT_EQ(r.min_seq, 0);
+  EXPECT_EQ(r.max_seq, 5000);
+}
+
+TEST(Netns, RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfTheControlHost) {
+  const std::string star = star_up_now();
+  ASSERT_FALSE(star.empty()) << "no catalogue star between 35 and 70 deg now";
+  Topology topo;
+  Stack st(kDomain, "netns-realtime");
+  ASSERT_TOPOLOGY(topo);
+  const fs::path db = st.dir() / "ops.db";
+  const std::vector<std::string> rt = {"--mode", "realtime"};
+  auto with = [&](std::vector<std::string> extra) {
+    extra.insert(extra.begin(), rt.begin(), rt.end());
+    return extra;
+  };
+  const pid_t rec = st.start("lmt-telemetry", with({"--db", db.string()}), "", topo.on("ops"));
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
+  auto obs = observer_on_ops(topo);
+  st.start("lmt-plant", rt, "", topo.on("drive"));
+  for (const char* d : {"lmt-ephemeris", "lmt-axis-controller", "lmt-mirror-controller"})
+    st.start(d, rt, "", topo.on("control"));
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller", "lmt-mirror-controller"})
+    ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
+
+  CommandResult r = topo.lmtctl(st, {"track", "--star", star});
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  r = topo.lmtctl(st, {"--timeout", "90", "wait", "on-target"});
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-axis-controller");
+  std::this_thread::sleep_for(std::chrono::seconds(2));  // the acquisition's tail
+
+  // ---- 1. loss and shaping on the drive link: each phase 10 s, the plant's 10 s latency window.
+  struct Phase {
+    std::string name;
+    std::uint64_t steps = 0, misses = 0;
+    double p50 = 0, p99 = 0, max_err = 0, bytes_s = 0;
+    std::size_t brakes = 0;
+    std::string mode_end;
+    bool on_target_end = false;
+  };
+  std::vector<Phase> phases;
+  const auto run_phase = [&](const std::string& name) {
+    Phase p;
+    p.name = name;
+    const auto a = obs->last();
+    const std::size_t brakes0 = obs->brake_events().size();
+    const std::uint64_t b0 = topo.bytes("drive");
+    obs->take_max_err();
+    std::this_thread::sleep_for(std::chrono::seconds(10));
+    const auto b = obs->last();
+    p.steps = b.seq - a.seq;
+    p.misses = b.deadline_misses - a.deadline_misses;
+    p.p50 = b.p50;
+    p.p99 = b.p99;
+    p.max_err = obs->take_max_err();
+    p.bytes_s = static_cast<double>(topo.bytes("drive") - b0) / 10.0;
+    p.brakes = obs->brake_events().size() - brakes0;
+    p.mode_end = b.mode;
+    p.on_target_end = b.on_target;
+    phases.push_back(p);
+    return p;
+  };
+  const Phase clean = run_phase("clean");
+  ASSERT_TRUE(topo.fault({"loss", "drive", "1"}));
+  run_phase("loss 1 %");
+  ASSERT_TRUE(topo.fault({"loss", "drive", "5"}));
+  run_phase("loss 5 %");
+  ASSERT_TRUE(topo.fault({"loss", "drive", "0"}));
+  // The drive link shaped to 1.5x what it carried clean, with a queue of 8 packets' worth.
+  const long rate_bit_s = std::lround(clean.bytes_s * 8 * 1.5 / 2);  // both directions summed: per direction
+  ASSERT_TRUE(topo.fault({"shape", "drive", std::to_string(rate_bit_s) + "bit", "4kb", "8kb"}));
+  run_phase("shaped " + std::to_string(rate_bit_s / 1000) + " kbit/s");
+  ASSERT_TRUE(topo.fault({"shape", "drive", "off"}));
+
+  std::printf("%-22s %7s %8s %9s %10s %10s %12s %8s %10s\n", "drive link", "steps", "misses", "miss/clean",
+              "p50 [us]", "p99 [us]", "max err [\"]", "brakes", "kB/s");
+  for (const auto& p : phases) {
+    const double ratio = clean.misses > 0 ? static_cast<double>(p.misses) / static_cast<double>(clean.misses) : NAN;
+    std::printf("%-22s %7llu %8llu %9.2fx %10.1f %10.1f %12.4f %8zu %10.1f\n", p.name.c_str(),
+                static_cast<unsigned long long>(p.steps), static_cast<unsigned long long>(p.misses), ratio, p.p50,
+                p.p99, p.max_err, p.brakes, p.bytes_s / 1000);
+  }
+  for (const auto& p : phases) {
+    SCOPED_TRACE(p.name);
+    EXPECT_GE(p.steps, 9500u);  // 1 kHz on the wall clock
+    EXPECT_EQ(p.brakes, 0u) << obs->event_text();
+    EXPECT_EQ(p.mode_end, "TRACKING");
+    EXPECT_LT(p.max_err, 1.0);  // the mount kept tracking, on target throughout
+  }
+
+  // ---- 2. a 2 s partition of the control host.
+  ASSERT_TRUE(obs->wait([](const Observer::Last& l) { return l.on_target && l.mode == "TRACKING"; }, 10));
+  const std::size_t brakes0 = obs->brake_events().size();
+  const TimeNs cut_wall = Clock::wall_now();
+  ASSERT_TRUE(topo.fault({"partition", "control", "on"}));
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  ASSERT_TRUE(topo.fault({"partition", "control", "off"}));
+  const TimeNs heal_wall = Clock::wall_now();
+  const auto healed = std::chrono::steady_clock::now();
+  // The controller recovers by itself and joins the track again.
+  const bool back = obs->wait(
+      [&](const Observer::Last& l) { return l.on_target && l.mode == "TRACKING" && l.status_t_ns > heal_wall; }, 20);
+  const double back_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - healed).count();
+  EXPECT_TRUE(back) << obs->event_text() << st.log("lmt-axis-controller");
+  std::printf("partition of control for %.2f s: on target and tracking again %.2f s after the heal\n",
+              static_cast<double>(heal_wall - cut_wall) / 1e9, back_s);
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // the controller's retransmitted samples
+  EXPECT_EQ(st.stop(rec), 0) << st.log("lmt-telemetry");
+
+  // The plant (drive) braked on its watchdog within 50 ms of the last command it applied.
+  const auto brakes = obs->brake_events();
+  ASSERT_GT(brakes.size(), brakes0) << "the plant did not brake during the partition\n" << obs->event_text();
+  const std::uint64_t brake_seq = brakes[brakes0].first;
+  const std::string w = " FROM AxisState WHERE mount_id = '" + kMount + "'";
+  const std::int64_t cmds = query_int(db, "SELECT commands_received" + w + " AND seq = " + std::to_string(brake_seq));
+  const std::int64_t last_cmd_seq = query_int(db, "SELECT MIN(seq)" + w + " AND commands_received = " + std::to_string(cmds));
+  const std::int64_t brake_t = query_int(db, "SELECT t_ns" + w + " AND seq = " + std::to_string(brake_seq));
+  const std::int64_t last_cmd_t = query_int(db, "SELECT t_ns" + w + " AND seq = " + std::to_string(last_cmd_seq));
+  const double brake_after_ms = static_cast<double>(brake_t - last_cmd_t) / 1e6;
+  std::printf("the plant braked %.1f ms (plant time) after the last command it received (step %lld -> %llu)\n",
+              brake_after_ms, static_cast<long long>(last_cmd_seq), static_cast<unsigned long long>(brake_seq));
+  EXPECT_GT(last_cmd_seq, 0);
+  EXPECT_LE(brake_after_ms, 52.0);  // the 50 ms watchdog, counted in whole 1 ms steps
+  EXPECT_GE(brake_after_ms, 45.0);
+
+  // Each side published its Events, and the recorder on ops holds them: the plant's (delivered
+  // live) and the controller's (delivered after the heal).
+  const auto events_in = [&](const std::string& source, const std::string& code) {
+    return query_int(db, "SELECT COUNT(*) FROM Event WHERE mount_id = '" + kMount + "' AND source = '" + source +
+                             "' AND code = '" + code + "' AND t_ns >= " + std::to_string(cut_wall - 100'000'000));
+  };
+  EXPECT_GT(events_in("lmt-plant", "watchdog"), 0) << obs->event_text();
+  EXPECT_GT(events_in("lmt-plant", "controller_lost"), 0) << obs->event_text();
+  EXPECT_GT(events_in("lmt-axis-controller", "plant_lost"), 0) << obs->event_text();
+  EXPECT_GT(events_in("lmt-axis-controller", "recovered"), 0) << obs->event_text();
+
+  // The recorder lost nothing its writers could still deliver: the plant's AxisState (drive, not
+  // cut off) has no gap; the controller's AxisCommand misses exactly the states it never saw,
+  // the ones inside the partition; the ephemeris's TrackReference (control) arrived whole after it.
+  const StreamRecord states = axis_record(db, kMount);
+  std::printf("AxisState on ops: %s\n", describe(states).c_str());
+  EXPECT_TRUE(states.complete()) << describe(states);
+  const std::string g = " FROM _gaps WHERE mount_id = '" + kMount + "' AND topic = ";
+  EXPECT_EQ(query_int(db, "SELECT COUNT(*)" + g + "'TrackReference'"), 0);
+  const std::int64_t cmd_missing = query_int(db, "SELECT COALESCE(SUM(missing), 0)" + g + "'AxisCommand' AND t_ns >= " +
+                                                     std::to_string(cut_wall - 100'000'000));
+  const std::int64_t cmd_first = query_int(db, "SELECT MIN(after_seq)" + g + "'AxisCommand' AND t_ns >= " +
+                                                   std::to_string(cut_wall - 100'000'000));
+  const std::int64_t cmd_last = query_int(db, "SELECT MAX(next_seq)" + g + "'AxisCommand' AND t_ns >= " +
+                                                  std::to_string(cut_wall - 100'000'000));
+  const double partition_steps = static_cast<double>(heal_wall - cut_wall) / 1e6;
+  std::printf("AxisCommand gap on ops: %lld states unanswered (steps %lld..%lld), %.2f x the partition's %.0f steps\n",
+              static_cast<long long>(cmd_missing), static_cast<long long>(cmd_first), static_cast<long long>(cmd_last),
+              static_cast<double>(cmd_missing) / partition_steps, partition_steps);
+  EXPECT_LE(std::abs(cmd_first - last_cmd_seq), 2) << "the gap starts at the last state answered before the cut";
+  EXPECT_GE(static_cast<double>(cmd_missing), 0.95 * partition_steps);
+  EXPECT_LE(static_cast<double>(cmd_missing), partition_steps + 1000.0);  // + the rejoin after the heal
+}
