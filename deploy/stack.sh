@@ -2,7 +2,7 @@
 # Starts, stops and reports the LMT daemons of one DDS domain on this host (DESIGN.md §1, §6).
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
-#                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON]
+#                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--colocate]
 #
 # Executables come from $LMT_BIN (default <repo>/build/release/bin). The run directory (default
 # <repo>/run/domain-N) holds logs/<daemon>.log (the previous run's as .log.prev),
@@ -20,6 +20,10 @@
 #   down    SIGTERM to each recorded pid that is still the daemon started (its command line names
 #           it), up to 5 s to stop, then SIGKILL; removes the pid files. Exit 0 also when nothing
 #           runs.
+#           --colocate: lmt-plant, lmt-axis-controller and lmt-mirror-controller run as one
+#           process, lmt-drive (services/drive: the same daemons and topics, Cyclone's
+#           intra-process delivery); its log is logs/lmt-drive.log. status with --colocate
+#           too (it names the daemons of the run); down stops whichever ran.
 #   status  each daemon running (with its pid) or not; exit 0 when all run, 3 otherwise.
 # Bad usage: exit 2.
 set -euo pipefail
@@ -64,6 +68,7 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --start UTC      sim time starts at this instant (no scenario; lmt-plant) (up)
   --run-dir DIR    logs/ and pids/ (default <repo>/run/domain-N)
   --without NAME   do not start this daemon (e.g. lmt-telemetry, to measure what it costs) (up)
+  --colocate       the plant and both controllers in one process (lmt-drive)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -90,9 +95,11 @@ duration=""
 start=""
 run_dir=""
 without=()
+colocate=0
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
+    --colocate) colocate=1; shift; continue ;;
     --domain | --mode | --scenario | --duration | --start | --run-dir | --without)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
@@ -125,6 +132,20 @@ if [ ${#without[@]} -gt 0 ]; then
     case "$w" in
       lmt-telemetry | lmt-ephemeris | lmt-mirror-controller) ;;
       *) usage_error "--without: '$w' is not one of: lmt-telemetry, lmt-ephemeris, lmt-mirror-controller" ;;
+    esac
+  done
+  DAEMONS=("${kept[@]}")
+fi
+# --colocate: lmt-drive runs the loop's daemons (those kept) in one process, started where the
+# plant was.
+DRIVE_PARTS=()
+if [ "$colocate" = 1 ]; then
+  kept=()
+  for name in "${DAEMONS[@]}"; do
+    case "$name" in
+      lmt-plant) kept+=(lmt-drive); DRIVE_PARTS+=("$name") ;;
+      lmt-axis-controller | lmt-mirror-controller) DRIVE_PARTS+=("$name") ;;
+      *) kept+=("$name") ;;
     esac
   done
   DAEMONS=("${kept[@]}")
@@ -265,6 +286,42 @@ up_failed() {
   exit 1
 }
 
+# The flags (extra) and the command prefix (prefix) daemon $1 gets beside the common ones.
+daemon_flags() {
+  local name="$1"
+  extra=()
+  [ "$name" = lmt-plant ] && [ -n "$start" ] && extra=(--start "$start")
+  [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
+  # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
+  [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/lmt-plant.json")
+  [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
+    extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
+  # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
+  # threads in it starve everything else on 2 cores (tests/bench/README.md).
+  [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
+  # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
+  # restart of either (state/).
+  [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
+  [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/lmt-ephemeris.json")
+  [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
+    extra+=(--state-file "$state_dir/lmt-mirror-controller.json")
+  prefix=()
+  if [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; then
+    realtime_controllers && prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
+  fi
+  [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
+  [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
+  return 0
+}
+
+# True when the controllers get SCHED_FIFO (realtime mode, LMT_RT_CONTROLLERS, permitted).
+realtime_controllers() {
+  [ "$mode" = realtime ] && [ "$RT_CONTROLLERS" != 0 ] || return 1
+  chrt -f 1 true 2>/dev/null && return 0
+  echo "stack.sh: warning: SCHED_FIFO not permitted; the controllers run at normal scheduling" >&2
+  return 1
+}
+
 do_up() {
   local name pid
   for name in "${DAEMONS[@]}"; do
@@ -289,44 +346,34 @@ do_up() {
   [ -n "$duration" ] && args+=(--duration "$duration")
 
   trap 'up_failed "interrupted"' INT TERM
-  local log
+  local log part
+  local -a cmd extra prefix
   for name in "${DAEMONS[@]}"; do
     log="$logs_dir/$name.log"
     [ -f "$log" ] && mv -f "$log" "$log.prev"
-    # setsid without -f execs in place (we are not a process group leader): $! is the daemon.
-    local -a extra=()
-    [ "$name" = lmt-plant ] && [ -n "$start" ] && extra=(--start "$start")
-    [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
-    # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
-    [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/lmt-plant.json")
-    [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
-      extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
-    # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
-    # threads in it starve everything else on 2 cores (tests/bench/README.md).
-    [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
-    # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
-    # restart of either (state/).
-    [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
-    [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/lmt-ephemeris.json")
-    [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
-      extra+=(--state-file "$state_dir/lmt-mirror-controller.json")
-    local -a prefix=()
-    if [ "$mode" = realtime ] && [ "$RT_CONTROLLERS" != 0 ] &&
-      { [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; }; then
-      if chrt -f 1 true 2>/dev/null; then
-        prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
-      else
-        echo "stack.sh: warning: SCHED_FIFO not permitted; $name runs at normal scheduling" >&2
-      fi
+    cmd=()
+    if [ "$name" = lmt-drive ]; then
+      # PLANT_ARGS -- AXIS_CONTROLLER_ARGS [-- MIRROR_CONTROLLER_ARGS], each as the daemon's own.
+      for part in "${DRIVE_PARTS[@]}"; do
+        daemon_flags "$part"
+        [ ${#cmd[@]} -gt 0 ] && cmd+=(--)
+        cmd+=("${args[@]}" "${extra[@]}")
+      done
+      cmd=("$bin/lmt-drive" "${cmd[@]}")
+      prefix=()
+      realtime_controllers && prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
+    else
+      daemon_flags "$name"
+      cmd=("$bin/$name" "${args[@]}" "${extra[@]}")
     fi
-    [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
-    [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
-    setsid ${prefix[@]+"${prefix[@]}"} "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
+    # setsid without -f execs in place (we are not a process group leader): $! is the daemon.
+    setsid ${prefix[@]+"${prefix[@]}"} "${cmd[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
     echo "$pid" >"$pids_dir/$name.pid"
     started+=("$name")
     echo "stack.sh: started $name (pid $pid), log $log"
   done
+
 
   # Every daemon logs a line with the word "ready" when it is up.
   local deadline=$(($(now_ms) + READY_TIMEOUT_S * 1000)) pending
@@ -376,7 +423,8 @@ do_down() {
     echo "stack.sh: nothing recorded in $run_dir; nothing to stop"
     return 0
   fi
-  stop_daemons "${DAEMONS[@]}"
+  # Whichever ran (with --colocate or not): only those with a pid file are stopped.
+  stop_daemons lmt-telemetry lmt-plant lmt-drive lmt-ephemeris lmt-axis-controller lmt-mirror-controller
   echo "stack.sh: down (domain $domain, run dir $run_dir)"
 }
 

@@ -97,12 +97,12 @@ if(NOT LMT_SANITIZE)
 endif()
 
 # An operator timeline in lmt-sim and in the stack in lockstep: the same state, acks and Events
-# (domain 200).
+# (domain 200), and with the plant and the controller co-located in lmt-drive (domain 185).
 if(NOT LMT_SANITIZE)
   add_executable(test_timeline integration/test_timeline.cpp)
   target_link_libraries(test_timeline PRIVATE lmt_simulation lmt_service GTest::gtest_main)
   target_compile_definitions(test_timeline PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-  add_dependencies(test_timeline lmt-plant lmt-ephemeris lmt-axis-controller)
+  add_dependencies(test_timeline lmt-plant lmt-ephemeris lmt-axis-controller lmt-drive)
   gtest_discover_tests(test_timeline PROPERTIES LABELS integration TIMEOUT 400 RUN_SERIAL TRUE)
 endif()
 

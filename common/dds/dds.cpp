@@ -73,6 +73,7 @@ void on_sub_matched(dds_entity_t, const dds_subscription_matched_status_t st, vo
 void on_incompatible(dds_entity_t, const dds_requested_incompatible_qos_status_t st, void* arg) {
   static_cast<Listeners*>(arg)->requested_incompatible_qos(st);
 }
+void on_data_available(dds_entity_t, void* arg) { static_cast<Listeners*>(arg)->data_available(); }
 }  // namespace
 
 Listener::Listener(Listeners callbacks) : cb_(std::move(callbacks)), l_(dds_create_listener(&cb_)) {
@@ -81,6 +82,7 @@ Listener::Listener(Listeners callbacks) : cb_(std::move(callbacks)), l_(dds_crea
   if (cb_.publication_matched) dds_lset_publication_matched(l_, on_pub_matched);
   if (cb_.subscription_matched) dds_lset_subscription_matched(l_, on_sub_matched);
   if (cb_.requested_incompatible_qos) dds_lset_requested_incompatible_qos(l_, on_incompatible);
+  if (cb_.data_available) dds_lset_data_available(l_, on_data_available);
 }
 
 Listener::~Listener() { dds_delete_listener(l_); }

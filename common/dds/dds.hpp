@@ -58,6 +58,11 @@ class Entity {
   Entity(const Entity&) = delete;
   Entity& operator=(const Entity&) = delete;
   dds_entity_t handle() const { return h_; }
+  /// Removes the entity's listener; returns once no callback of it runs any more (Cyclone waits
+  /// for those in progress). Call before what the callbacks use goes.
+  void clear_listener() {
+    if (h_ > 0) dds_set_listener(h_, nullptr);
+  }
   void reset() {
     if (h_ > 0) dds_delete(h_);
     h_ = 0;
@@ -75,7 +80,19 @@ struct Listeners {
   std::function<void(const dds_subscription_matched_status_t&)> subscription_matched;
   /// A peer whose QoS cannot match ours (e.g. a realtime reader's deadline against a lockstep writer).
   std::function<void(const dds_requested_incompatible_qos_status_t&)> requested_incompatible_qos;
+  /// Data arrived on the reader. It runs on the thread that delivered it: Cyclone's receive
+  /// thread, or the writer's own thread when the writer is in this process (a sample is then
+  /// delivered inside its dds_write). It may take from the reader and write: ddsperf's pong
+  /// answers this way, without waking another thread.
+  std::function<void()> data_available;
 };
+
+/// Listeners with data_available alone.
+inline Listeners on_data_available(std::function<void()> f) {
+  Listeners l;
+  l.data_available = std::move(f);
+  return l;
+}
 
 /// dds_listener_t built from Listeners; must outlive the entity it is attached to.
 class Listener {

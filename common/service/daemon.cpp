@@ -56,7 +56,7 @@ ShutdownSignal::ShutdownSignal() {
     spdlog::info("signal {} received, stopping", sig);
     stop_ = true;
     std::lock_guard<std::mutex> lock(mutex_);
-    if (action_) action_();
+    for (const auto& a : actions_) a.second();
   });
 }
 
@@ -67,9 +67,10 @@ ShutdownSignal::~ShutdownSignal() {
   thread_.join();
 }
 
-void ShutdownSignal::on_signal(std::function<void()> f) {
+void ShutdownSignal::on_signal(std::function<void()> f, const void* owner) {
   std::lock_guard<std::mutex> lock(mutex_);
-  action_ = std::move(f);
+  std::erase_if(actions_, [owner](const auto& a) { return a.first == owner; });
+  if (f) actions_.emplace_back(owner, std::move(f));
 }
 
 

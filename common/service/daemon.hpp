@@ -8,6 +8,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "service/realtime.hpp"
@@ -38,16 +39,17 @@ class ShutdownSignal {
   ~ShutdownSignal();
   ShutdownSignal(const ShutdownSignal&) = delete;
   ShutdownSignal& operator=(const ShutdownSignal&) = delete;
-  /// Installs the action to run on the signal thread (e.g. trigger a guard condition); an
-  /// empty function removes it (a daemon does so before it is destroyed).
-  void on_signal(std::function<void()> f);
+  /// Installs owner's action to run on the signal thread (e.g. trigger a guard condition); an
+  /// empty function removes it (a daemon does so before it is destroyed). Each owner has one;
+  /// several daemons in one process (lmt-drive) each pass themselves.
+  void on_signal(std::function<void()> f, const void* owner = nullptr);
   bool stop_requested() const { return stop_.load(); }
 
  private:
   std::atomic<bool> stop_{false};
   std::atomic<bool> quitting_{false};
-  std::mutex mutex_;  ///< guards action_ against the signal thread
-  std::function<void()> action_;
+  std::mutex mutex_;  ///< guards actions_ against the signal thread
+  std::vector<std::pair<const void*, std::function<void()>>> actions_;
   std::thread thread_;
 };
 

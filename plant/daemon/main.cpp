@@ -10,13 +10,21 @@
 //             file while the loop runs: the state file, the stats file and the percentiles are a
 //             background thread's (service::LoopStats). --rt-priority / --rt-cpu / --mlock.
 //   lockstep: waits for the answer to state k before integrating k -> k+1 (deterministic).
+// The answers are taken in the AxisCommand / MirrorCommand data-available listener, on the DDS
+// thread that delivered them (Cyclone's receive thread), as ddsperf's ping takes its pong: no
+// thread is woken on the loop's path. In realtime the step thread sleeps (absolute) to the
+// answer's deadline and integrates with what came; in lockstep the listener that completes the
+// answers to state k integrates and publishes state k+1 itself. A service::LoopGuard keeps the
+// plant to one thread at a time (the listener's or the step thread) and never blocks a listener.
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <condition_variable>
 #include <filesystem>
 #include <limits>
+#include <mutex>
 #include <numbers>
 #include <thread>
 
@@ -30,7 +38,9 @@
 #include "plant/plant.hpp"
 #include "service/bus.hpp"
 #include "service/daemon.hpp"
+#include "service/entries.hpp"
 #include "service/events.hpp"
+#include "service/loop_guard.hpp"
 #include "service/loop_stats.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
@@ -110,11 +120,13 @@ class PlantDaemon {
                   spdlog::error("an AxisCommand writer has an incompatible QoS (policy {}, {} so far): is every "
                                 "daemon in the same --mode?",
                                 st.last_policy_id, st.total_count);
-                }}),
+                },
+            .data_available = [this] { loop_guard_.notify(); }}),
         command_reader_(bus_.participant, bus_.axis_command, dds::qos::axis_command(), &command_listener_),
         mirror_(env_.mirror.params),
         mirror_writer_(bus_.participant, bus_.mirror_state, dds::qos::axis_state_writer(bus_.realtime)),
-        mirror_reader_(bus_.participant, bus_.mirror_command, dds::qos::axis_command()),
+        mirror_listener_(dds::on_data_available([this] { loop_guard_.notify(); })),
+        mirror_reader_(bus_.participant, bus_.mirror_command, dds::qos::axis_command(), &mirror_listener_),
         guard_(bus_.participant),
         waitset_(bus_.participant),
         command_ready_(command_reader_),
@@ -122,7 +134,7 @@ class PlantDaemon {
     waitset_.attach(command_ready_, 1);
     waitset_.attach(guard_, 2);
     waitset_.attach(mirror_ready_, 3);
-    shutdown_.on_signal([this] { guard_.trigger(); });
+    shutdown_.on_signal([this] { guard_.trigger(); }, this);
     steps_limit_ = o.duration_s ? std::lround(*o.duration_s / scenario_.step_s)
                                 : (o.scenario ? scenario_.steps() : -1);
     if (scenario_.limits) interlock_.set_end_stops(limits_.end_stop_lo(), limits_.end_stop_hi());
@@ -143,7 +155,11 @@ class PlantDaemon {
     });
   }
 
-  ~PlantDaemon() { shutdown_.on_signal(nullptr); }  // the signal thread outlives this object
+  ~PlantDaemon() {
+    shutdown_.on_signal(nullptr, this);  // the signal thread outlives this object
+    std::lock_guard lock(loop_guard_);
+    loop_ = Loop::ended;  // the listeners touch nothing more
+  }
 
   int run() {
     spdlog::info("lmt-plant ready: mount '{}', domain {}, mode {}, start {}, step {} s{}", opts_.mount_id,
@@ -373,36 +389,66 @@ class PlantDaemon {
       waitset_.wait(std::chrono::milliseconds(20));
   }
 
+  /// What the answers' listener (a DDS thread) leaves to whoever holds loop_guard_.
+  void take_answers() {
+    if (loop_ == Loop::realtime) take_answers_realtime();
+    else if (loop_ == Loop::lockstep) lockstep_take();
+  }
+
+  /// Lockstep, with loop_guard_ held: takes the answers to state k; once both are in (the mirror's only
+  /// while a mirror controller is alive), integrates k -> k+1 and publishes state k+1.
+  void lockstep_take() {
+    const auto k = static_cast<std::uint64_t>(plant_.steps());
+    command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
+      if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq != k) return;
+      ++commands_;
+      record_latency(k, c.seq, info);
+      if (valid(c)) apply(c);
+      answered_ = true;
+    }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
+    if (take_mirror_commands(k) || !mirror_controller_alive()) mirror_answered_ = true;
+    if (!(answered_ && mirror_answered_)) return;
+    mirror_watchdog_lockstep(k);
+    step();
+    if (done() || shutdown_.stop_requested()) {
+      loop_ = Loop::ended;
+      ended_.notify_all();
+      return;
+    }
+    lockstep_publish();
+  }
+
+  /// Lockstep, with loop_guard_ held: publishes state k and waits for its answers.
+  void lockstep_publish() {
+    mark_published(static_cast<std::uint64_t>(plant_.steps()));
+    publish_state();
+    answered_ = false;
+    mirror_answered_ = !mirror_controller_alive();  // no mirror controller: nothing to wait for
+    last_publish_ns_ = Clock::monotonic_ns();
+  }
+
   void run_lockstep() {
     wait_for_peers();
-    while (!shutdown_.stop_requested() && !done()) {
-      const auto k = static_cast<std::uint64_t>(plant_.steps());
-      mark_published(k);
-      publish_state();
-      bool answered = false;
-      bool mirror_answered = !mirror_controller_alive();  // no mirror controller: nothing to wait for
-      auto last_publish = Clock::monotonic_ns();
-      while (!(answered && mirror_answered) && !shutdown_.stop_requested()) {
-        waitset_.wait(std::chrono::milliseconds(200));
-        command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
-          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq != k) return;
-          ++commands_;
-          record_latency(k, c.seq, info);
-          if (valid(c)) apply(c);
-          answered = true;
-        }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
-        if (take_mirror_commands(k) || !mirror_controller_alive()) mirror_answered = true;
-        if (!(answered && mirror_answered) && Clock::monotonic_ns() - last_publish > 500'000'000) {
-          if (answered) publish_mirror_state();  // a mirror controller restarted and missed it
-          else publish_state();                  // e.g. a controller restarted and missed it
-          last_publish = Clock::monotonic_ns();
-        }
-      }
-      if (answered && mirror_answered) {
-        mirror_watchdog_lockstep(k);
-        step();
+    std::unique_lock lock(loop_guard_);
+    if (!shutdown_.stop_requested() && !done()) {
+      loop_ = Loop::lockstep;
+      lockstep_publish();
+      lockstep_take();  // answers that came before the listener was looked at
+    }
+    // The listener runs the loop; this thread republishes a state that no answer came to for
+    // 500 ms (e.g. a controller restarted and missed it) and sees the run end.
+    while (loop_ == Loop::lockstep && !shutdown_.stop_requested()) {
+      ended_.wait_for(lock, std::chrono::milliseconds(100));
+      if (loop_ != Loop::lockstep) break;
+      lockstep_take();  // a mirror controller that died is waited for no more
+      if (loop_ == Loop::lockstep && Clock::monotonic_ns() - last_publish_ns_ > 500'000'000) {
+        if (answered_) publish_mirror_state();  // a mirror controller restarted and missed it
+        else publish_state();                   // e.g. a controller restarted and missed it
+        last_publish_ns_ = Clock::monotonic_ns();
       }
     }
+    loop_ = Loop::ended;
+    lock.unlock();
     report_until_stopped();
   }
 
@@ -447,51 +493,64 @@ class PlantDaemon {
       // taken to start up is caught up at once).
       next_ns += std::max<std::int64_t>(scenario_.start - Clock::wall_now(), -1'000'000'000);
     }
-    CommandWatchdog watchdog;
-    std::uint64_t applied_seq = 0;
+    std::unique_lock lock(loop_guard_);
+    rt_watchdog_ = CommandWatchdog();  // from now
+    loop_ = Loop::realtime;
     while (!shutdown_.stop_requested() && !done()) {
       const auto k = static_cast<std::uint64_t>(plant_.steps());
       const std::int64_t t_pub = Clock::monotonic_ns();
       const bool on_time = t_pub - next_ns < period_ns / 2;
       stats_.record_start_lateness_ns(t_pub - next_ns);
       if (t_pub - next_ns >= period_ns) stats_.add_overrun();
+      answered_ = false;
       mark_published(k);
       publish_state();
+      take_answers_realtime();  // late answers to older states, taken before the listener saw them
+      // The listener takes the answer meanwhile; the step thread wakes only at the deadline.
       const std::int64_t deadline = std::min(t_pub + budget_ns, next_ns + period_ns);
-      bool answered = false;
-      for (;;) {
-        command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
-          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq > k) return;
-          ++commands_;
-          record_latency(k, c.seq, info);
-          if (!valid(c) || c.seq < applied_seq) return;
-          if (k - c.seq > kStaleSteps) return;  // an answer to a state over 10 ms old is not applied
-          watchdog.valid(Clock::monotonic_ns());
-          applied_seq = c.seq;
-          answered = answered || c.seq == k;
-          apply(c);
-        }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
-        take_mirror_commands(k);
-        const std::int64_t left = deadline - Clock::monotonic_ns();
-        if (answered || left <= 0 || shutdown_.stop_requested()) break;
-        waitset_.wait_any(std::chrono::nanoseconds(left));
+      if (!answered_ && Clock::monotonic_ns() < deadline) {
+        lock.unlock();
+        sleep_until_ns(deadline);
+        lock.lock();
       }
-      if (!answered) {
+      if (!answered_) {
         ++deadline_misses_;
         stats_.add_miss();
       }
-      watchdog.period(on_time);
-      if (!interlock_.braked() && watchdog.expired(Clock::monotonic_ns(), period_ns))
-        report(interlock_.watchdog(fmt::format("no valid AxisCommand for 50 ms (last applied seq {})", applied_seq)));
+      rt_watchdog_.period(on_time);
+      if (!interlock_.braked() && rt_watchdog_.expired(Clock::monotonic_ns(), period_ns))
+        report(interlock_.watchdog(fmt::format("no valid AxisCommand for 50 ms (last applied seq {})", applied_seq_)));
       mirror_watchdog(on_time, period_ns);
       step();
       next_ns += period_ns;
       if (Clock::monotonic_ns() < next_ns) {
+        lock.unlock();
         sleep_until_ns(next_ns);
         stats_.record_wakeup_ns(Clock::monotonic_ns() - next_ns);
+        lock.lock();
       }
     }
+    loop_ = Loop::ended;
+    lock.unlock();
     report_until_stopped();
+  }
+
+  /// Realtime, with loop_guard_ held: takes the commands that came and applies the newest valid one
+  /// answering a state <= k (not older than 10 steps); answered_ once one answers state k.
+  void take_answers_realtime() {
+    const auto k = static_cast<std::uint64_t>(plant_.steps());
+    command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
+      if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq > k) return;
+      ++commands_;
+      record_latency(k, c.seq, info);
+      if (!valid(c) || c.seq < applied_seq_) return;
+      if (k - c.seq > kStaleSteps) return;  // an answer to a state over 10 ms old is not applied
+      rt_watchdog_.valid(Clock::monotonic_ns());
+      applied_seq_ = c.seq;
+      answered_ = answered_ || c.seq == k;
+      apply(c);
+    }, [&](const lmt_AxisCommand& key) { controller_stopped(key); });
+    take_mirror_commands(k);
   }
 
   void report_until_stopped() {
@@ -526,10 +585,16 @@ class PlantDaemon {
   service::EventPort events_;              ///< before the listener that publishes through it
   dds::Writer<lmt_AxisState> state_writer_;
   dds::Writer<lmt_SimClock> clock_writer_;
+  /// The loop's state is used by the step thread and the answers' listener, one at a time
+  /// (loop_guard_; before the listeners, which may run as soon as their readers exist, and
+  /// outlive them).
+  enum class Loop { not_yet, realtime, lockstep, ended } loop_ = Loop::not_yet;  ///< whose answers the listener takes
+  service::LoopGuard loop_guard_{[this] { take_answers(); }};
   dds::Listener command_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_AxisCommand> command_reader_;
   mirror::MirrorDrive mirror_;
   dds::Writer<lmt_MirrorState> mirror_writer_;
+  dds::Listener mirror_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_MirrorCommand> mirror_reader_;
   dds::GuardCondition guard_;
   dds::WaitSet waitset_;
@@ -553,13 +618,18 @@ class PlantDaemon {
   std::optional<std::filesystem::path> stats_file_;
   service::LoopStats stats_;
   std::atomic<std::int64_t> sim_t_ns_{0};  ///< for the background thread
+  bool answered_ = false;         ///< the answer to the current state came
+  bool mirror_answered_ = false;  ///< lockstep: the mirror's too (or no mirror controller is alive)
+  std::int64_t last_publish_ns_ = 0;
+  std::condition_variable_any ended_;  ///< lockstep: the listener ended the run
+  CommandWatchdog rt_watchdog_;    ///< realtime
+  std::uint64_t applied_seq_ = 0;  ///< realtime: the newest answer applied
   service::Background background_;          ///< last: stopped before anything it reads goes
 };
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
+int lmt::daemons::plant_main(int argc, char** argv, service::ShutdownSignal& shutdown) {
   return service::run_main(
       "lmt-plant", "The simulated telescope mount on DDS.",
       {{"start", "UTC", "sim time starts at this instant, e.g. 2023-03-02T04:00:00Z (default: now)"},
@@ -583,3 +653,10 @@ int main(int argc, char** argv) {
         return d.run();
       });
 }
+
+#ifndef LMT_COLOCATED
+int main(int argc, char** argv) {
+  service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
+  return daemons::plant_main(argc, argv, shutdown);
+}
+#endif

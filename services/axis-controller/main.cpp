@@ -4,18 +4,28 @@
 // this file only carries it.
 //   realtime: answers the newest AxisState; a state the track does not cover yet is held.
 //   lockstep: answers every state in order; an answer waits for the reference that covers it.
+// The answer is computed in the AxisState data-available listener, on the DDS thread that
+// delivered the state (Cyclone's receive thread), as ddsperf's pong answers: no other thread
+// is woken on the loop's path. The control thread takes references, operator commands and the
+// plant's liveliness, and (lockstep) answers a state that has to wait for its reference, so
+// that the receive thread never blocks. A service::LoopGuard keeps the supervisor to one thread
+// at a time and never blocks the listener (a co-located plant answers inside our own write).
 // A scenario's timeline ("commands") is fed to the supervisor at the step where each command's
 // t_s falls, as lmt-sim does. On a clean stop it disposes its AxisCommand instance, so that the
 // plant brakes without a fault.
 #include <spdlog/spdlog.h>
 
 #include <atomic>
+#include <deque>
+#include <mutex>
 #include <optional>
 
 #include "service/bus.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
+#include "service/entries.hpp"
 #include "service/events.hpp"
+#include "service/loop_guard.hpp"
 #include "sim/simulation.hpp"
 #include "supervisor/axis_supervisor.hpp"
 
@@ -52,7 +62,7 @@ class AxisControllerDaemon : public sv::Outputs {
                 },
             .liveliness_changed =
                 [this](const dds_liveliness_changed_status_t& st) {
-                  plant_alive_ = static_cast<int>(st.alive_count);  // handled by the control thread
+                  plant_alive_ = static_cast<int>(st.alive_count);  // handled with the next state, or within 100 ms
                 },
             .publication_matched = {},
             .subscription_matched = {},
@@ -61,7 +71,8 @@ class AxisControllerDaemon : public sv::Outputs {
                   spdlog::error("an AxisState writer has an incompatible QoS (policy {}): is every daemon in the "
                                 "same --mode?",
                                 st.last_policy_id);
-                }}),
+                },
+            .data_available = [this] { loop_guard_.notify(); }}),
         state_reader_(bus_.participant, bus_.axis_state, dds::qos::axis_state(bus_.realtime), &state_listener_),
         command_writer_(bus_.participant, bus_.axis_command, dds::qos::axis_command_writer()),
         ref_reader_(bus_.participant, bus_.track_reference, dds::qos::track_reference()),
@@ -69,47 +80,49 @@ class AxisControllerDaemon : public sv::Outputs {
         commands_(bus_, "lmt-axis-controller", o.mount_id, clock_),
         supervisor_(sim::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),
         guard_(bus_.participant),
+        wake_(bus_.participant),
         waitset_(bus_.participant),
-        ref_waitset_(bus_.participant),
-        state_ready_(state_reader_),
         ref_ready_(ref_reader_),
         command_ready_(commands_.reader()) {
-    waitset_.attach(state_ready_, 1);
     waitset_.attach(ref_ready_, 2);
     waitset_.attach(command_ready_, 3);
     waitset_.attach(guard_, 4);
-    ref_waitset_.attach(ref_ready_, 2);  // lockstep: waiting for a reference, not for states
-    ref_waitset_.attach(command_ready_, 3);
-    ref_waitset_.attach(guard_, 4);
-    shutdown_.on_signal([this] { guard_.trigger(); });
-    if (lockstep_ && scenario_ && !scenario_->commands.empty())
+    waitset_.attach(wake_, 5);
+    shutdown_.on_signal([this] { guard_.trigger(); }, this);
+    if (lockstep_ && scenario_ && !scenario_->commands.empty()) {
       ack_reader_.emplace(bus_.participant, bus_.command_ack, dds::qos::command());
+    }
     if (scenario_ && !scenario_->limits)
       spdlog::warn("scenario '{}' runs without soft limits (\"limits\": false)", scenario_->name);
   }
 
-  ~AxisControllerDaemon() override { shutdown_.on_signal(nullptr); }  // the signal thread outlives this object
+  ~AxisControllerDaemon() override {
+    shutdown_.on_signal(nullptr, this);  // the signal thread outlives this object
+    std::lock_guard lock(loop_guard_);
+    answering_ = false;  // the listener touches nothing more
+  }
 
   int run() {
     spdlog::info("lmt-axis-controller ready: mount '{}', domain {}, mode {}, law {}{}", opts_.mount_id, opts_.domain,
                  opts_.mode, supervisor_.bank().active(), scenario_ ? ", scenario " + scenario_->name : std::string());
-    std::vector<sv::Measured> pending;
+    std::unique_lock lock(loop_guard_);
+    answering_ = true;
+    take_states();  // the states that came before
     while (!shutdown_.stop_requested()) {
-      waitset_.wait(std::chrono::milliseconds(100));
-      // A track is judged against sim time (begun before this controller started?), so outside
-      // a scenario references wait in the reader until the first AxisState has told the time.
-      if (scenario_ || seen_state_) take_references();
-      commands_.poll();
-      state_reader_.take_each([&](const lmt_AxisState& s) {
-        if (s.mount_id != nullptr && opts_.mount_id == s.mount_id) pending.push_back(measured(s));
-      });
-      // Lockstep answers every state in order; realtime answers only the newest (older answers
-      // would be stale by the time they arrive).
-      if (!lockstep_ && pending.size() > 1) pending.erase(pending.begin(), pending.end() - 1);
-      for (const auto& s : pending) answer(s);
-      pending.clear();
+      // A state waiting for a timeline's track also looks for its refusal (CommandAck) every 50 ms.
+      const auto timeout = std::chrono::milliseconds(awaited_track_ ? 50 : 100);
+      lock.unlock();
+      waitset_.wait(timeout);
+      lock.lock();
+      wake_.clear();
+      take_inputs();
+      answer_pending();  // lockstep: a state that waits for its reference
       supervisor_.plant_liveliness(plant_alive_.load());
     }
+    answering_ = false;
+    lock.unlock();
+    state_reader_.clear_listener();  // returns once no answer runs any more
+    lock.lock();
     status(supervisor_.status());
     lmt_AxisCommand key{};
     key.mount_id = service::c_str(opts_.mount_id);
@@ -182,7 +195,8 @@ class AxisControllerDaemon : public sv::Outputs {
 
   /// The scenario's timeline commands due at state k (t_s <= k h): this daemon's go to the
   /// supervisor; for a track (lmt-ephemeris's, started at this state's instant) a lockstep
-  /// answer waits until its first sample, or its refusal, has arrived, as lmt-sim has it then.
+  /// answer waits until its first sample, or its refusal, has arrived, as lmt-sim has it then
+  /// (awaited_track_; answer() returns false while it waits).
   void feed_timeline(const sv::Measured& s) {
     if (!scenario_) return;
     const auto& cmds = scenario_->commands;
@@ -191,30 +205,60 @@ class AxisControllerDaemon : public sv::Outputs {
       if (commands_.desk().owns(c.name)) commands_.desk().handle(c.id, c.name, c.args.dump());
       else if (c.name == "track" && lockstep_) awaited_track_ = AwaitedTrack{c.id, s.t_ns};
     }
-    while (awaited_track_ && !shutdown_.stop_requested()) {
-      ref_waitset_.wait(std::chrono::milliseconds(50));
-      take_references();
-      ack_reader_->take_each([this](const lmt_CommandAck& a) {
-        if (a.command_id && awaited_track_->command_id == a.command_id &&
-            (a.state == lmt_ACK_REJECTED || a.state == lmt_ACK_FAILED))
-          awaited_track_.reset();
-      });
-    }
   }
 
-  void answer(const sv::Measured& s) {
+  /// What the AxisState listener (a DDS thread) leaves to whoever holds loop_guard_: takes the states
+  /// and answers them, unless (lockstep) an older one still waits for its reference.
+  void take_states() {
+    if (!answering_) return;  // not yet (run() takes them) or no more
+    state_reader_.take_each([&](const lmt_AxisState& s) {
+      if (s.mount_id != nullptr && opts_.mount_id == s.mount_id) pending_.push_back(measured(s));
+    });
+    // Lockstep answers every state in order; realtime answers only the newest (older answers
+    // would be stale by the time they arrive).
+    if (!lockstep_ && pending_.size() > 1) pending_.erase(pending_.begin(), pending_.end() - 1);
+    if (pending_.empty()) return;
+    take_inputs();
+    answer_pending();
+    if (!pending_.empty()) wake_.trigger();  // the control thread answers it once it can
+    supervisor_.plant_liveliness(plant_alive_.load());
+  }
+
+  /// References and operator commands that have come, before a state is answered.
+  void take_inputs() {
+    // A track is judged against sim time (begun before this controller started?), so outside
+    // a scenario references wait in the reader until the first AxisState has told the time.
+    if (scenario_ || seen_state_) take_references();
+    commands_.poll();
+    if (awaited_track_) take_acks();
+  }
+
+  /// Answers the pending states in order. One that must wait (lockstep: for a reference, or for
+  /// a timeline's track) stays first in line; the control thread retries it when a reference or
+  /// a command comes (an acknowledgement: every 50 ms). The DDS thread that delivers them never
+  /// waits.
+  void answer_pending() {
+    while (!pending_.empty() && answer(pending_.front())) pending_.pop_front();
+  }
+
+  void take_acks() {
+    ack_reader_->take_each([this](const lmt_CommandAck& a) {
+      if (awaited_track_ && a.command_id && awaited_track_->command_id == a.command_id &&
+          (a.state == lmt_ACK_REJECTED || a.state == lmt_ACK_FAILED))
+        awaited_track_.reset();
+    });
+  }
+
+  /// Answers state s; false when (lockstep) the answer has to wait for a reference.
+  bool answer(const sv::Measured& s) {
     clock_.set_sim_time(s.t_ns);
     seen_state_ = true;
     feed_timeline(s);
-    auto st = supervisor_.step(s, !lockstep_);
-    while (st.outcome == sv::AxisSupervisor::Outcome::no_reference && !shutdown_.stop_requested()) {
-      // Lockstep: the answer waits for the reference that covers this instant.
-      ref_waitset_.wait(std::chrono::milliseconds(50));
-      take_references();
-      commands_.poll();
-      st = supervisor_.step(s, false);
-    }
-    if (st.outcome != sv::AxisSupervisor::Outcome::answered) return;
+    if (awaited_track_) return false;
+    const auto st = supervisor_.step(s, !lockstep_);
+    // Lockstep: the answer waits for the reference that covers this instant.
+    if (st.outcome == sv::AxisSupervisor::Outcome::no_reference && lockstep_) return false;
+    if (st.outcome != sv::AxisSupervisor::Outcome::answered) return true;
     lmt_AxisCommand c{};
     c.mount_id = service::c_str(opts_.mount_id);
     c.t_ns = st.drive.t_ns;
@@ -225,6 +269,7 @@ class AxisControllerDaemon : public sv::Outputs {
     c.clear_fault = st.drive.clear_fault;
     c.estop = st.drive.estop;
     command_writer_.write(c);
+    return true;
   }
 
   service::DaemonOptions opts_;
@@ -238,7 +283,12 @@ class AxisControllerDaemon : public sv::Outputs {
   service::EventPort events_;
   std::atomic<int> plant_alive_{0};                      ///< AxisState writers alive (from the listener, a DDS thread)
   std::atomic<std::uint32_t> state_deadline_misses_{0};  ///< from the listener (a DDS thread)
-  dds::Listener state_listener_;                         ///< before the reader it is attached to
+  /// The supervisor and what it writes through are used by one thread at a time: the AxisState
+  /// listener's or the control thread (loop_guard_; before the listener, which may run as soon as its
+  /// reader exists, and outlives it).
+  bool answering_ = false;
+  service::LoopGuard loop_guard_{[this] { take_states(); }};
+  dds::Listener state_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_AxisState> state_reader_;
   dds::Writer<lmt_AxisCommand> command_writer_;
   dds::Reader<lmt_TrackReference> ref_reader_;
@@ -247,8 +297,10 @@ class AxisControllerDaemon : public sv::Outputs {
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris
   sv::AxisSupervisor supervisor_;
   dds::GuardCondition guard_;
-  dds::WaitSet waitset_, ref_waitset_;
-  dds::ReadCondition state_ready_, ref_ready_, command_ready_;
+  dds::GuardCondition wake_;  ///< for the control thread: a state waits for its reference (lockstep)
+  dds::WaitSet waitset_;
+  dds::ReadCondition ref_ready_, command_ready_;
+  std::deque<sv::Measured> pending_;  ///< states taken, not answered yet (in order)
   bool seen_state_ = false;
   std::size_t next_command_ = 0;
   struct AwaitedTrack {
@@ -260,11 +312,17 @@ class AxisControllerDaemon : public sv::Outputs {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
+int lmt::daemons::axis_controller_main(int argc, char** argv, service::ShutdownSignal& shutdown) {
   return service::run_main("lmt-axis-controller", "The axis controller: three control laws, switchable at runtime.",
                            {}, argc, argv, [&](const CommandLine&, const service::DaemonOptions& o) {
                              AxisControllerDaemon d(o, shutdown);
                              return d.run();
                            });
 }
+
+#ifndef LMT_COLOCATED
+int main(int argc, char** argv) {
+  service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
+  return daemons::axis_controller_main(argc, argv, shutdown);
+}
+#endif

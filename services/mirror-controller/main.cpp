@@ -8,9 +8,15 @@
 // A restarted controller resumes it only when its first MirrorState shows the plant's mirror
 // WATCHDOG fault (its fault_code) (Event "recovered"). A watchdog fault while this controller was answering (it
 // stalled) is recovered by itself too, at most 3 times in 10 minutes (then "stall_fault").
+//
+// The answer is computed in the MirrorState data-available listener, on the DDS thread that
+// delivered the state (as ddsperf's pong; no other thread is woken on the loop's path); the
+// main thread takes the operator commands. A service::LoopGuard keeps the supervisor to one thread
+// at a time and never blocks the listener (a co-located plant answers inside our own write).
 #include <spdlog/spdlog.h>
 
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <vector>
 
@@ -18,7 +24,9 @@
 #include "service/bus.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
+#include "service/entries.hpp"
 #include "service/events.hpp"
+#include "service/loop_guard.hpp"
 #include "sim/scenario.hpp"
 
 using namespace lmt;
@@ -48,23 +56,26 @@ class MirrorControllerDaemon {
         lockstep_(o.mode == "lockstep"),
         bus_(o.domain, o.mode == "realtime"),
         clock_(Clock::Source::sim),
-        state_reader_(bus_.participant, bus_.mirror_state, dds::qos::axis_state(bus_.realtime)),
+        state_listener_(dds::on_data_available([this] { loop_guard_.notify(); })),
+        state_reader_(bus_.participant, bus_.mirror_state, dds::qos::axis_state(bus_.realtime), &state_listener_),
         command_writer_(bus_.participant, bus_.mirror_command, dds::qos::axis_command_writer()),
         status_writer_(bus_.participant, bus_.mirror_status, dds::qos::status()),
         commands_(bus_, "lmt-mirror-controller", o.mount_id, clock_),
         events_(bus_, "lmt-mirror-controller", o.mount_id, clock_),
         guard_(bus_.participant),
         waitset_(bus_.participant),
-        state_ready_(state_reader_),
         command_ready_(commands_.reader()) {
-    waitset_.attach(state_ready_, 1);
     waitset_.attach(command_ready_, 2);
     waitset_.attach(guard_, 3);
-    shutdown_.on_signal([this] { guard_.trigger(); });
+    shutdown_.on_signal([this] { guard_.trigger(); }, this);
     commands_.own("mirror-focal-length", [this](const Json& a) { supervisor_.do_focal_length(a); });
     commands_.own("mirror-stop", [this](const Json& a) { supervisor_.do_stop(a); });
   }
-  ~MirrorControllerDaemon() { shutdown_.on_signal(nullptr); }  // the signal thread outlives this object
+  ~MirrorControllerDaemon() {
+    shutdown_.on_signal(nullptr, this);  // the signal thread outlives this object
+    std::lock_guard lock(loop_guard_);
+    answering_ = false;  // the listener touches nothing more
+  }
 
   int run() {
     if (state_file_ && std::filesystem::exists(*state_file_))
@@ -73,20 +84,20 @@ class MirrorControllerDaemon {
     spdlog::info("lmt-mirror-controller ready: mount '{}', domain {}, mode {}, default focal length {} m{}",
                  opts_.mount_id, opts_.domain, opts_.mode, env_.mirror.params.focal_length_m,
                  supervisor_.resume_pending() ? "; a saved target to resume if the plant's watchdog latched" : "");
+    std::unique_lock lock(loop_guard_);
+    answering_ = true;
+    take_states();  // the states that came before
     while (!shutdown_.stop_requested()) {
+      lock.unlock();
       waitset_.wait(std::chrono::milliseconds(100));
+      lock.lock();
       commands_.poll();
       save();
-      std::vector<mirror::MirrorInput> states;
-      state_reader_.take_each([&](const lmt_MirrorState& s) {
-        if (s.mount_id == nullptr || opts_.mount_id != s.mount_id) return;
-        states.push_back({s.t_ns, s.seq, {s.omega_rad_s, s.current_a}, s.fault,
-                          static_cast<supervisor::FaultCode>(s.fault_code), s.fault_reason ? s.fault_reason : "",
-                          Clock::monotonic_ns()});
-      });
-      if (!lockstep_ && states.size() > 1) states.erase(states.begin(), states.end() - 1);  // realtime: newest
-      for (const auto& s : states) answer(s);
     }
+    answering_ = false;
+    lock.unlock();
+    state_reader_.clear_listener();  // returns once no answer runs any more
+    lock.lock();
     publish_status();
     supervisor_.shutdown();  // stopped on purpose: the saved target ends with it
     save();
@@ -98,6 +109,23 @@ class MirrorControllerDaemon {
   }
 
  private:
+  /// What the MirrorState listener (a DDS thread) leaves to whoever holds loop_guard_: takes the
+  /// states and answers them.
+  void take_states() {
+    if (!answering_) return;  // not yet (run() takes them) or no more
+    states_.clear();
+    state_reader_.take_each([&](const lmt_MirrorState& s) {
+      if (s.mount_id == nullptr || opts_.mount_id != s.mount_id) return;
+      states_.push_back({s.t_ns, s.seq, {s.omega_rad_s, s.current_a}, s.fault,
+                         static_cast<supervisor::FaultCode>(s.fault_code), s.fault_reason ? s.fault_reason : "",
+                         Clock::monotonic_ns()});
+    });
+    if (!lockstep_ && states_.size() > 1) states_.erase(states_.begin(), states_.end() - 1);  // realtime: newest
+    if (states_.empty()) return;
+    commands_.poll();
+    for (const auto& s : states_) answer(s);
+  }
+
   void answer(const mirror::MirrorInput& in) {
     const mirror::MirrorOutput out = supervisor_.step(in);
     if (!out.answered) return;
@@ -155,6 +183,12 @@ class MirrorControllerDaemon {
   bool lockstep_;
   service::Bus bus_;
   Clock clock_;
+  /// The supervisor and what it writes through are used by one thread at a time: the
+  /// MirrorState listener's or the main thread (loop_guard_; before the listener, which may run
+  /// as soon as its reader exists, and outlives it).
+  bool answering_ = false;
+  service::LoopGuard loop_guard_{[this] { take_states(); }};
+  dds::Listener state_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_MirrorState> state_reader_;
   dds::Writer<lmt_MirrorCommand> command_writer_;
   dds::Writer<lmt_MirrorStatus> status_writer_;
@@ -162,13 +196,13 @@ class MirrorControllerDaemon {
   service::EventPort events_;
   dds::GuardCondition guard_;
   dds::WaitSet waitset_;
-  dds::ReadCondition state_ready_, command_ready_;
+  dds::ReadCondition command_ready_;
+  std::vector<mirror::MirrorInput> states_;  ///< taken by the listener (kept: no allocation once grown)
 };
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
+int lmt::daemons::mirror_controller_main(int argc, char** argv, service::ShutdownSignal& shutdown) {
   return service::run_main(
       "lmt-mirror-controller", "The liquid mirror's spin controller (feedback linearisation of its DC motor).",
       {{"ready-hold", "S", "READY once the focal error stayed inside the depth of focus this long (default 5)"},
@@ -186,3 +220,10 @@ int main(int argc, char** argv) {
         return d.run();
       });
 }
+
+#ifndef LMT_COLOCATED
+int main(int argc, char** argv) {
+  service::ShutdownSignal shutdown;  // first: blocks the signals for every later thread
+  return daemons::mirror_controller_main(argc, argv, shutdown);
+}
+#endif

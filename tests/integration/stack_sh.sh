@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # deploy/stack.sh as an operator uses it: up (realtime, its own domain), status, a command through
-# lmtctl, down -- and afterwards none of the processes it started is left.
+# lmtctl, down -- and afterwards none of the processes it started is left. Then the same with
+# --colocate (the plant and both controllers in one process, lmt-drive; domain 186).
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 bin="$1"
@@ -40,4 +41,23 @@ states=$("$bin/lmt-telemetry" export --db "${dbs[0]}" --topic AxisState --format
   { echo "no TRACKING status recorded"; exit 1; }
 "$bin/lmt-telemetry" export --db "${dbs[0]}" --topic OperatorCommand --format csv | grep ',track,' >/dev/null ||
   { echo "the track command was not recorded"; exit 1; }
-echo "stack.sh: up, status, track, down, the run's record: ok"
+
+domain=186
+rm -rf "$run_dir"
+run_dir="$(mktemp -d)"
+"$repo/deploy/stack.sh" up --colocate --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z
+names=$(cd "$run_dir/pids" && echo *.pid)
+[ "$names" = "lmt-drive.pid lmt-ephemeris.pid lmt-telemetry.pid" ] || { echo "--colocate: pid files $names"; exit 1; }
+pids=$(cat "$run_dir"/pids/*.pid)
+"$repo/deploy/stack.sh" status --colocate --domain "$domain" --run-dir "$run_dir"
+"$bin/lmtctl" --domain "$domain" track --star Regulus
+"$bin/lmtctl" --domain "$domain" --timeout 90 wait on-target || { echo "--colocate: not on target"; exit 1; }
+"$bin/lmtctl" --domain "$domain" --json status | grep -q '"mode":"TRACKING"' || { echo "--colocate: not tracking"; exit 1; }
+"$repo/deploy/stack.sh" down --domain "$domain" --run-dir "$run_dir"
+for p in $pids; do
+  state=$(awk '{print $3}' "/proc/$p/stat" 2>/dev/null || echo gone)
+  if [ "$state" != gone ] && [ "$state" != Z ]; then echo "--colocate: process $p still running after down"; exit 1; fi
+done
+grep -q "lmt-axis-controller stopped after" "$run_dir/logs/lmt-drive.log" ||
+  { echo "--colocate: lmt-drive's controller did not stop in order"; exit 1; }
+echo "stack.sh: up, status, track, down, the run's record; the same co-located: ok"

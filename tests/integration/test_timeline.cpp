@@ -1,7 +1,9 @@
 // An operator timeline (deploy/scenarios/night-timeline.json: every command of the system) run by
 // lmt-sim and by the daemons in lockstep, which take the timeline from the scenario as lmt-sim
 // does: the final state agrees to 1e-9 rad, and each owner's acknowledgements and each source's
-// Events are the same sequences (DDS orders samples per writer, not across them). Domain 200.
+// Events are the same sequences (DDS orders samples per writer, not across them). Domain 200;
+// the same with the plant and the controller co-located in one process (lmt-drive, the answers
+// from the listeners, Cyclone's intra-process delivery), domain 185.
 #include <gtest/gtest.h>
 
 #include <map>
@@ -53,12 +55,11 @@ class AckCollector {
 
 std::string owner_of(const std::string& command) { return command == "track" ? "lmt-ephemeris" : "lmt-axis-controller"; }
 
-}  // namespace
-
-TEST(Timeline, TheNightTimelineInLockstepEqualsLmtSim) {
-  constexpr int kDomain = 200;
+/// The night timeline on the stack (the plant and the axis controller as two processes, or
+/// co-located in lmt-drive) against lmt-sim.
+void night_timeline(int kDomain, bool colocated) {
   const char* law = "tida-pbc";
-  Stack st(kDomain, "timeline");
+  Stack st(kDomain, colocated ? "timeline-colocated" : "timeline");
   Json sc = load_json_file(default_deploy_dir() / "scenarios" / "night-timeline.json");
   sc["controller"] = law;
   const auto file = st.dir() / "scenario.json";
@@ -67,8 +68,16 @@ TEST(Timeline, TheNightTimelineInLockstepEqualsLmtSim) {
 
   AckCollector acks(kDomain);
   Observer obs(kDomain);
-  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
-    st.start(d, {"--mode", "lockstep", "--scenario", file.string()});
+  const std::vector<std::string> args{"--mode", "lockstep", "--scenario", file.string()};
+  if (colocated) {
+    auto drive = args;  // PLANT_ARGS -- AXIS_CONTROLLER_ARGS
+    drive.insert(drive.end(), {"--", "--domain", std::to_string(kDomain)});
+    drive.insert(drive.end(), args.begin(), args.end());
+    st.start("lmt-drive", drive, "lmt-axis-controller");  // its log is both daemons'
+    st.start("lmt-ephemeris", args);
+  } else {
+    for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"}) st.start(d, args);
+  }
   const auto n = static_cast<std::uint64_t>(s.steps());
   ASSERT_TRUE(obs.wait([&](const Observer::Last& l) { return l.seq >= n; }, 300))
       << "stack reached step " << obs.last().seq << "\n"
@@ -106,3 +115,9 @@ TEST(Timeline, TheNightTimelineInLockstepEqualsLmtSim) {
   for (const auto& [source, list] : want_ev) EXPECT_EQ(got_ev[source], list) << source;
   for (const auto& [source, list] : got_ev) EXPECT_TRUE(want_ev.count(source)) << source << ": " << list.front();
 }
+
+}  // namespace
+
+TEST(Timeline, TheNightTimelineInLockstepEqualsLmtSim) { night_timeline(200, false); }
+
+TEST(Timeline, TheNightTimelineCoLocatedInLockstepEqualsLmtSim) { night_timeline(185, true); }

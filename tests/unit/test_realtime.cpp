@@ -1,15 +1,20 @@
 // common/util/histogram: the loop's full latency histogram against sorted samples; buckets tile
 // the axis; snapshot differences are the interval's histogram. service::apply_realtime.
+// service::LoopGuard: a listener's notify never blocks, never recurses, and is never lost.
 #include <gtest/gtest.h>
 #include <pthread.h>
 #include <sched.h>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
+#include <mutex>
 #include <random>
 #include <thread>
 #include <vector>
 
+#include "service/loop_guard.hpp"
 #include "service/realtime.hpp"
 #include "util/histogram.hpp"
 
@@ -136,4 +141,78 @@ TEST(Realtime, SchedFifoWhereItIsPermittedAndOnlyOnTheCallingThread) {
     EXPECT_EQ(in_force, "SCHED_FIFO 10");
     EXPECT_EQ(policy, SCHED_FIFO);
   }
+}
+
+// ---- service::LoopGuard ------------------------------------------------------------------------
+
+TEST(LoopGuard, ANotifyWhileFreeDrainsAtOnceOnTheNotifyingThread) {
+  std::thread::id drained_on;
+  int drains = 0;
+  service::LoopGuard g([&] {
+    ++drains;
+    drained_on = std::this_thread::get_id();
+  });
+  std::thread([&] { g.notify(); }).join();
+  EXPECT_EQ(drains, 1);
+  EXPECT_NE(drained_on, std::this_thread::get_id());
+  g.notify();
+  EXPECT_EQ(drains, 2);
+  EXPECT_EQ(drained_on, std::this_thread::get_id());
+}
+
+TEST(LoopGuard, ANotifyWhileHeldDoesNotBlockAndTheHolderDrainsWhenItUnlocks) {
+  int drains = 0;
+  std::thread::id drained_on;
+  service::LoopGuard g([&] {
+    ++drains;
+    drained_on = std::this_thread::get_id();
+  });
+  g.lock();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::thread([&] { g.notify(); }).join();  // would hang here if notify blocked
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
+  EXPECT_EQ(drains, 0);
+  g.unlock();
+  EXPECT_EQ(drains, 1);
+  EXPECT_EQ(drained_on, std::this_thread::get_id());
+}
+
+TEST(LoopGuard, AReEnteredNotifyRunsAfterTheHoldersWorkWithoutRecursion) {
+  // A co-located peer answers inside our own write: drain -> (write) -> notify on the same thread.
+  service::LoopGuard* guard = nullptr;
+  int depth = 0, max_depth = 0, drains = 0;
+  service::LoopGuard g([&] {
+    max_depth = std::max(max_depth, ++depth);
+    if (++drains < 100) guard->notify();  // the next answer comes inside this one
+    --depth;
+  });
+  guard = &g;
+  g.notify();
+  EXPECT_EQ(drains, 100);  // every re-entered notify was drained
+  EXPECT_EQ(max_depth, 1);  // one after another, never nested
+  EXPECT_TRUE(!g.held());
+}
+
+TEST(LoopGuard, NoNotifyIsLostBetweenTwoNotifiersAndAHolder) {
+  // Each notify publishes an item first; the drain takes every item. Once all threads are done,
+  // nothing is left untaken, though no one notified after the last item.
+  std::atomic<long> produced{0};
+  long taken = 0;
+  service::LoopGuard g([&] { taken = produced.load(); });
+  constexpr int kN = 20000;
+  auto notifier = [&] {
+    for (int i = 0; i < kN; ++i) {
+      produced.fetch_add(1);
+      g.notify();
+    }
+  };
+  std::thread a(notifier), b(notifier);
+  for (int i = 0; i < kN / 10; ++i) {
+    std::lock_guard lock(g);  // the loop's own thread at work
+    EXPECT_TRUE(g.held());
+  }
+  a.join();
+  b.join();
+  std::lock_guard lock(g);
+  EXPECT_EQ(taken, 2L * kN);
 }
