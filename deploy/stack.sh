@@ -2,7 +2,7 @@
 # Starts, stops and reports the LMT daemons of one DDS domain on this host (DESIGN.md §1, §6).
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
-#                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON]
+#                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--colocate]
 #                   [--mounts ID,ID,...] [--mount-config ID=DIR]
 #
 # A fleet (--mounts lmt1,lmt2): each mount gets its own plant, ephemeris, axis controller and
@@ -26,6 +26,10 @@
 #   down    SIGTERM to each recorded pid that is still the daemon started (its command line names
 #           it), up to 5 s to stop, then SIGKILL; removes the pid files. Exit 0 also when nothing
 #           runs.
+#           --colocate: lmt-plant, lmt-axis-controller and lmt-mirror-controller run as one
+#           process, lmt-drive (services/drive: the same daemons and topics, Cyclone's
+#           intra-process delivery); its log is logs/lmt-drive.log. status with --colocate
+#           too (it names the daemons of the run); down stops whichever ran.
 #   status  each daemon running (with its pid) or not; exit 0 when all run, 3 otherwise.
 # Bad usage: exit 2.
 set -euo pipefail
@@ -72,6 +76,7 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --start UTC      sim time starts at this instant (no scenario; lmt-plant) (up)
   --run-dir DIR    logs/ and pids/ (default <repo>/run/domain-N)
   --without NAME   do not start this daemon (e.g. lmt-telemetry, to measure what it costs) (up)
+  --colocate       the plant and both controllers in one process (lmt-drive)
   --mounts IDS     a fleet: comma-separated mount ids, each with its own plant, ephemeris and
                    controllers; one recorder for all (default: the single mount lmt1)  (up)
   --mount-config ID=DIR  mount ID's daemons take --config DIR (default deploy/config)  (up)
@@ -101,11 +106,13 @@ duration=""
 start=""
 run_dir=""
 without=()
+colocate=0
 mounts_arg=""
 mount_configs=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
+    --colocate) colocate=1; shift; continue ;;
     --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
@@ -140,6 +147,20 @@ if [ ${#without[@]} -gt 0 ]; then
     case "$w" in
       lmt-telemetry | lmt-ephemeris | lmt-mirror-controller) ;;
       *) usage_error "--without: '$w' is not one of: lmt-telemetry, lmt-ephemeris, lmt-mirror-controller" ;;
+    esac
+  done
+  DAEMONS=("${kept[@]}")
+fi
+# --colocate: lmt-drive runs the loop's daemons (those kept) in one process, started where the
+# plant was.
+DRIVE_PARTS=()
+if [ "$colocate" = 1 ]; then
+  kept=()
+  for name in "${DAEMONS[@]}"; do
+    case "$name" in
+      lmt-plant) kept+=(lmt-drive); DRIVE_PARTS+=("$name") ;;
+      lmt-axis-controller | lmt-mirror-controller) DRIVE_PARTS+=("$name") ;;
+      *) kept+=("$name") ;;
     esac
   done
   DAEMONS=("${kept[@]}")
@@ -208,7 +229,7 @@ done
 # down and status without --mounts: the instances recorded in the run directory, in start order.
 if [ "$fleet" = 0 ] && [ "$action" != up ] && [ -d "$pids_dir" ]; then
   recorded=()
-  for name in "${DAEMONS[@]}"; do
+  for name in "${DAEMONS[@]}" lmt-drive; do
     for f in "$pids_dir/$name.pid" "$pids_dir/$name@"*.pid; do
       [ -f "$f" ] && { f="${f##*/}"; recorded+=("${f%.pid}"); }
     done
@@ -335,6 +356,47 @@ up_failed() {
   exit 1
 }
 
+# The flags (extra) and the command prefix (prefix) that instance $2 of daemon $1, of mount $3,
+# gets beside the common ones.
+daemon_flags() {
+  local name="$1" inst="$2" mount="$3"
+  extra=()
+  if ! is_shared "$name"; then
+    extra+=(--mount-id "$mount")
+    [ -n "${mount_config[$mount]:-}" ] && extra+=(--config "${mount_config[$mount]}")
+  fi
+  [ "$name" = lmt-plant ] && [ -n "$start" ] && extra+=(--start "$start")
+  [ "$name" = lmt-telemetry ] && extra+=(--dir "$telemetry_dir")
+  # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
+  [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/$inst.json")
+  [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
+    extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
+  # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
+  # threads in it starve everything else on 2 cores (tests/bench/README.md).
+  [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
+  # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
+  # restart of either (state/).
+  [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/$inst.json")
+  [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/$inst.json")
+  [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
+    extra+=(--state-file "$state_dir/$inst.json")
+  prefix=()
+  if [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; then
+    realtime_controllers && prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
+  fi
+  [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
+  [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
+  return 0
+}
+
+# True when the controllers get SCHED_FIFO (realtime mode, LMT_RT_CONTROLLERS, permitted).
+realtime_controllers() {
+  [ "$mode" = realtime ] && [ "$RT_CONTROLLERS" != 0 ] || return 1
+  chrt -f 1 true 2>/dev/null && return 0
+  echo "stack.sh: warning: SCHED_FIFO not permitted; the controllers run at normal scheduling" >&2
+  return 1
+}
+
 do_up() {
   local name pid
   for name in "${INSTANCES[@]}"; do
@@ -359,46 +421,31 @@ do_up() {
   [ -n "$duration" ] && args+=(--duration "$duration")
 
   trap 'up_failed "interrupted"' INT TERM
-  local log inst mount
+  local log inst mount part
+  local -a cmd extra prefix
   for inst in "${INSTANCES[@]}"; do
     name="${inst%%@*}"
     mount="${inst#*@}"
     [ "$mount" = "$inst" ] && mount="${mounts[0]}"
     log="$logs_dir/$inst.log"
     [ -f "$log" ] && mv -f "$log" "$log.prev"
+    cmd=()
+    if [ "$name" = lmt-drive ]; then
+      # PLANT_ARGS -- AXIS_CONTROLLER_ARGS [-- MIRROR_CONTROLLER_ARGS], each as the daemon's own.
+      for part in "${DRIVE_PARTS[@]}"; do
+        daemon_flags "$part" "${inst/lmt-drive/$part}" "$mount"
+        [ ${#cmd[@]} -gt 0 ] && cmd+=(--)
+        cmd+=("${args[@]}" "${extra[@]}")
+      done
+      cmd=("$bin/lmt-drive" "${cmd[@]}")
+      prefix=()
+      realtime_controllers && prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
+    else
+      daemon_flags "$name" "$inst" "$mount"
+      cmd=("$bin/$name" "${args[@]}" "${extra[@]}")
+    fi
     # setsid without -f execs in place (we are not a process group leader): $! is the daemon.
-    local -a extra=()
-    if ! is_shared "$name"; then
-      extra+=(--mount-id "$mount")
-      [ -n "${mount_config[$mount]:-}" ] && extra+=(--config "${mount_config[$mount]}")
-    fi
-    [ "$name" = lmt-plant ] && [ -n "$start" ] && extra+=(--start "$start")
-    [ "$name" = lmt-telemetry ] && extra+=(--dir "$telemetry_dir")
-    # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
-    [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/$inst.json")
-    [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
-      extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
-    # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
-    # threads in it starve everything else on 2 cores (tests/bench/README.md).
-    [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
-    # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
-    # restart of either (state/).
-    [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/$inst.json")
-    [ -z "$scenario" ] && [ "$name" = lmt-ephemeris ] && extra+=(--state-file "$state_dir/$inst.json")
-    [ -z "$scenario" ] && [ "$name" = lmt-mirror-controller ] &&
-      extra+=(--state-file "$state_dir/$inst.json")
-    local -a prefix=()
-    if [ "$mode" = realtime ] && [ "$RT_CONTROLLERS" != 0 ] &&
-      { [ "$name" = lmt-axis-controller ] || [ "$name" = lmt-mirror-controller ]; }; then
-      if chrt -f 1 true 2>/dev/null; then
-        prefix=(chrt -f "$CONTROLLER_RT_PRIORITY")
-      else
-        echo "stack.sh: warning: SCHED_FIFO not permitted; $name runs at normal scheduling" >&2
-      fi
-    fi
-    [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
-    [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
-    setsid ${prefix[@]+"${prefix[@]}"} "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
+    setsid ${prefix[@]+"${prefix[@]}"} "${cmd[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
     echo "$pid" >"$pids_dir/$inst.pid"
     started+=("$inst")
