@@ -12,12 +12,17 @@ packages=(
   gnuplot-nox
   clang libclang-rt-14-dev
   rt-tests stress-ng python3
+  libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev nodejs
+  chromium chromium-driver python3-selenium
 )
 
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+# lmt-web's uPlot comes through npm (services/web/package-lock.json): NodeSource's nodejs carries
+# npm, Debian's does not.
+command -v npm >/dev/null || missing+=(npm)
 [ ${#missing[@]} -eq 0 ] && exit 0
 
 echo "setup: installing ${missing[*]}" >&2

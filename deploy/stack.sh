@@ -3,6 +3,7 @@
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
 #                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON]
+#                   [--web PORT [--web-token-file FILE]]
 #
 # Executables come from $LMT_BIN (default <repo>/build/release/bin). The run directory (default
 # <repo>/run/domain-N) holds logs/<daemon>.log (the previous run's as .log.prev),
@@ -17,6 +18,9 @@
 #           and control steps done (the controller is matched with the plant). On failure: prints
 #           the logs' tails, stops what it started, exits 1. Refuses (exit 1) when a daemon
 #           recorded in the run directory still runs.
+#           --web PORT also starts lmt-web (the web console) on 127.0.0.1:PORT, last, and waits for
+#           its readiness line; with --web-token-file it accepts commands carrying that token,
+#           without it it is read-only. `down` and `status` include it when its pid file exists.
 #   down    SIGTERM to each recorded pid that is still the daemon started (its command line names
 #           it), up to 5 s to stop, then SIGKILL; removes the pid files. Exit 0 also when nothing
 #           runs.
@@ -64,6 +68,8 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --start UTC      sim time starts at this instant (no scenario; lmt-plant) (up)
   --run-dir DIR    logs/ and pids/ (default <repo>/run/domain-N)
   --without NAME   do not start this daemon (e.g. lmt-telemetry, to measure what it costs) (up)
+  --web PORT       also start lmt-web, the web console, on 127.0.0.1:PORT (up)
+  --web-token-file FILE  the operator token lmt-web accepts commands with (up; without: read-only)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -90,10 +96,12 @@ duration=""
 start=""
 run_dir=""
 without=()
+web_port=""
+web_token_file=""
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
-    --domain | --mode | --scenario | --duration | --start | --run-dir | --without)
+    --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --web | --web-token-file)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
   esac
@@ -105,6 +113,8 @@ while [ $# -gt 0 ]; do
     --start) start="$2" ;;
     --run-dir) run_dir="$2" ;;
     --without) without+=("$2") ;;
+    --web) web_port="$2" ;;
+    --web-token-file) web_token_file="$2" ;;
   esac
   shift 2
 done
@@ -129,6 +139,17 @@ if [ ${#without[@]} -gt 0 ]; then
   done
   DAEMONS=("${kept[@]}")
 fi
+if [ -n "$web_port" ]; then
+  [ "$action" = up ] || usage_error "--web: only with up"
+  if ! [[ "$web_port" =~ ^[0-9]{1,5}$ ]] || [ $((10#$web_port)) -lt 1 ] || [ $((10#$web_port)) -gt 65535 ]; then
+    usage_error "--web: '$web_port' is not a port in [1, 65535]"
+  fi
+fi
+if [ -n "$web_token_file" ]; then
+  [ -n "$web_port" ] || usage_error "--web-token-file: only with --web PORT"
+  [ -f "$web_token_file" ] || usage_error "--web-token-file: '$web_token_file' is not a file"
+  web_token_file="$(cd "$(dirname "$web_token_file")" && pwd)/$(basename "$web_token_file")"
+fi
 case "$mode" in
   realtime | lockstep) ;;
   *) usage_error "--mode: '$mode' is not one of: realtime, lockstep" ;;
@@ -141,6 +162,8 @@ if [ -n "$scenario" ]; then
   scenario="$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")"  # daemons may not share our cwd
 fi
 run_dir="${run_dir:-$repo/run/domain-$domain}"
+# lmt-web goes last (after the loop is up); down and status include it when it was started.
+if [ -n "$web_port" ] || { [ "$action" != up ] && [ -f "$run_dir/pids/lmt-web.pid" ]; }; then DAEMONS+=(lmt-web); fi
 logs_dir="$run_dir/logs"
 pids_dir="$run_dir/pids"
 telemetry_dir="$run_dir/telemetry"
@@ -297,13 +320,15 @@ do_up() {
     local -a extra=()
     [ "$name" = lmt-plant ] && [ -n "$start" ] && extra=(--start "$start")
     [ "$name" = lmt-telemetry ] && extra=(--dir "$telemetry_dir")
+    [ "$name" = lmt-web ] && extra=(--http "127.0.0.1:$web_port")
+    [ "$name" = lmt-web ] && [ -n "$web_token_file" ] && extra+=(--token-file "$web_token_file")
     # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
     [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/lmt-plant.json")
     [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
       extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
     # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
     # threads in it starve everything else on 2 cores (tests/bench/README.md).
-    [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
+    [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && [ "$name" != lmt-web ] && extra+=(--rt-recv)
     # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
     # restart of either (state/).
     [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/lmt-plant.json")
@@ -369,6 +394,8 @@ do_up() {
   rm -f "$out" "$err"
   trap - INT TERM
   echo "stack.sh: stack up on domain $domain (mode $mode), run dir $run_dir"
+  [ -n "$web_port" ] && echo "stack.sh: web console on http://127.0.0.1:$web_port/"
+  return 0
 }
 
 do_down() {

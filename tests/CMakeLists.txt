@@ -18,6 +18,7 @@ lmt_unit_test(test_astro lmt_astro)
 lmt_unit_test(test_pointing lmt_astro)
 lmt_unit_test(test_track_manager lmt_tracking)
 lmt_unit_test(test_lmtctl lmt_client)
+lmt_unit_test(test_web lmt_web_api)
 lmt_unit_test(test_plant lmt_plant)
 lmt_unit_test(test_sim lmt_simulation)
 lmt_unit_test(test_laws lmt_simulation)
@@ -115,6 +116,16 @@ if(NOT LMT_SANITIZE)
                        ENVIRONMENT LMT_BIN=${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
 endif()
 
+# lmt-web against a running stack (DDS domain 60, HTTP 18000-18001): the API, then the page in
+# headless Chromium (Debian's chromium, chromium-driver, python3-selenium: /usr/bin/python3);
+# screenshots in <build>/web-artifacts.
+if(NOT LMT_SANITIZE)
+  find_program(LMT_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+  add_test(NAME web_console COMMAND ${LMT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/web/test_web_console.py
+           --bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --out ${CMAKE_BINARY_DIR}/web-artifacts --domain 60 --port 18000)
+  set_tests_properties(web_console PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+endif()
+
 # lmt-sim --db and lmt-report: the report of a record against lmt-sim's summary, batch and
 # distributed lockstep (DDS domain 136), figures, bad input (Release tree only).
 if(NOT LMT_SANITIZE)
@@ -129,7 +140,7 @@ endif()
 # build/fuzz and runs it for a short time; longer runs: tests/fuzz/README.md).
 if(LMT_FUZZ)
   add_executable(fuzz_inputs fuzz/fuzz_inputs.cpp)
-  target_link_libraries(fuzz_inputs PRIVATE lmt_simulation lmt_operator)
+  target_link_libraries(fuzz_inputs PRIVATE lmt_simulation lmt_operator lmt_web_api)
   target_link_options(fuzz_inputs PRIVATE -fsanitize=fuzzer)
   # New inputs go to the first directory (the build tree's), never into the seed corpus.
   file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz-corpus)

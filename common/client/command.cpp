@@ -40,6 +40,13 @@ const char* const kUsage =
     "exit status: 0 done; 1 internal error; 2 bad usage or command rejected/failed by its owner;\n"
     "  3 nothing within --timeout (no status, no owner, no answer, not on target); 130 interrupted\n";
 
+const std::vector<std::string>& operator_command_names() {
+  static const std::vector<std::string> names = {"track",  "slew",   "stop",       "estop", "reset",
+                                                 "park",   "unpark", "offset",     "controller",
+                                                 "gains",  "mirror-focal-length", "mirror-stop"};
+  return names;
+}
+
 std::string owner_hint(const std::string& command) {
   if (command.rfind("mirror", 0) == 0) return "lmt-mirror-controller";
   return command == "track" ? "lmt-ephemeris" : "lmt-axis-controller";

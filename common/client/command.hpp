@@ -59,6 +59,9 @@ Invocation parse_invocation(int argc, char** argv);
 /// The same, from words (without the program name): for tests.
 Invocation parse_invocation(const std::vector<std::string>& words);
 
+/// Every OperatorCommand name an owner answers (what make_plan builds; lmt-web accepts these).
+const std::vector<std::string>& operator_command_names();
+
 /// The daemon expected to own each command (only for messages; the bus decides who answers).
 std::string owner_hint(const std::string& command);
 

@@ -205,13 +205,14 @@ std::string no_status_message(const Options& opts) {
   return o;
 }
 
+OJson event_json(const EventView& e) {
+  return OJson{{"t_ns", e.t_ns},   {"utc", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3) : ""},
+               {"source", e.source}, {"severity", severity_name(e.severity)},
+               {"code", e.code},     {"text", e.text}};
+}
+
 std::string event_line(const EventView& e, bool json) {
-  if (json) {
-    OJson j{{"t_ns", e.t_ns},   {"utc", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3) : ""},
-            {"source", e.source}, {"severity", severity_name(e.severity)},
-            {"code", e.code},     {"text", e.text}};
-    return j.dump() + "\n";
-  }
+  if (json) return event_json(e).dump() + "\n";
   std::string o;
   appendf(o, "%s %-7s %-19s %-16s %s\n", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3).c_str() : "-",
           severity_name(e.severity), e.source.c_str(), e.code.c_str(), e.text.c_str());

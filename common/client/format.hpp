@@ -42,6 +42,7 @@ struct AxisView {
   TimeNs t_ns = 0;
   std::uint64_t seq = 0;
   double q[2] = {0, 0}, qd[2] = {0, 0};
+  double tau[2] = {0, 0};  ///< N m applied over the previous step (tau_applied)
   bool braked = false, fault = false;
   std::string fault_reason;
   std::uint64_t commands_received = 0, deadline_misses = 0;
@@ -95,6 +96,8 @@ struct EventView {
   int severity = 0;
 };
 std::string event_line(const EventView& e, bool json);
+/// One Event as `events --json` prints it.
+OJson event_json(const EventView& e);
 std::string no_events_text(const Options& o);
 
 /// One CommandAck of the command sent.

@@ -5,6 +5,7 @@
 // message naming the field), never another exception, a crash or undefined behaviour (ASan +
 // UBSan); a rejected `gains` changes nothing, and an accepted command's values lie inside the
 // ranges they were checked against.
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -21,6 +22,7 @@
 #include "sim/scenario.hpp"
 #include "util/cli.hpp"
 #include "util/config.hpp"
+#include "web/api.hpp"
 
 using namespace lmt;
 
@@ -109,15 +111,51 @@ void command_line(const std::string& text) {
   (void)cli.one_of("mode", {"realtime", "lockstep"}, "realtime");
 }
 
+/// lmt-web's parsers of HTTP input, by the first character: a POST /api/commands body, a
+/// ControllerStatus target, an owner's refusal, an Authorization header, a ?mount= value.
+void web_request(const std::string& text) {
+  if (text.empty()) return;
+  const std::string rest = text.substr(1);
+  const auto& names = client::operator_command_names();
+  try {
+    switch (static_cast<unsigned char>(text[0]) % 5) {
+      case 0: {
+        const auto r = web::parse_command_request(rest, "lmt1");
+        if (std::find(names.begin(), names.end(), r.name) == names.end()) finding("web", "an unknown command accepted");
+        if (!r.args.is_object()) finding("web", "args accepted that are not an object");
+        (void)web::check_mount_id(r.mount);
+        break;
+      }
+      case 1:
+        if (const auto star = web::target_star(shipped_catalogue(), rest))
+          if (!(std::abs(star->dec_rad) <= 1.5707963268 && star->ra_rad >= 0 && star->ra_rad < 6.2831853072))
+            finding("web", "a target outside the sky");
+        break;
+      case 2: {
+        const std::string f = web::refusal_field("slew", rest);
+        if (f.rfind("args", 0) != 0) finding("web", "a refusal field outside args");
+        break;
+      }
+      case 3:
+        if (const auto t = web::bearer_token(rest); t && (!web::token_equal(*t, *t) || web::token_equal(*t, *t + "x")))
+          finding("web", "token_equal is not equality");
+        break;
+      default: (void)web::check_mount_id(rest); break;
+    }
+  } catch (const web::ApiError& e) {
+    if (e.status() < 400 || e.status() > 499 || e.field().empty()) finding("web", "an error that is not a 4xx naming a field");
+  }
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
-  const int target = data[0] % 9;
+  const int target = data[0] % 10;
   const std::string text(reinterpret_cast<const char*>(data + 1), size - 1);
   static const char* names[] = {"telescope.json", "controllers.json", "scenario", "mirror.json",
                                 "site.json",      "gains command",    "command line", "limits",
-                                "operator command"};
+                                "operator command", "web request"};
   try {
     if (target == 6) {
       command_line(text);
@@ -125,6 +163,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     if (target == 8) {
       operator_command(text);
+      return 0;
+    }
+    if (target == 9) {
+      web_request(text);
       return 0;
     }
     const Json j = parse_json_text(text, "fuzz input");

@@ -1,0 +1,379 @@
+// The LMT console's page: reads /api/info, /api/catalogue, /api/events, /api/sky and the live
+// stream /api/stream (Server-Sent Events), sends commands with POST /api/commands.
+'use strict';
+
+const $ = (id) => document.getElementById(id);
+const state = {
+  info: null, mount: null, token: sessionStorage.getItem('lmt-token') || '',
+  catalogue: [], last: null, skyTarget: undefined, sky: null,
+  err: [[], [], []], tau: [[], [], []],
+};
+const WINDOW_S = 60;
+const fmt = (x, d) => (x === null || x === undefined || !isFinite(x)) ? '–' : Number(x).toFixed(d);
+const wrap360 = (a) => ((a % 360) + 360) % 360;
+
+function setText(id, text, cls) {
+  const el = $(id);
+  el.textContent = text;
+  if (cls !== undefined) el.className = cls;
+}
+
+async function getJson(url) {
+  const r = await fetch(url);
+  const j = await r.json();
+  if (!r.ok) throw new Error(j.error || ('HTTP ' + r.status));
+  return j;
+}
+
+// ---- access -------------------------------------------------------------------------------
+const CONTROL_IDS = ['estop', 'reset', 'stop', 'park', 'unpark', 'star-search', 'star-list', 'track-star', 'ra',
+  'dec', 'track-radec', 'slew-az', 'slew-alt', 'slew', 'law-select', 'law-switch', 'off-az', 'off-alt', 'offset-set'];
+
+function applyAccess() {
+  const ro = state.info.read_only;
+  const usable = !ro && state.token.length > 0;
+  for (const id of CONTROL_IDS) $(id).disabled = !usable;
+  $('token-box').hidden = ro;
+  const a = $('access');
+  if (ro) {
+    a.textContent = 'read-only: lmt-web runs without an operator token; commands are off';
+    a.className = 'ro';
+  } else if (!usable) {
+    a.textContent = 'enter the operator token to command';
+    a.className = 'warn';
+  } else {
+    a.textContent = 'operator';
+    a.className = 'good';
+  }
+}
+
+// ---- commands ------------------------------------------------------------------------------
+function ackText(j) {
+  const seq = (j.acks || []).map((a) => a.state + (a.owner ? ' by ' + a.owner : '') +
+    (a.expected_duration_s > 0 ? ' (~' + a.expected_duration_s.toFixed(1) + ' s)' : '')).join(' → ');
+  let t = j.name ? j.name + ': ' : '';
+  t += seq || '(no ack)';
+  if (j.error) t += '\nrefused: ' + j.error;
+  return t;
+}
+
+async function send(name, args, outId) {
+  const out = $(outId);
+  if (state.info.read_only) { out.textContent = 'read-only'; return null; }
+  out.textContent = name + ': sent…';
+  out.className = 'ack';
+  try {
+    const r = await fetch('/api/commands', {
+      method: 'POST',
+      headers: { 'Content-Type': 'application/json', 'Authorization': 'Bearer ' + state.token },
+      body: JSON.stringify({ mount: state.mount, name: name, args: args }),
+    });
+    const j = await r.json();
+    out.textContent = ackText(Object.assign({ name: name }, j));
+    out.className = 'ack ' + (r.ok ? 'good' : 'bad');
+    return j;
+  } catch (e) {
+    out.textContent = name + ': ' + e;
+    out.className = 'ack bad';
+    return null;
+  }
+}
+
+function number(id, outId) {
+  const v = $(id).value.trim();
+  const x = Number(v);
+  if (v === '' || !isFinite(x)) {
+    $(outId).textContent = id + ': "' + v + '" is not a number';
+    $(outId).className = 'ack bad';
+    return null;
+  }
+  return x;
+}
+
+function wireControls() {
+  $('estop').onclick = () => send('estop', {}, 'ack-basic');
+  $('reset').onclick = () => send('reset', {}, 'ack-basic');
+  $('stop').onclick = () => send('stop', {}, 'ack-basic');
+  $('park').onclick = () => send('park', {}, 'ack-basic');
+  $('unpark').onclick = () => send('unpark', {}, 'ack-basic');
+  $('track-star').onclick = () => {
+    const name = $('star-list').value;
+    if (!name) { $('ack-track-star').textContent = 'choose a star'; return; }
+    send('track', { star: name }, 'ack-track-star');
+  };
+  $('track-radec').onclick = () => {
+    const ra = number('ra', 'ack-track-radec'), dec = number('dec', 'ack-track-radec');
+    if (ra !== null && dec !== null) send('track', { ra_deg: ra, dec_deg: dec }, 'ack-track-radec');
+  };
+  $('slew').onclick = () => {
+    const az = number('slew-az', 'ack-slew'), alt = number('slew-alt', 'ack-slew');
+    if (az !== null && alt !== null) send('slew', { az_deg: az, alt_deg: alt }, 'ack-slew');
+  };
+  $('law-switch').onclick = () => send('controller', { controller: $('law-select').value }, 'ack-law');
+  $('offset-set').onclick = () => {
+    const a = number('off-az', 'ack-offset'), b = number('off-alt', 'ack-offset');
+    if (a !== null && b !== null) send('offset', { daz_arcsec: a, dalt_arcsec: b }, 'ack-offset');
+  };
+  $('star-search').oninput = fillStars;
+  $('star-list').onchange = () => loadSky($('star-list').value);
+  $('token-use').onclick = () => {
+    state.token = $('token').value.trim();
+    sessionStorage.setItem('lmt-token', state.token);
+    applyAccess();
+  };
+  $('mount').onchange = () => selectMount($('mount').value);
+}
+
+function fillStars() {
+  const q = $('star-search').value.trim().toLowerCase();
+  const list = $('star-list');
+  const keep = list.value;
+  list.innerHTML = '';
+  for (const s of state.catalogue) {
+    if (q && !s.name.toLowerCase().includes(q)) continue;
+    const o = document.createElement('option');
+    o.value = s.name;
+    o.textContent = s.name + '  (V ' + s.vmag.toFixed(2) + ')';
+    list.appendChild(o);
+    if (list.options.length >= 200) break;
+  }
+  if (keep) list.value = keep;
+  if (!list.value && list.options.length > 0 && q) list.selectedIndex = 0;
+}
+
+// ---- charts --------------------------------------------------------------------------------
+let errPlot = null, tauPlot = null;
+function makePlot(el, labels) {
+  const w = Math.max(300, el.clientWidth || 400);
+  return new uPlot({
+    width: w, height: 180,
+    scales: { x: { time: true } },
+    series: [{}, { label: labels[0], stroke: '#4fc3f7', width: 1.5 }, { label: labels[1], stroke: '#ffb74d', width: 1.5 }],
+    axes: [{ stroke: '#8a9bb0', grid: { stroke: '#263140' } }, { stroke: '#8a9bb0', grid: { stroke: '#263140' }, size: 60 }],
+    legend: { live: false },
+  }, [[], [], []], el);
+}
+
+function pushSeries(series, t, a, b) {
+  series[0].push(t); series[1].push(a); series[2].push(b);
+  while (series[0].length > 0 && series[0][0] < t - WINDOW_S) { series[0].shift(); series[1].shift(); series[2].shift(); }
+}
+
+let chartsDue = false;
+function redrawCharts() {
+  chartsDue = false;
+  if (errPlot) errPlot.setData(state.err);
+  if (tauPlot) tauPlot.setData(state.tau);
+}
+
+// ---- sky plot ------------------------------------------------------------------------------
+const R = 100;
+function skyXY(az, alt) {
+  const r = R * (90 - Math.max(-5, alt)) / 90;
+  const a = az * Math.PI / 180;
+  return [-r * Math.sin(a), -r * Math.cos(a)];  // north up, east left
+}
+const SVG = 'http://www.w3.org/2000/svg';
+function svgEl(tag, attrs, parent) {
+  const e = document.createElementNS(SVG, tag);
+  for (const k in attrs) e.setAttribute(k, attrs[k]);
+  parent.appendChild(e);
+  return e;
+}
+
+function drawSky() {
+  const svg = $('sky');
+  while (svg.firstChild) svg.removeChild(svg.firstChild);
+  for (const alt of [0, 30, 60]) svgEl('circle', { cx: 0, cy: 0, r: R * (90 - alt) / 90, fill: 'none', stroke: '#263140' }, svg);
+  for (const [lbl, az] of [['N', 0], ['E', 90], ['S', 180], ['W', 270]]) {
+    const [x, y] = skyXY(az, -9);
+    svgEl('text', { x: x - 3, y: y + 3 }, svg).textContent = lbl;
+  }
+  const sky = state.sky;
+  if (!sky) return;
+  const L = sky.limits;
+  // the cable wrap: azimuths the axis reaches on two turns (its range is wider than 360 deg)
+  const span = L.azimuth_range_deg[1] - L.azimuth_range_deg[0];
+  if (span > 360) {
+    const from = wrap360(L.azimuth_range_deg[0] + 360), to = wrap360(L.azimuth_range_deg[1]);
+    const [x1, y1] = skyXY(from, -3), [x2, y2] = skyXY(to, -3);
+    const large = wrap360(to - from) > 180 ? 1 : 0;
+    svgEl('path', { id: 'sky-wrap', d: `M ${x1} ${y1} A ${R * 93 / 90} ${R * 93 / 90} 0 ${large} 0 ${x2} ${y2}`,
+      fill: 'none', stroke: '#7e57c2', 'stroke-width': 3 }, svg);
+  }
+  svgEl('circle', { id: 'sky-alt-limit', cx: 0, cy: 0, r: R * (90 - L.min_altitude_deg) / 90, fill: 'none',
+    stroke: '#ff6b6b', 'stroke-dasharray': '4 3' }, svg);
+  svgEl('circle', { id: 'sky-keyhole', cx: 0, cy: 0, r: Math.max(2, R * L.keyhole_radius_deg / 90), fill: '#ff6b6b33',
+    stroke: '#ff6b6b' }, svg);
+  if (sky.path) {
+    const pts = sky.path.path.filter((p) => p[2] > -1).map((p) => skyXY(p[1], p[2]).join(',')).join(' ');
+    svgEl('polyline', { id: 'sky-path', points: pts, fill: 'none', stroke: '#4fc3f7', 'stroke-width': 1.2 }, svg);
+    for (const k of sky.path.keyholes) {
+      const seg = sky.path.path.filter((p) => p[0] >= k.enter_s - 120 && p[0] <= k.leave_s + 120);
+      if (seg.length > 1)
+        svgEl('polyline', { points: seg.map((p) => skyXY(p[1], p[2]).join(',')).join(' '), fill: 'none',
+          stroke: '#ff6b6b', 'stroke-width': 2.5 }, svg);
+    }
+    const p0 = sky.path.path[0];
+    if (p0) { const [x, y] = skyXY(p0[1], p0[2]); svgEl('text', { x: x + 3, y: y - 3 }, svg).textContent = 'now'; }
+  }
+  drawMount();
+  $('sky-legend').textContent =
+    'blue: ' + (sky.path ? sky.path.target + ', next ' + (sky.path.path.length > 1 ? ((sky.path.path.at(-1)[0]) / 3600).toFixed(1) : 0) + ' h' : 'no target') +
+    (sky.path && sky.path.keyholes.length ? ' (red: keyhole)' : '') +
+    ' · green: mount · orange cross: reference · dashed red: altitude limit ' + L.min_altitude_deg + '°' +
+    ' · red disc: zenith keyhole ' + L.keyhole_radius_deg.toFixed(3) + '°' +
+    ' · purple: cable wrap ' + L.azimuth_range_deg[0] + '°…' + L.azimuth_range_deg[1] + '° (azimuths reached on two turns)';
+}
+
+// The mount's position and the reference on the sky plot, moved at each status.
+function drawMount() {
+  const svg = $('sky');
+  const s = state.last && state.last.status;
+  if (!s) return;
+  let ref = $('sky-ref'), mount = $('sky-mount');
+  if (!ref) ref = svgEl('path', { id: 'sky-ref', stroke: '#ffb74d', 'stroke-width': 1.2 }, svg);
+  if (!mount) mount = svgEl('circle', { id: 'sky-mount', r: 3.5, fill: '#5fd38d' }, svg);
+  const [rx, ry] = skyXY(s.ref_deg[0], s.ref_deg[1]);
+  ref.setAttribute('d', `M ${rx - 4} ${ry} H ${rx + 4} M ${rx} ${ry - 4} V ${ry + 4}`);
+  const [mx, my] = skyXY(wrap360(s.q_deg[0]), s.q_deg[1]);
+  mount.setAttribute('cx', mx);
+  mount.setAttribute('cy', my);
+}
+
+async function loadSky(star) {
+  try {
+    let url = '/api/sky?mount=' + encodeURIComponent(state.mount);
+    if (star) url += '&star=' + encodeURIComponent(star);
+    state.sky = await getJson(url);
+    drawSky();
+  } catch (e) {
+    console.warn('sky: ' + e.message);
+  }
+}
+
+// ---- status --------------------------------------------------------------------------------
+function showStatus(msg) {
+  state.last = msg;
+  const s = msg.status;
+  setText('mode', s.mode, s.mode === 'FAULT' ? 'bad' : s.mode === 'TRACKING' ? 'good' : '');
+  setText('law', s.controller);
+  setText('target', s.target || '–');
+  setText('on-target', s.on_target ? 'ON TARGET' : 'no', s.on_target ? 'good' : '');
+  setText('az', fmt(wrap360(s.q_deg[0]), 5) + '°');
+  setText('alt', fmt(s.q_deg[1], 5) + '°');
+  setText('az-axis', fmt(s.q_deg[0], 3) + '°');
+  setText('offset', fmt(s.offset_arcsec[0], 1) + '″ / ' + fmt(s.offset_arcsec[1], 1) + '″');
+  setText('err-az', fmt(s.err_arcsec[0], 3) + '″');
+  setText('err-alt', fmt(s.err_arcsec[1], 3) + '″');
+  setText('estop-state', s.estop ? 'ESTOP' : 'clear', s.estop ? 'bad' : 'good');
+  setText('parked', s.parked ? 'parked' : 'no');
+  setText('fault', s.fault ? (s.fault_code + ': ' + s.fault_reason) : 'none', s.fault ? 'bad' : '');
+  setText('utc', (s.utc || s.status_utc) + (s.t_s !== null ? '  (t = ' + fmt(s.t_s, 1) + ' s)' : ''));
+  const l = s.loop;
+  if (l) {
+    setText('lat-p50', fmt(l.latency_us_p50, 0) + ' µs');
+    setText('lat-p99', fmt(l.latency_us_p99, 0) + ' µs');
+    setText('lat-max', fmt(l.latency_us_max, 0) + ' µs');
+    setText('misses', String(l.deadline_misses) + (l.steps ? ' (' + (100 * l.deadline_misses / l.steps).toFixed(2) + ' %)' : ''));
+    setText('steps', String(l.steps));
+    setText('overruns', String(l.overruns));
+  }
+  if (s.mirror) showMirror(s.mirror);
+  const t = Date.parse(s.utc || s.status_utc) / 1000;
+  if (isFinite(t)) {
+    pushSeries(state.err, t, s.err_arcsec[0], s.err_arcsec[1]);
+    if (msg.tau_nm) pushSeries(state.tau, t, msg.tau_nm[0], msg.tau_nm[1]);
+    if (!chartsDue) { chartsDue = true; requestAnimationFrame(redrawCharts); }
+  }
+  drawMount();
+  if (s.target !== state.skyTarget) { state.skyTarget = s.target; loadSky(); }
+}
+
+function showMirror(m) {
+  setText('mirror-state', m.state);
+  setText('mirror-ready', m.ready ? 'READY' : 'no', m.ready ? 'good' : '');
+  setText('mirror-rate', fmt(m.omega_rad_s, 5) + ' rad/s');
+  setText('mirror-focal', fmt(m.focal_error_um, 3) + ' µm' + (m.depth_of_focus_um ? ' (±' + fmt(m.depth_of_focus_um, 2) + ')' : ''));
+}
+
+function addLine(text, cls) {
+  const ul = $('events');
+  const li = document.createElement('li');
+  li.textContent = text;
+  li.className = cls;
+  ul.insertBefore(li, ul.firstChild);
+  while (ul.children.length > 200) ul.removeChild(ul.lastChild);
+}
+const eventText = (e) => (e.utc || '-') + ' ' + e.severity + ' ' + e.source + ' ' + e.code + ': ' + e.text;
+
+// ---- stream and mounts -----------------------------------------------------------------------
+let source = null;
+function connect() {
+  source = new EventSource('/api/stream');
+  source.onopen = () => setText('link', 'live', 'good');
+  source.onerror = () => setText('link', 'reconnecting…', 'bad');
+  source.addEventListener('status', (ev) => {
+    const m = JSON.parse(ev.data);
+    noteMount(m.mount);
+    if (m.mount === state.mount) showStatus(m);
+  });
+  source.addEventListener('mirror', (ev) => {
+    const m = JSON.parse(ev.data);
+    if (m.mount === state.mount) showMirror(m.mirror);
+  });
+  source.addEventListener('event', (ev) => {
+    const e = JSON.parse(ev.data);
+    if (e.mount === state.mount) addLine(eventText(e), e.severity);
+  });
+  source.addEventListener('ack', (ev) => {
+    const a = JSON.parse(ev.data);
+    if (a.mount === state.mount)
+      addLine((a.utc || '-') + ' ACK ' + a.state + ' by ' + a.owner + ' (' + a.command_id + ')' + (a.reason ? ': ' + a.reason : ''), 'ack');
+  });
+}
+
+const knownMounts = new Set();
+function noteMount(id) {
+  if (knownMounts.has(id)) return;
+  knownMounts.add(id);
+  const sel = $('mount');
+  const o = document.createElement('option');
+  o.value = id; o.textContent = id;
+  sel.appendChild(o);
+  sel.value = state.mount;
+  $('mount-box').hidden = knownMounts.size < 2;
+}
+
+async function selectMount(id) {
+  state.mount = id;
+  setText('mount-name', knownMounts.size < 2 ? 'mount ' + id : '');
+  state.err = [[], [], []]; state.tau = [[], [], []];
+  state.skyTarget = undefined;
+  $('events').innerHTML = '';
+  try {
+    const ev = await getJson('/api/events?mount=' + encodeURIComponent(id));
+    for (const e of ev.events) addLine(eventText(e), e.severity);
+  } catch (e) {
+    console.warn('events: ' + e.message);
+  }
+}
+
+async function main() {
+  wireControls();
+  state.info = await getJson('/api/info');
+  applyAccess();
+  state.mount = state.info.default_mount;
+  for (const m of state.info.mounts) noteMount(m);
+  if (!knownMounts.has(state.mount) && state.info.mounts.length > 0) state.mount = state.info.mounts[0];
+  await selectMount(state.mount);
+  errPlot = makePlot($('chart-err'), ['azimuth', 'altitude']);
+  tauPlot = makePlot($('chart-tau'), ['azimuth', 'altitude']);
+  state.catalogue = await getJson('/api/catalogue');
+  fillStars();
+  drawSky();
+  connect();
+  setInterval(() => loadSky(state.skyTarget ? undefined : $('star-list').value || undefined), 30000);
+}
+
+main().catch((e) => { setText('link', 'error: ' + e.message, 'bad'); });

@@ -1,0 +1,266 @@
+// lmt-web's API without transport (services/web: api, hub, sky): requests, errors, the token,
+// the live stream's fan-out, the sky plot's path and limits.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "astro/observer.hpp"
+#include "client/format.hpp"
+#include "util/config.hpp"
+#include "util/time.hpp"
+#include "web/api.hpp"
+#include "web/hub.hpp"
+#include "web/sky.hpp"
+
+using namespace lmt;
+using web::ApiError;
+
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+/// The ApiError a body gets (status, field); fails the test when it is accepted.
+std::pair<int, std::string> refusal(const std::string& body) {
+  try {
+    web::parse_command_request(body, "lmt1");
+  } catch (const ApiError& e) {
+    EXPECT_FALSE(std::string(e.what()).empty());
+    return {e.status(), e.field()};
+  }
+  ADD_FAILURE() << "accepted: " << body;
+  return {0, ""};
+}
+
+const astro::Catalogue& catalogue() {
+  static const astro::Catalogue c = astro::Catalogue::load_default();
+  return c;
+}
+
+}  // namespace
+
+TEST(WebApi, ACommandRequestCarriesMountNameAndArgs) {
+  const auto r = web::parse_command_request(R"({"mount": "lmt2", "name": "slew", "args": {"az_deg": 10}})", "lmt1");
+  EXPECT_EQ(r.mount, "lmt2");
+  EXPECT_EQ(r.name, "slew");
+  EXPECT_EQ(r.args.dump(), R"({"az_deg":10})");
+  const auto d = web::parse_command_request(R"({"name": "stop"})", "lmt1");
+  EXPECT_EQ(d.mount, "lmt1");  // the default mount, empty args
+  EXPECT_TRUE(d.args.is_object() && d.args.empty());
+  for (const auto& n : client::operator_command_names())
+    EXPECT_EQ(web::parse_command_request(R"({"name": ")" + n + R"("})", "lmt1").name, n);
+}
+
+TEST(WebApi, EveryBadRequestIs400NamingTheField) {
+  using P = std::pair<int, std::string>;
+  EXPECT_EQ(refusal(""), P(400, "body"));
+  EXPECT_EQ(refusal("{\"name\": "), P(400, "body"));
+  EXPECT_EQ(refusal("\"stop\""), P(400, "body"));
+  EXPECT_EQ(refusal("[]"), P(400, "body"));
+  EXPECT_EQ(refusal("{}"), P(400, "name"));
+  EXPECT_EQ(refusal(R"({"name": null})"), P(400, "name"));
+  EXPECT_EQ(refusal(R"({"name": "STOP"})"), P(400, "name"));  // names are exact
+  EXPECT_EQ(refusal(R"({"name": "status"})"), P(400, "name"));  // lmtctl's, not an OperatorCommand
+  EXPECT_EQ(refusal(R"({"name": "stop", "args": "now"})"), P(400, "args"));
+  EXPECT_EQ(refusal(R"({"name": "stop", "args": null})"), P(400, "args"));
+  EXPECT_EQ(refusal(R"({"name": "stop", "mount": 1})"), P(400, "mount"));
+  EXPECT_EQ(refusal(R"({"name": "stop", "mount": ""})"), P(400, "mount"));
+  EXPECT_EQ(refusal(R"({"name": "stop", "mount": "a b"})"), P(400, "mount"));
+  EXPECT_EQ(refusal(R"({"name": "stop", "mount": ")" + std::string(65, 'm') + "\"}"), P(400, "mount"));
+  EXPECT_EQ(refusal(R"({"name": "stop", "priority": 1})"), P(400, "priority"));
+}
+
+TEST(WebApi, TheMessageListsWhatIsAllowed) {
+  try {
+    web::parse_command_request(R"({"name": "launch"})", "lmt1");
+    FAIL();
+  } catch (const ApiError& e) {
+    for (const auto& n : client::operator_command_names()) EXPECT_NE(std::string(e.what()).find(n), std::string::npos);
+    EXPECT_EQ(web::error_json(e).dump(), client::OJson({{"error", e.what()}, {"field", "name"}, {"status", 400}}).dump());
+  }
+}
+
+TEST(WebApi, TheRefusalNamesTheArgument) {
+  EXPECT_EQ(web::refusal_field("slew", "slew.az_deg: 400 is outside the allowed range [0, 360)"), "args.az_deg");
+  EXPECT_EQ(web::refusal_field("slew", "the mount is parked: unpark first"), "args");
+  EXPECT_EQ(web::refusal_field("slew", "track.star: unknown"), "args");  // another command's
+  EXPECT_EQ(web::refusal_field("slew", "slew.: x"), "args");
+  EXPECT_EQ(web::refusal_field("slew", "slew.a b: x"), "args");
+}
+
+TEST(WebApi, TheTokenComparesWholly) {
+  EXPECT_TRUE(web::token_equal("0123456789abcdef", "0123456789abcdef"));
+  EXPECT_FALSE(web::token_equal("0123456789abcdef", "0123456789abcdeF"));
+  EXPECT_FALSE(web::token_equal("0123456789abcdef", "0123456789abcdef0"));
+  EXPECT_FALSE(web::token_equal("", "x"));
+  EXPECT_TRUE(web::token_equal("", ""));
+  EXPECT_EQ(web::bearer_token("Bearer abc "), "abc");
+  EXPECT_FALSE(web::bearer_token("Basic abc"));
+  EXPECT_FALSE(web::bearer_token("Bearer "));
+  EXPECT_FALSE(web::bearer_token("bearer abc"));
+  EXPECT_FALSE(web::bearer_token(""));
+}
+
+TEST(WebApi, TheTokenFileHoldsALongEnoughToken) {
+  const auto dir = std::filesystem::temp_directory_path();
+  const auto good = dir / fmt::format("lmt-web-token-{}", ::getpid());
+  std::ofstream(good) << "  0123456789abcdef01  \nignored\n";
+  EXPECT_EQ(web::load_token(good.string()), "0123456789abcdef01");
+  std::ofstream(good) << "short\n";
+  EXPECT_THROW(web::load_token(good.string()), ConfigError);
+  std::filesystem::remove(good);
+  EXPECT_THROW(web::load_token((dir / "lmt-web-no-such-token").string()), ConfigError);
+}
+
+TEST(WebApi, ServerSentEventsAreFramed) {
+  EXPECT_EQ(web::sse_frame("status", "{\"a\":1}"), "event: status\ndata: {\"a\":1}\n\n");
+}
+
+TEST(WebApi, TheCatalogueIsEveryStarBrightestFirst) {
+  const auto j = web::catalogue_json(catalogue());
+  ASSERT_EQ(j.size(), catalogue().stars().size());
+  for (std::size_t i = 1; i < j.size(); ++i) EXPECT_LE(j[i - 1]["vmag"].get<double>(), j[i]["vmag"].get<double>());
+  const auto& regulus = catalogue().find("Regulus");
+  bool found = false;
+  for (const auto& s : j)
+    if (s["name"] == "Regulus") {
+      found = true;
+      EXPECT_NEAR(s["ra_deg"].get<double>(), regulus.ra_rad / kDeg, 1e-12);
+      EXPECT_NEAR(s["dec_deg"].get<double>(), regulus.dec_rad / kDeg, 1e-12);
+    }
+  EXPECT_TRUE(found);
+}
+
+TEST(WebApi, TheStatusTargetNamesAStar) {
+  const auto s = web::target_star(catalogue(), "regulus");
+  ASSERT_TRUE(s);
+  EXPECT_EQ(s->name, "Regulus");
+  // Coordinates as the owners name them (service/operator_args.cpp), back to within the 4 decimals.
+  for (const auto& [ra, dec] : {std::pair{152.093, 11.9672}, {0.0, -89.99}, {359.9999, 45.5}}) {
+    const auto t = web::target_star(catalogue(), fmt::format("RA {:.4f} Dec {:+.4f}", ra, dec));
+    ASSERT_TRUE(t);
+    EXPECT_NEAR(t->ra_rad / kDeg, ra, 5e-5);
+    EXPECT_NEAR(t->dec_rad / kDeg, dec, 5e-5);
+  }
+  EXPECT_FALSE(web::target_star(catalogue(), ""));
+  EXPECT_FALSE(web::target_star(catalogue(), "RA 400 Dec 0"));
+  EXPECT_FALSE(web::target_star(catalogue(), "RA 1 Dec"));
+  EXPECT_FALSE(web::target_star(catalogue(), "RA x Dec 1"));
+  EXPECT_FALSE(web::target_star(catalogue(), "fixed az/alt"));
+}
+
+TEST(WebHub, EachClientGetsEveryFrameAfterItsCursor) {
+  web::Hub hub(4);
+  std::uint64_t a = hub.head();
+  hub.publish("1");
+  std::uint64_t b = hub.head();
+  hub.publish("2");
+  std::string out;
+  ASSERT_TRUE(hub.next(a, out, std::chrono::milliseconds(0)));
+  EXPECT_EQ(out, "12");
+  out.clear();
+  ASSERT_TRUE(hub.next(b, out, std::chrono::milliseconds(0)));
+  EXPECT_EQ(out, "2");
+  out.clear();
+  ASSERT_TRUE(hub.next(b, out, std::chrono::milliseconds(1)));  // nothing new: empty after the wait
+  EXPECT_EQ(out, "");
+}
+
+TEST(WebHub, ASlowClientSkipsToTheOldestFrameKept) {
+  web::Hub hub(3);
+  std::uint64_t c = hub.head();
+  for (int i = 0; i < 10; ++i) hub.publish(std::to_string(i));
+  std::string out;
+  ASSERT_TRUE(hub.next(c, out, std::chrono::milliseconds(0)));
+  EXPECT_EQ(out, "789");
+  EXPECT_EQ(hub.dropped(), 7u);
+}
+
+TEST(WebHub, PublishWakesAWaitingClientAndStopEndsIt) {
+  web::Hub hub;
+  std::uint64_t c = hub.head();
+  std::string out;
+  std::thread t([&] { hub.publish("x"); });
+  ASSERT_TRUE(hub.next(c, out, std::chrono::seconds(10)));
+  t.join();
+  EXPECT_EQ(out, "x");
+  {
+    web::Hub::Client one(hub), two(hub);
+    EXPECT_EQ(hub.clients(), 2);
+  }
+  EXPECT_EQ(hub.clients(), 0);
+  std::thread s([&] { hub.stop(); });
+  EXPECT_FALSE(hub.next(c, out, std::chrono::seconds(10)));
+  s.join();
+  EXPECT_TRUE(hub.stopped());
+}
+
+TEST(WebSky, ThePathIsTheObservedPlace) {
+  const astro::Site site;
+  const model::MountLimits limits;
+  const TimeNs start = parse_utc_iso8601("2023-03-02T04:00:00Z");
+  const auto& star = catalogue().find("Regulus");
+  const auto j = web::sky_path(star, site, start, 2.0, 600.0, web::track_bounds(limits));
+  const auto& path = j["path"];
+  ASSERT_EQ(path.size(), 13u);  // 0, 600, ..., 7200 s
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const double t = path[i][0].get<double>();
+    EXPECT_DOUBLE_EQ(t, 600.0 * static_cast<double>(i));
+    const auto p = astro::ErfaObserver::observe_direct(star, site, start + seconds_to_ns(t));
+    EXPECT_NEAR(path[i][1].get<double>(), client::wrap360(p.az_rad / kDeg), 1e-6);
+    EXPECT_NEAR(path[i][2].get<double>(), p.alt_rad / kDeg, 1e-6);
+    EXPECT_GE(path[i][1].get<double>(), 0.0);
+    EXPECT_LT(path[i][1].get<double>(), 360.0);
+  }
+  EXPECT_TRUE(j["keyholes"].empty());  // Regulus culminates 9.4 deg from the zenith here
+}
+
+TEST(WebSky, AStarThroughTheKeyholeShowsIt) {
+  const astro::Site site;
+  const model::MountLimits limits;
+  const auto bounds = web::track_bounds(limits);
+  const double r = web::keyhole_radius_deg(site.latitude_deg, bounds);
+  // The velocity bound alone gives sin z = omega cos(dec) / v (astro/keyhole.hpp); acceleration and
+  // jerk can only widen the keyhole.
+  const double v_only = std::asin(7.292115e-5 * std::cos(site.latitude_deg * kDeg) / bounds.v[0]) / kDeg;
+  EXPECT_GE(r, v_only * 0.999);
+  EXPECT_LT(r, 5.0);
+  // A star culminating inside it, r/2 south of the zenith (its ICRS declination nudged until the
+  // observed culmination is there: precession since J2000 alone moves it by more than r), has a
+  // keyhole about its culmination; one culminating 2r away has none.
+  const TimeNs start = parse_utc_iso8601("2023-03-02T04:00:00Z");
+  const auto culminating = [&](double z_deg) {
+    double dec = site.latitude_deg - z_deg;
+    astro::Culmination c;
+    for (int i = 0; i < 3; ++i) {
+      const auto star = astro::star_from_radec(150.0, dec, "probe");
+      const astro::PlaceFunction place = [&](TimeNs t) { return astro::ErfaObserver::observe_direct(star, site, t); };
+      const auto cs = astro::find_culminations(place, start, 86400.0);
+      EXPECT_FALSE(cs.empty());
+      c = cs.front();
+      const auto p = place(c.t);
+      const double z_south = (std::cos(p.az_rad) < 0 ? 1 : -1) * c.zenith_distance_rad / kDeg;
+      dec += z_south - z_deg;
+    }
+    return std::pair{astro::star_from_radec(150.0, dec, "probe"), c.t};
+  };
+  const auto [inside, t_in] = culminating(r / 2);
+  EXPECT_FALSE(web::sky_path(inside, site, t_in - seconds_to_ns(600), 1200.0 / 3600, 60.0, bounds)["keyholes"].empty());
+  const auto [outside, t_out] = culminating(2 * r);
+  EXPECT_TRUE(web::sky_path(outside, site, t_out - seconds_to_ns(600), 1200.0 / 3600, 60.0, bounds)["keyholes"].empty());
+}
+
+TEST(WebSky, TheLimitsAreTheMounts) {
+  model::MountLimits limits;
+  limits.min_altitude_deg = 15;
+  limits.azimuth_range_deg = {-200.0, 250.0};
+  const auto j = web::sky_limits(limits, astro::Site{}, 0.25);
+  EXPECT_EQ(j["min_altitude_deg"], 15.0);
+  EXPECT_EQ(j["azimuth_range_deg"][0], -200.0);
+  EXPECT_EQ(j["azimuth_range_deg"][1], 250.0);
+  EXPECT_EQ(j["keyhole_radius_deg"], 0.25);
+}

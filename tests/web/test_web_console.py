@@ -1,0 +1,450 @@
+#!/usr/bin/python3
+"""The web console against a running stack (issue 17): the API, then the page in headless Chromium.
+
+One stack (deploy/stack.sh up --web PORT, realtime, sim time from 2023-03-02T04:00:00Z) serves
+every case; a second lmt-web without --token-file serves the read-only case. Everything started
+here is stopped by pid at the end, also on failure: the stack by stack.sh down, lmt-web, and
+chromedriver with the browser processes under it. Each browser case saves a PNG into --out.
+
+usage: test_web_console.py --bin BUILD/bin --out DIR --domain N --port P
+"""
+import argparse
+import json
+import os
+import secrets
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+import urllib.error
+import urllib.request
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ARGS = None
+CTX = {}
+
+
+# ---- processes ---------------------------------------------------------------------------------
+def descendants(pid):
+    """Every process under pid (from /proc), children first."""
+    out = []
+    for p in os.listdir('/proc'):
+        if not p.isdigit():
+            continue
+        try:
+            with open(f'/proc/{p}/stat') as f:
+                ppid = int(f.read().rsplit(')', 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid:
+            out += descendants(int(p)) + [int(p)]
+    return out
+
+
+def alive(pid):
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def kill_pids(pids, grace_s=3.0):
+    for p in pids:
+        try:
+            os.kill(p, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    end = time.monotonic() + grace_s
+    while time.monotonic() < end and any(alive(p) for p in pids):
+        time.sleep(0.05)
+    for p in pids:
+        if alive(p):
+            try:
+                os.kill(p, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def lmtctl(*words, timeout=10):
+    r = subprocess.run([os.path.join(ARGS.bin, 'lmtctl'), '--domain', str(ARGS.domain), *words],
+                       capture_output=True, text=True, timeout=timeout + 5)
+    return r
+
+
+def lmtctl_status():
+    r = lmtctl('--json', 'status')
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+# ---- HTTP --------------------------------------------------------------------------------------
+def http(method, path, body=None, token=None, port=None, raw=None, headers=None):
+    """(status, parsed JSON or text) of one request; never raises for an HTTP status."""
+    url = f'http://127.0.0.1:{port or ARGS.port}{path}'
+    data = raw if raw is not None else (json.dumps(body).encode() if body is not None else None)
+    h = {'Content-Type': 'application/json'}
+    if token is not None:
+        h['Authorization'] = 'Bearer ' + token
+    h.update(headers or {})
+    req = urllib.request.Request(url, data=data, method=method, headers=h)
+    try:
+        with urllib.request.urlopen(req, timeout=60) as r:
+            code, text = r.status, r.read().decode()
+    except urllib.error.HTTPError as e:
+        code, text = e.code, e.read().decode()
+    try:
+        return code, json.loads(text)
+    except json.JSONDecodeError:
+        return code, text
+
+
+def wait_for(what, pred, timeout_s, period_s=0.2):
+    end = time.monotonic() + timeout_s
+    last = None
+    while time.monotonic() < end:
+        last = pred()
+        if last:
+            return last
+        time.sleep(period_s)
+    raise AssertionError(f'not within {timeout_s} s: {what} (last: {last})')
+
+
+def fingerprint(s):
+    """What a refused command must not change."""
+    return {k: s[k] for k in ('controller', 'target', 'offset_arcsec', 'estop', 'parked', 'switches')}
+
+
+def start_web(port, token_file=None):
+    cmd = [os.path.join(ARGS.bin, 'lmt-web'), '--domain', str(ARGS.domain), '--http', f'127.0.0.1:{port}']
+    if token_file:
+        cmd += ['--token-file', token_file]
+    log = open(os.path.join(CTX['tmp'], f'lmt-web-{port}.log'), 'w')
+    p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    CTX['pids'].append(p.pid)
+    def up():
+        if p.poll() is not None:
+            raise AssertionError(f'lmt-web on {port} exited with status {p.returncode}')
+        try:
+            return http('GET', '/api/info', port=port)[0] == 200
+        except urllib.error.URLError:
+            return False  # not listening yet
+    wait_for(f'lmt-web on {port}', up, 20)
+    return p
+
+
+def set_up():
+    CTX['tmp'] = tempfile.mkdtemp(prefix='lmt-web-test-')
+    CTX['pids'] = []
+    CTX['token'] = secrets.token_hex(16)
+    CTX['token_file'] = os.path.join(CTX['tmp'], 'token')
+    with open(CTX['token_file'], 'w') as f:
+        f.write(CTX['token'] + '\n')
+    os.makedirs(ARGS.out, exist_ok=True)
+    env = dict(os.environ, LMT_BIN=ARGS.bin)
+    CTX['stack'] = ['--domain', str(ARGS.domain), '--run-dir', os.path.join(CTX['tmp'], 'stack')]
+    CTX['env'] = env
+    subprocess.run([os.path.join(REPO, 'deploy', 'stack.sh'), 'up', *CTX['stack'], '--start', '2023-03-02T04:00:00Z',
+                    '--web', str(ARGS.port), '--web-token-file', CTX['token_file']], env=env, check=True,
+                   stdout=sys.stderr)
+    CTX['read_only'] = start_web(ARGS.port + 1)
+
+
+def tear_down():
+    kill_pids(CTX.get('pids', []))
+    if 'stack' in CTX:
+        subprocess.run([os.path.join(REPO, 'deploy', 'stack.sh'), 'down', *CTX['stack']], env=CTX['env'],
+                       stdout=sys.stderr)
+    shutil.rmtree(CTX.get('tmp', ''), ignore_errors=True)
+
+
+def command(name, args=None, mount=None, token=None):
+    body = {'name': name, 'args': args or {}}
+    if mount:
+        body['mount'] = mount
+    return http('POST', '/api/commands', body, token=CTX['token'] if token is None else token)
+
+
+# ---- API ---------------------------------------------------------------------------------------
+class Api(unittest.TestCase):
+    def test_1_status_is_lmtctls(self):
+        code, s = http('GET', '/api/status')
+        self.assertEqual(code, 200, s)
+        ref = lmtctl_status()
+        self.assertEqual(list(s.keys()), list(ref.keys()))  # the same fields in the same order
+        for k in ('mount_id', 'controller', 'target', 'parked', 'estop'):
+            self.assertEqual(s[k], ref[k], k)
+        code, s2 = http('GET', '/api/status?mount=lmt1')
+        self.assertEqual(code, 200)
+        self.assertGreater(s2['loop']['steps'], s['loop']['steps'] - 1)
+        code, m = http('GET', '/api/mounts')
+        self.assertEqual((code, m['mounts']), (200, ['lmt1']))
+        code, cat = http('GET', '/api/catalogue')
+        names = [c['name'] for c in cat]
+        self.assertIn('Regulus', names)
+        with open(os.path.join(REPO, 'deploy', 'catalogue', 'bright_stars.csv')) as f:
+            rows = [r for r in f.read().splitlines() if r.strip() and not r.startswith('#')][1:]  # after the header
+        self.assertEqual(len(names), len(rows))
+        code, sky = http('GET', '/api/sky?star=Regulus')
+        self.assertEqual(code, 200, sky)
+        self.assertGreater(len(sky['path']['path']), 100)
+        self.assertGreater(sky['limits']['keyhole_radius_deg'], 0)
+
+    def test_2_command_round_trip(self):
+        code, r = command('track', {'star': 'Regulus'})
+        self.assertEqual(code, 200, r)
+        self.assertEqual(r['final'], 'COMPLETE')
+        self.assertEqual(r['acks'][0]['state'], 'ACCEPTED')
+        self.assertEqual(r['acks'][-1]['owner'], 'lmt-ephemeris')
+        wait_for('lmtctl shows the track', lambda: lmtctl_status()['target'] == 'Regulus', 10)
+        wait_for('/api/status shows the track', lambda: http('GET', '/api/status')[1]['target'] == 'Regulus', 5)
+
+    def test_3_events_after_an_estop(self):
+        self.assertEqual(command('estop')[0], 200)
+        wait_for('estop in the status', lambda: http('GET', '/api/status')[1]['estop'], 5)
+        events = wait_for('the estop event', lambda: [e for e in http('GET', '/api/events')[1]['events']
+                                                      if e['code'] == 'estop'], 5)
+        ours = lmtctl('--json', 'events').stdout.splitlines()
+        self.assertIn(json.dumps(events[-1], separators=(',', ':')), ours)
+        code, r = command('reset')
+        self.assertEqual((code, r['final']), (200, 'COMPLETE'), r)
+        wait_for('estop cleared', lambda: not http('GET', '/api/status')[1]['estop'], 5)
+
+    def test_4_bad_input_is_4xx_and_changes_nothing(self):
+        before = fingerprint(lmtctl_status())
+        t = CTX['token']
+        cases = [  # (body bytes, expected status, field)
+            (b'{"name": "track", "args": ', 400, 'body'),
+            (b'not json at all', 400, 'body'),
+            (b'[1, 2]', 400, 'body'),
+            (b'', 400, 'body'),
+            (b'{"name": "launch"}', 400, 'name'),
+            (b'{"args": {}}', 400, 'name'),
+            (b'{"name": 7}', 400, 'name'),
+            (b'{"name": "track", "args": [1]}', 400, 'args'),
+            (b'{"name": "stop", "mount": ""}', 400, 'mount'),
+            (b'{"name": "stop", "mount": "nosuchmount"}', 404, 'mount'),
+            (b'{"name": "stop", "colour": "red"}', 400, 'colour'),
+            (b'{"name": "slew", "args": {"az_deg": 400, "alt_deg": 45}}', 422, 'args.az_deg'),
+            (b'{"name": "slew", "args": {"az_deg": "north", "alt_deg": 45}}', 422, 'args.az_deg'),
+            (b'{"name": "track", "args": {"star": "Nosuchstar"}}', 422, None),
+            (b'{"name": "controller", "args": {"controller": "pid"}}', 422, None),
+            (b'{"name": "offset", "args": {"daz_arcsec": 1e9, "dalt_arcsec": 0}}', 422, None),
+            (b'{"name": "stop", "args": {"now": true}}', 422, None),
+            (b'{"name": "' + b'x' * 70000 + b'"}', 413, 'body'),
+        ]
+        for body, status, field in cases:
+            code, r = http('POST', '/api/commands', raw=body, token=t)
+            self.assertEqual(code, status, (body[:80], r))
+            self.assertIsInstance(r, dict, body[:80])
+            self.assertTrue(r.get('error'), (body[:80], r))
+            if field:
+                self.assertEqual(r.get('field'), field, (body[:80], r))
+        for path, status, field in [('/api/status?mount=', 400, 'mount'), ('/api/status?mount=ghost', 404, 'mount'),
+                                    ('/api/sky?hours=-1', 400, 'hours'), ('/api/sky?hours=abc', 400, 'hours'),
+                                    ('/api/sky?star=Nosuchstar', 404, 'star'), ('/api/nothing', 404, 'path')]:
+            code, r = http('GET', path)
+            self.assertEqual((code, r.get('field')), (status, field), (path, r))
+        time.sleep(0.5)
+        self.assertEqual(fingerprint(lmtctl_status()), before)
+
+    def test_5_no_token_no_command(self):
+        before = fingerprint(lmtctl_status())
+        code, r = http('POST', '/api/commands', {'name': 'estop'})
+        self.assertEqual((code, r['field']), (401, 'token'), r)
+        code, r = command('estop', token='wrong-' + CTX['token'])
+        self.assertEqual((code, r['field']), (403, 'token'), r)
+        code, r = http('POST', '/api/commands', {'name': 'estop'}, headers={'Authorization': 'Basic Zm9vOmJhcg=='})
+        self.assertEqual(code, 403, r)
+        code, r = http('POST', '/api/commands', {'name': 'estop'}, token=CTX['token'], port=ARGS.port + 1)
+        self.assertEqual((code, r['field']), (403, 'token'), r)
+        self.assertIn('read-only', r['error'])
+        time.sleep(0.5)
+        self.assertEqual(fingerprint(lmtctl_status()), before)
+        self.assertFalse(lmtctl_status()['estop'])
+
+
+# ---- the page in headless Chromium ------------------------------------------------------------
+class Browser(unittest.TestCase):
+    driver = None
+    pids = []
+
+    @classmethod
+    def open(cls, port):
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+        opts = webdriver.ChromeOptions()
+        opts.binary_location = '/usr/bin/chromium'
+        for a in ('--headless=new', '--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage',
+                  '--window-size=1500,1150', '--no-first-run', '--disable-extensions',
+                  '--user-data-dir=' + tempfile.mkdtemp(prefix='chromium-', dir=CTX['tmp'])):
+            opts.add_argument(a)
+        opts.set_capability('goog:loggingPrefs', {'browser': 'ALL'})
+        service = Service('/usr/bin/chromedriver', log_path=os.path.join(CTX['tmp'], f'chromedriver-{port}.log'))
+        service.start()
+        CTX['pids'].append(service.process.pid)
+        try:
+            d = webdriver.Chrome(service=service, options=opts)
+        except Exception:
+            kill_pids(descendants(service.process.pid) + [service.process.pid])
+            raise
+        d.lmt_service_pid = service.process.pid
+        d.get(f'http://127.0.0.1:{port}/')
+        return d
+
+    @classmethod
+    def close(cls, d):
+        if d is None:
+            return
+        under = descendants(d.lmt_service_pid)
+        try:
+            d.quit()
+        finally:
+            kill_pids(under + [d.lmt_service_pid])  # the browser's processes too, by pid
+
+    @classmethod
+    def setUpClass(cls):
+        cls.driver = cls.open(ARGS.port)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.close(cls.driver)
+
+    def shot(self, name):
+        self.driver.save_screenshot(os.path.join(ARGS.out, f'web_{name}.png'))
+
+    def text(self, id_):
+        return self.driver.find_element('id', id_).text
+
+    def wait_text(self, id_, pred, timeout_s):
+        return wait_for(f'#{id_}', lambda: pred(self.text(id_)) and self.text(id_), timeout_s)
+
+    def use_token(self):
+        tok = self.driver.find_element('id', 'token')
+        tok.clear()
+        tok.send_keys(CTX['token'])
+        self.driver.find_element('id', 'token-use').click()
+        self.wait_text('access', lambda t: t == 'operator', 5)
+
+    def severe_console(self):
+        return [e for e in self.driver.get_log('browser') if e['level'] == 'SEVERE']
+
+    def test_1_page_is_live(self):
+        try:
+            self.wait_text('link', lambda t: t == 'live', 15)
+            self.wait_text('mode', lambda t: t != '–', 10)
+            if http('GET', '/api/status')[1]['mode'] not in ('TRACKING', 'SLEWING'):
+                self.assertEqual(command('track', {'star': 'Regulus'})[0], 200)
+            first = self.text('az')
+            time.sleep(1.5)
+            second = self.text('az')
+            self.assertNotEqual(first, second)
+            self.assertNotEqual(self.text('lat-p50'), '–')
+            self.assertEqual(self.driver.execute_script('return document.getElementById("sky-path") !== null'), True)
+            self.assertEqual(self.severe_console(), [])
+        finally:
+            self.shot('live')
+
+    def test_2_track_a_star_from_the_page(self):
+        try:
+            self.use_token()
+            code, sky = http('GET', '/api/sky?star=Sirius&hours=0.5')
+            self.assertGreater(min(p[2] for p in sky['path']['path']), 20)  # up, for the whole test
+            search = self.driver.find_element('id', 'star-search')
+            search.clear()
+            search.send_keys('siri')
+            self.wait_text('star-list', lambda t: t.startswith('Sirius'), 5)
+            self.driver.find_element('id', 'track-star').click()
+            self.wait_text('ack-track-star', lambda t: 'COMPLETE' in t, 15)
+            self.assertIn('ACCEPTED', self.text('ack-track-star'))
+            self.wait_text('target', lambda t: t == 'Sirius', 5)
+            self.wait_text('on-target', lambda t: t == 'ON TARGET', 120)
+            self.assertTrue(lmtctl_status()['on_target'])
+            self.assertEqual(self.severe_console(), [])
+        finally:
+            self.shot('on_target')
+
+    def test_3_switch_the_law(self):
+        try:
+            self.use_token()
+            current = http('GET', '/api/status')[1]['controller']
+            law = 'idc' if current != 'idc' else 'nbc-stsm'
+            from selenium.webdriver.support.ui import Select
+            Select(self.driver.find_element('id', 'law-select')).select_by_value(law)
+            self.driver.find_element('id', 'law-switch').click()
+            self.wait_text('ack-law', lambda t: 'COMPLETE' in t, 15)
+            self.wait_text('law', lambda t: t == law, 5)
+            self.assertEqual(lmtctl_status()['controller'], law)
+            # a refusal shows the owner's reason: the offset beyond the mount's limit
+            off = self.driver.find_element('id', 'off-az')
+            off.clear()
+            off.send_keys('99999999')
+            self.driver.find_element('id', 'offset-set').click()
+            self.wait_text('ack-offset', lambda t: 'REJECTED' in t and 'refused:' in t, 10)
+        finally:
+            self.shot('law')
+
+    def test_4_estop_and_reset(self):
+        try:
+            self.use_token()
+            self.driver.find_element('id', 'estop').click()
+            self.wait_text('estop-state', lambda t: t == 'ESTOP', 10)
+            self.assertTrue(lmtctl_status()['estop'])
+            self.shot('estop')
+            self.driver.find_element('id', 'reset').click()
+            self.wait_text('estop-state', lambda t: t == 'clear', 10)
+            self.assertFalse(lmtctl_status()['estop'])
+            self.assertIn('COMPLETE', self.text('ack-basic'))
+        finally:
+            self.shot('reset')
+
+    def test_5_read_only_has_no_working_controls(self):
+        d = self.open(ARGS.port + 1)
+        try:
+            wait_for('read-only banner', lambda: 'read-only' in d.find_element('id', 'access').text, 10)
+            wait_for('status shown', lambda: d.find_element('id', 'mode').text != '–', 10)
+            before = fingerprint(lmtctl_status())
+            ids = d.execute_script('return Array.from(document.querySelectorAll('
+                                   '"#controls button, #controls input, #controls select")).map(e => e.id)')
+            self.assertGreater(len(ids), 10)
+            for i in ids:
+                self.assertFalse(d.find_element('id', i).is_enabled(), i)
+            self.assertFalse(d.find_element('id', 'token-box').is_displayed())
+            d.execute_script('document.getElementById("estop").click(); document.getElementById("park").click()')
+            time.sleep(1.0)
+            self.assertEqual(fingerprint(lmtctl_status()), before)
+            self.assertEqual([e for e in d.get_log('browser') if e['level'] == 'SEVERE'], [])
+        finally:
+            d.save_screenshot(os.path.join(ARGS.out, 'web_read_only.png'))
+            self.close(d)
+
+
+def main():
+    global ARGS
+    p = argparse.ArgumentParser()
+    p.add_argument('--bin', required=True)
+    p.add_argument('--out', required=True)
+    p.add_argument('--domain', type=int, default=60)
+    p.add_argument('--port', type=int, default=18000)
+    ARGS, rest = p.parse_known_args()
+    ARGS.bin = os.path.abspath(ARGS.bin)
+    ARGS.out = os.path.abspath(ARGS.out)
+    suite = unittest.TestSuite()
+    loader = unittest.TestLoader()
+    suite.addTests(loader.loadTestsFromTestCase(Api))
+    suite.addTests(loader.loadTestsFromTestCase(Browser))
+    # Not setUpModule: tear_down must run also when set_up fails half-way, and on SIGTERM.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    try:
+        set_up()
+        r = unittest.TextTestRunner(verbosity=2).run(suite)
+    finally:
+        tear_down()
+    sys.exit(0 if r.wasSuccessful() else 1)
+
+
+if __name__ == '__main__':
+    main()
