@@ -4,8 +4,10 @@
 #     each of the three laws, the Table 2 comparison, the disturbance experiment, and the liquid
 #     mirror spun up beside a 10-minute track;
 #  2. runs the distributed system: starts the daemons (deploy/stack.sh, realtime, sim time from
-#     the seed's instant 2023-03-02T04:00:00Z), tracks Regulus through lmtctl, switches the
-#     control law twice while tracking, prints the status and the errors, and stops the stack;
+#     the seed's instant 2023-03-02T04:00:00Z) with the web console (lmt-web on
+#     127.0.0.1:$LMT_DEMO_WEB_PORT, default 8080, read-only; its URL is printed), tracks Regulus
+#     through lmtctl, switches the control law twice while tracking, prints the status and the
+#     errors, and stops the stack;
 #  3. writes reports (lmt-report: metrics, gnuplot figures, report.md) of two telemetry records:
 #     lmt-sim --db's of the 10-minute track with the mirror, and lmt-telemetry's of part 2.
 # Results: out/regulus-2023-03-01/, out/regulus-disturbance/, out/regulus-mirror/, the reports in
@@ -15,7 +17,7 @@ cd "$(dirname "$0")/.."
 deploy/setup.sh
 cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build/release -j "$(nproc)" --target lmt-sim lmt-plant lmt-ephemeris lmt-axis-controller \
-  lmt-mirror-controller lmtctl lmt-telemetry lmt-report
+  lmt-mirror-controller lmtctl lmt-telemetry lmt-report lmt-web
 bin=build/release/bin
 
 echo "== 1. The paper's experiment in one process (lmt-sim) =="
@@ -31,10 +33,13 @@ echo "== 2. The distributed system: a real tracking run over DDS (loopback) =="
 domain=${LMT_DEMO_DOMAIN:-7}
 run_dir=run/demo
 ctl() { "$bin/lmtctl" --domain "$domain" "$@"; }
+web_port=${LMT_DEMO_WEB_PORT:-8080}
 LMT_BIN="$PWD/$bin" deploy/stack.sh up --domain "$domain" --mode realtime --start 2023-03-02T04:00:00Z \
-  --run-dir "$run_dir"
+  --run-dir "$run_dir" --web "$web_port"
 trap 'LMT_BIN="$PWD/$bin" deploy/stack.sh down --domain "$domain" --run-dir "$run_dir"' EXIT
 
+echo "-- the web console (read-only) while the stack runs: http://127.0.0.1:$web_port/"
+echo "   from another machine: ssh -L $web_port:127.0.0.1:$web_port $(hostname), then open that URL there"
 ctl track --star Regulus --duration 3600
 ctl --timeout 90 wait on-target
 echo "-- on target with the default law:"
