@@ -3,7 +3,7 @@
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
 #                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--colocate]
-#                   [--mounts ID,ID,...] [--mount-config ID=DIR]
+#                   [--mounts ID,ID,...] [--mount-config ID=DIR] [--web PORT [--web-token-file FILE]]
 #
 # A fleet (--mounts lmt1,lmt2): each mount gets its own plant, ephemeris, axis controller and
 # mirror controller (instances named DAEMON@ID: logs/lmt-plant@lmt2.log, pids/, state/, stats/),
@@ -23,6 +23,9 @@
 #           and control steps done (the controller is matched with the plant). On failure: prints
 #           the logs' tails, stops what it started, exits 1. Refuses (exit 1) when a daemon
 #           recorded in the run directory still runs.
+#           --web PORT also starts lmt-web (the web console) on 127.0.0.1:PORT, last, and waits for
+#           its readiness line; with --web-token-file it accepts commands carrying that token,
+#           without it it is read-only. `down` and `status` include it when its pid file exists.
 #   down    SIGTERM to each recorded pid that is still the daemon started (its command line names
 #           it), up to 5 s to stop, then SIGKILL; removes the pid files. Exit 0 also when nothing
 #           runs.
@@ -38,7 +41,7 @@ set -euo pipefail
 # whole run.
 DAEMONS=(lmt-telemetry lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller)
 # One of these for the whole domain (every mount); the others run once per mount.
-SHARED_DAEMONS=(lmt-telemetry)
+SHARED_DAEMONS=(lmt-telemetry lmt-web)
 
 # Realtime scheduling (issue 11; tests/bench/README.md has what each lever measured): the plant's
 # step thread at SCHED_FIFO $PLANT_RT_PRIORITY with its memory locked, and every daemon's DDS receive
@@ -80,6 +83,8 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --mounts IDS     a fleet: comma-separated mount ids, each with its own plant, ephemeris and
                    controllers; one recorder for all (default: the single mount lmt1)  (up)
   --mount-config ID=DIR  mount ID's daemons take --config DIR (default deploy/config)  (up)
+  --web PORT       also start lmt-web, the web console, on 127.0.0.1:PORT (up)
+  --web-token-file FILE  the operator token lmt-web accepts commands with (up; without: read-only)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -108,12 +113,14 @@ run_dir=""
 without=()
 colocate=0
 mounts_arg=""
+web_port=""
+web_token_file=""
 mount_configs=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
     --colocate) colocate=1; shift; continue ;;
-    --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config)
+    --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config | --web | --web-token-file)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
   esac
@@ -127,6 +134,8 @@ while [ $# -gt 0 ]; do
     --without) without+=("$2") ;;
     --mounts) mounts_arg="$2" ;;
     --mount-config) mount_configs+=("$2") ;;
+    --web) web_port="$2" ;;
+    --web-token-file) web_token_file="$2" ;;
   esac
   shift 2
 done
@@ -165,6 +174,17 @@ if [ "$colocate" = 1 ]; then
   done
   DAEMONS=("${kept[@]}")
 fi
+if [ -n "$web_port" ]; then
+  [ "$action" = up ] || usage_error "--web: only with up"
+  if ! [[ "$web_port" =~ ^[0-9]{1,5}$ ]] || [ $((10#$web_port)) -lt 1 ] || [ $((10#$web_port)) -gt 65535 ]; then
+    usage_error "--web: '$web_port' is not a port in [1, 65535]"
+  fi
+fi
+if [ -n "$web_token_file" ]; then
+  [ -n "$web_port" ] || usage_error "--web-token-file: only with --web PORT"
+  [ -f "$web_token_file" ] || usage_error "--web-token-file: '$web_token_file' is not a file"
+  web_token_file="$(cd "$(dirname "$web_token_file")" && pwd)/$(basename "$web_token_file")"
+fi
 case "$mode" in
   realtime | lockstep) ;;
   *) usage_error "--mode: '$mode' is not one of: realtime, lockstep" ;;
@@ -177,6 +197,8 @@ if [ -n "$scenario" ]; then
   scenario="$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")"  # daemons may not share our cwd
 fi
 run_dir="${run_dir:-$repo/run/domain-$domain}"
+# lmt-web goes last (after the loop is up); down and status include it when it was started.
+if [ -n "$web_port" ] || { [ "$action" != up ] && [ -f "$run_dir/pids/lmt-web.pid" ]; }; then DAEMONS+=(lmt-web); fi
 logs_dir="$run_dir/logs"
 pids_dir="$run_dir/pids"
 telemetry_dir="$run_dir/telemetry"
@@ -219,13 +241,14 @@ is_shared() {
 # The instances to start, in start order: the shared daemons, then each mount's daemons
 # (DAEMON@ID in a fleet, the plain daemon name for the single mount).
 INSTANCES=()
-for name in "${DAEMONS[@]}"; do is_shared "$name" && INSTANCES+=("$name"); done
+for name in "${DAEMONS[@]}"; do is_shared "$name" && [ "$name" != lmt-web ] && INSTANCES+=("$name"); done
 for m in "${mounts[@]}"; do
   for name in "${DAEMONS[@]}"; do
     is_shared "$name" && continue
     if [ "$fleet" = 1 ]; then INSTANCES+=("$name@$m"); else INSTANCES+=("$name"); fi
   done
 done
+for name in "${DAEMONS[@]}"; do [ "$name" = lmt-web ] && INSTANCES+=("$name"); done
 # down and status without --mounts: the instances recorded in the run directory, in start order.
 if [ "$fleet" = 0 ] && [ "$action" != up ] && [ -d "$pids_dir" ]; then
   recorded=()
@@ -367,13 +390,15 @@ daemon_flags() {
   fi
   [ "$name" = lmt-plant ] && [ -n "$start" ] && extra+=(--start "$start")
   [ "$name" = lmt-telemetry ] && extra+=(--dir "$telemetry_dir")
+  [ "$name" = lmt-web ] && extra+=(--http "127.0.0.1:$web_port")
+  [ "$name" = lmt-web ] && [ -n "$web_token_file" ] && extra+=(--token-file "$web_token_file")
   # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
   [ "$name" = lmt-plant ] && extra+=(--stats-file "$stats_dir/$inst.json")
   [ "$mode" = realtime ] && [ "$name" = lmt-plant ] && [ "$RT_PLANT" != 0 ] &&
     extra+=(--rt-priority "$PLANT_RT_PRIORITY" --mlock)
   # Realtime scheduling in realtime mode only: a lockstep loop never sleeps, and SCHED_FIFO
   # threads in it starve everything else on 2 cores (tests/bench/README.md).
-  [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && extra+=(--rt-recv)
+  [ "$mode" = realtime ] && [ "$RT_RECV" != 0 ] && [ "$name" != lmt-web ] && extra+=(--rt-recv)
   # Outside a scenario, the plant keeps where the axes are and the ephemeris its track, for a
   # restart of either (state/).
   [ -z "$scenario" ] && [ "$name" = lmt-plant ] && extra+=(--state-file "$state_dir/$inst.json")
@@ -496,6 +521,8 @@ do_up() {
   rm -f "$out" "$err"
   trap - INT TERM
   echo "stack.sh: stack up on domain $domain (mode $mode, mounts ${mounts[*]}), run dir $run_dir"
+  [ -n "$web_port" ] && echo "stack.sh: web console on http://127.0.0.1:$web_port/"
+  return 0
 }
 
 do_down() {
