@@ -43,6 +43,9 @@ target_link_libraries(lmt_tracking PUBLIC lmt_astro lmt_operator)
 # client: lmtctl's command building and output formatting (no DDS: unit-tested).
 add_library(lmt_client client/command.cpp client/format.cpp)
 target_link_libraries(lmt_client PUBLIC lmt_util)
+# The same views filled from the IDL's samples, and command ids (lmtctl, the INDI driver).
+add_library(lmt_client_views client/views.cpp)
+target_link_libraries(lmt_client_views PUBLIC lmt_client lmt_idl)
 
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
 add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp

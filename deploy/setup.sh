@@ -12,6 +12,7 @@ packages=(
   gnuplot-nox
   clang libclang-rt-14-dev
   rt-tests stress-ng python3
+  libindi-dev indi-bin libnova-dev
 )
 
 missing=()

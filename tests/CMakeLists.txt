@@ -96,6 +96,17 @@ if(NOT LMT_SANITIZE)
   gtest_discover_tests(test_safety PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
 
+# indi_lmt_telescope under a real indiserver, driven by indi_setprop / indi_eval / indi_getprop
+# (DDS domain 40, TCP port 17600). One process shares the stack across its cases: one ctest entry.
+if(NOT LMT_SANITIZE)
+  add_executable(test_indi integration/test_indi.cpp)
+  target_link_libraries(test_indi PRIVATE lmt_simulation lmt_service GTest::gtest_main)
+  target_compile_definitions(test_indi PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_indi indi_lmt_telescope lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
+  add_test(NAME indi_driver COMMAND test_indi)
+  set_tests_properties(indi_driver PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+endif()
+
 # An operator timeline in lmt-sim and in the stack in lockstep: the same state, acks and Events
 # (domain 200).
 if(NOT LMT_SANITIZE)

@@ -169,6 +169,45 @@ EphemerisModel ephemeris_model_from_string(const std::string& name) {
   throw ConfigError("ephemeris model '" + name + "' is not one of: erfa, eq83");
 }
 
+namespace {
+
+/// TT of a UTC instant (ERFA takes TT for TDB in eraAtci13 / eraAtic13: < 2 ms apart).
+JulianDate2 tt_of(TimeNs t) {
+  const JulianDate2 utc = utc_to_jd(t);
+  double tai1 = 0, tai2 = 0, tt1 = 0, tt2 = 0;
+  check_erfa_status(eraUtctai(utc.jd1, utc.jd2, &tai1, &tai2), "eraUtctai", t);
+  eraTaitt(tai1, tai2, &tt1, &tt2);
+  return {tt1, tt2};
+}
+
+}  // namespace
+
+RaDec icrs_from_jnow(RaDec jnow, TimeNs t) {
+  const JulianDate2 tt = tt_of(t);
+  const double ri = wrap_2pi(jnow.ra_rad + eraEo06a(tt.jd1, tt.jd2));
+  double rc = 0, dc = 0, eo = 0;
+  eraAtic13(ri, jnow.dec_rad, tt.jd1, tt.jd2, &rc, &dc, &eo);
+  return {wrap_2pi(rc), dc};
+}
+
+RaDec jnow_from_icrs(const Star& star, TimeNs t) {
+  const JulianDate2 tt = tt_of(t);
+  double ri = 0, di = 0, eo = 0;
+  eraAtci13(star.ra_rad, star.dec_rad, star.pm_ra_rad_per_yr, star.pm_dec_rad_per_yr, star.parallax_arcsec,
+            star.rv_km_s, tt.jd1, tt.jd2, &ri, &di, &eo);
+  return {wrap_2pi(ri - eo), di};
+}
+
+RaDec jnow_from_observed(HorizontalPlace p, const Site& site, TimeNs t) {
+  const JulianDate2 utc = utc_to_jd(t), tt = tt_of(t);
+  const ErfaSite e = erfa_site(site);
+  double ri = 0, di = 0;
+  check_erfa_status(eraAtoi13("A", p.az_rad, ERFA_DPI / 2 - p.alt_rad, utc.jd1, utc.jd2, site.dut1_s, e.elong, e.phi,
+                              e.hm, e.xp, e.yp, e.phpa, e.tc, e.rh, e.wl, &ri, &di),
+                    "eraAtoi13", t);
+  return {wrap_2pi(ri - eraEo06a(tt.jd1, tt.jd2)), di};
+}
+
 std::string to_string(EphemerisModel m) { return m == EphemerisModel::erfa ? "erfa" : "eq83"; }
 
 }  // namespace lmt::astro

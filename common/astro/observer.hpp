@@ -85,6 +85,25 @@ HorizontalPlace eq83_place(const Star& star, const Site& site, TimeNs t);
 /// Same formula on a given (RA, Dec) and local hour angle H: the geometric core of eq. 83.
 HorizontalPlace eq83_from_hour_angle(double hour_angle_rad, double dec_rad, double latitude_rad);
 
+/// Right ascension and declination (rad), in a frame the function using it names.
+struct RaDec {
+  double ra_rad = 0;   ///< [0, 2pi)
+  double dec_rad = 0;  ///< [-pi/2, pi/2]
+};
+
+/// "JNow", as INDI's EQUATORIAL_EOD_COORD and KStars carry it: the geocentric apparent place,
+/// true equator and equinox of date (precession-nutation, annual aberration, light deflection).
+/// ERFA works from the origin of date (CIRS): RA_CIRS = RA_apparent + EO (eraEo06a).
+/// The ICRS astrometric place of a JNow position at UTC instant t (eraAtic13, the inverse of
+/// eraAtci13 to well under 1 mas). A target given this way has no proper motion or parallax left.
+RaDec icrs_from_jnow(RaDec jnow, TimeNs t);
+/// The JNow place of a catalogue star at t (eraAtci13 with its proper motion and parallax, minus EO).
+RaDec jnow_from_icrs(const Star& star, TimeNs t);
+/// The JNow place where a mount pointing at observed (az, alt) from `site` at t looks (eraAtoi13,
+/// which takes the diurnal aberration and refraction off, then minus EO): a star's geocentric JNow
+/// to well under 0.01" (tests/unit/test_astro, JNow.*).
+RaDec jnow_from_observed(HorizontalPlace p, const Site& site, TimeNs t);
+
 enum class EphemerisModel { erfa, eq83 };
 EphemerisModel ephemeris_model_from_string(const std::string& name);  ///< "erfa" | "eq83"
 std::string to_string(EphemerisModel m);

@@ -12,6 +12,7 @@
 #include <utility>
 
 #include "client/format.hpp"
+#include "client/views.hpp"
 #include "service/bus.hpp"
 #include "util/clock.hpp"
 #include "util/time.hpp"
@@ -23,15 +24,6 @@ using client::kExitNothing;
 using client::kExitOk;
 using client::Options;
 using client::Plan;
-
-// client/format.hpp names the IDL's enums by value: they must be lmt.h's.
-static_assert(client::kModeIdle == lmt_MODE_IDLE && client::kModeSlewing == lmt_MODE_SLEWING &&
-              client::kModeTracking == lmt_MODE_TRACKING && client::kModeHolding == lmt_MODE_HOLDING &&
-              client::kModeFault == lmt_MODE_FAULT);
-static_assert(client::kAckAccepted == lmt_ACK_ACCEPTED && client::kAckInProgress == lmt_ACK_IN_PROGRESS &&
-              client::kAckComplete == lmt_ACK_COMPLETE && client::kAckRejected == lmt_ACK_REJECTED &&
-              client::kAckFailed == lmt_ACK_FAILED && client::kAckTimeout == lmt_ACK_TIMEOUT);
-static_assert(lmt_MIRROR_STOPPED == 0 && lmt_MIRROR_FAULT == 5 && lmt_EVENT_INFO == 0 && lmt_EVENT_ERROR == 2);
 
 namespace {
 
@@ -107,28 +99,7 @@ class StatusMonitor {
     std::size_t n = 0;
     status_reader_.take_each([&](const lmt_ControllerStatus& s) {
       if (s.mount_id == nullptr || id != s.mount_id) return;
-      client::StatusView v;
-      v.t_ns = s.t_ns;
-      v.mode = static_cast<int>(s.mode);
-      v.controller = str_or_empty(s.controller);
-      v.target = str_or_empty(s.target);
-      v.fault_reason = str_or_empty(s.fault_reason);
-      for (int i = 0; i < 2; ++i) {
-        v.q[i] = s.q[i];
-        v.qd[i] = s.qd[i];
-        v.ref[i] = s.ref[i];
-        v.err_arcsec[i] = s.err_arcsec[i];
-      }
-      v.on_target = s.on_target;
-      v.fault = s.fault;
-      v.fault_code = static_cast<int>(s.fault_code);
-      v.parked = s.parked;
-      v.estop = s.estop;
-      v.offset_arcsec[0] = s.offset_arcsec[0];
-      v.offset_arcsec[1] = s.offset_arcsec[1];
-      v.steps = s.steps;
-      v.switches = s.switches;
-      status = std::move(v);
+      status = client::view_of(s);
       ++n;
     });
     if (n > 0) {
@@ -138,36 +109,15 @@ class StatusMonitor {
     }
     axis_reader_.take_each([&](const lmt_AxisState& s) {
       if (s.mount_id == nullptr || id != s.mount_id) return;
-      client::AxisView v;
-      v.t_ns = s.t_ns;
-      v.seq = s.seq;
-      for (int i = 0; i < 2; ++i) {
-        v.q[i] = s.q[i];
-        v.qd[i] = s.qd[i];
-      }
-      v.braked = s.braked;
-      v.fault = s.fault;
-      v.fault_reason = str_or_empty(s.fault_reason);
-      v.commands_received = s.commands_received;
-      v.deadline_misses = s.deadline_misses;
-      v.latency_us_p50 = s.latency_us_p50;
-      v.latency_us_p99 = s.latency_us_p99;
-      v.latency_us_p999 = s.latency_us_p999;
-      v.latency_us_max = s.latency_us_max;
-      v.overruns = s.overruns;
-      v.fault_code = static_cast<int>(s.fault_code);
-      axis = std::move(v);  // samples come oldest first: the last one is the latest
+      axis = client::view_of(s);  // samples come oldest first: the last one is the latest
     });
     clock_reader_.take_each([&](const lmt_SimClock& s) {
       if (s.mount_id == nullptr || id != s.mount_id) return;
-      clock = client::ClockView{s.t_ns, s.step, s.step_s};
+      clock = client::view_of(s);
     });
     mirror_reader_.take_each([&](const lmt_MirrorStatus& s) {
       if (s.mount_id == nullptr || id != s.mount_id) return;
-      mirror = client::MirrorView{static_cast<int>(s.state), s.omega_rad_s,        s.omega_ref_rad_s,
-                          s.focal_length_m,        s.focal_length_target_m, s.focal_error_um,
-                          s.depth_of_focus_um,     s.ready,                 s.fault,
-                          str_or_empty(s.fault_reason)};
+      mirror = client::view_of(s);
     });
     return n;
   }
@@ -290,9 +240,7 @@ int run_events(Context& ctx, bool watch) {
     reader.take_each([&](const lmt_Event& e) {
       if (e.mount_id == nullptr || ctx.opts.mount_id != e.mount_id) return;
       ++n;
-      out(client::event_line({e.t_ns, str_or_empty(e.source), str_or_empty(e.code), str_or_empty(e.text),
-                              static_cast<int>(e.severity)},
-                             ctx.opts.json));
+      out(client::event_line(client::view_of(e), ctx.opts.json));
     });
     if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
     if (!watch && Clock::monotonic_ns() >= until) break;
@@ -304,14 +252,6 @@ int run_events(Context& ctx, bool watch) {
 
 // ------------------------------------------------------------------------------------------------
 // Commands
-
-std::string make_command_id() {
-  static std::atomic<unsigned> counter{0};
-  char host[256] = {0};
-  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
-  return std::string(host) + "-" + std::to_string(getpid()) + "-" + std::to_string(Clock::monotonic_ns()) + "-" +
-         std::to_string(++counter);
-}
 
 int run_command(Context& ctx, const Plan& plan) {
   const Options& o = ctx.opts;
@@ -359,7 +299,7 @@ int run_command(Context& ctx, const Plan& plan) {
   if (counts.second == 0) spdlog::warn("no CommandAck writer matched; sending anyway");
 
   // 3. Send.
-  const std::string id = o.command_id.value_or(make_command_id());
+  const std::string id = o.command_id.value_or(client::new_command_id());
   const std::string args = plan.args.dump();
   lmt_OperatorCommand cmd{};
   cmd.mount_id = service::c_str(o.mount_id);

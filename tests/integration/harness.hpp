@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <stdexcept>
@@ -33,6 +34,32 @@ struct CommandResult {
   int status = -1;
   std::string out, err;
 };
+
+/// Forks and execs argv[0] (a path, or a name looked up in PATH) with its stdout and stderr
+/// appended to `log`; the child dies with the test (PR_SET_PDEATHSIG). `in_child` runs in the
+/// child before exec (e.g. setpgid, setenv).
+inline pid_t spawn(const std::vector<std::string>& argv, const fs::path& log,
+                   const std::function<void()>& in_child = {}) {
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    if (in_child) in_child();
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(127);
+    std::FILE* f = std::fopen(log.c_str(), "a");
+    if (f != nullptr) {
+      ::dup2(::fileno(f), 1);
+      ::dup2(::fileno(f), 2);
+    }
+    std::vector<char*> v;
+    for (const auto& a : argv) v.push_back(const_cast<char*>(a.c_str()));
+    v.push_back(nullptr);
+    ::execvp(v[0], v.data());
+    ::_exit(127);
+  }
+  return pid;
+}
 
 class Stack {
  public:
@@ -58,25 +85,9 @@ class Stack {
     const std::string tag = label.empty() ? program : label;
     const fs::path log = dir_ / (tag + ".log");
     args.insert(args.begin(), {"--domain", std::to_string(domain_)});
-    const pid_t parent = ::getpid();
-    const pid_t pid = ::fork();
-    if (pid < 0) throw std::runtime_error("fork failed");
-    if (pid == 0) {
-      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-      if (::getppid() != parent) ::_exit(127);
-      std::FILE* f = std::fopen(log.c_str(), "a");
-      if (f != nullptr) {
-        ::dup2(::fileno(f), 1);
-        ::dup2(::fileno(f), 2);
-      }
-      std::vector<char*> argv;
-      const std::string path = bin(program).string();
-      argv.push_back(const_cast<char*>(path.c_str()));
-      for (auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      ::execv(path.c_str(), argv.data());
-      ::_exit(127);
-    }
+    std::vector<std::string> argv{bin(program).string()};
+    argv.insert(argv.end(), args.begin(), args.end());
+    const pid_t pid = spawn(argv, log);
     procs_[pid] = tag;
     return pid;
   }

@@ -589,3 +589,34 @@ TEST(ReferenceStream, ResumedAtSampleKGivesExactlyTheSamplesOfAnUnbrokenStream) 
     }
   }
 }
+
+// INDI's JNow (geocentric apparent, equinox of date) and back: what services/indi sends and shows.
+TEST(JNow, ToIcrsAndBackGivesTheStarsObservedPlaceAndTheMountsPointingReadsAsItsJNow) {
+  const Catalogue cat = Catalogue::load_default();
+  const Site site;
+  const TimeNs t = parse_utc_iso8601("2026-12-18T22:00:00Z");
+  double worst_place = 0, worst_readout = 0;
+  for (const Star& s : cat.stars()) {
+    const RaDec jnow = jnow_from_icrs(s, t);
+    const RaDec icrs = icrs_from_jnow(jnow, t);
+    // The ICRS place at date, as lmt-ephemeris tracks a RA/Dec target (no proper motion):
+    const Star target = star_from_radec(icrs.ra_rad * 180 / M_PI, icrs.dec_rad * 180 / M_PI);
+    const HorizontalPlace want = ErfaObserver::observe_direct(s, site, t);
+    const HorizontalPlace got = ErfaObserver::observe_direct(target, site, t);
+    const double d_place = std::hypot(std::remainder(got.az_rad - want.az_rad, 2 * M_PI) * std::cos(want.alt_rad),
+                                      got.alt_rad - want.alt_rad);
+    worst_place = std::max(worst_place, d_place);
+    // A mount on the star reads back the star's JNow (eraAtoi13 takes the diurnal aberration off).
+    const RaDec back = jnow_from_observed(want, site, t);
+    const double d_readout = std::hypot(std::remainder(back.ra_rad - jnow.ra_rad, 2 * M_PI) * std::cos(jnow.dec_rad),
+                                        back.dec_rad - jnow.dec_rad);
+    worst_readout = std::max(worst_readout, d_readout);
+    // JNow differs from ICRS (27 years of precession: 0.09-0.37 deg), so the conversion is not the identity.
+    EXPECT_GT(std::hypot(std::remainder(jnow.ra_rad - s.ra_rad, 2 * M_PI) * std::cos(s.dec_rad), jnow.dec_rad - s.dec_rad),
+              0.05 * M_PI / 180) << s.name;
+  }
+  std::printf("JNow -> ICRS -> observed: worst %.2e arcsec; JNow read back from the observed place: worst %.3f arcsec\n",
+              worst_place / ERFA_DAS2R, worst_readout / ERFA_DAS2R);
+  EXPECT_LT(worst_place / ERFA_DAS2R, 1e-3);
+  EXPECT_LT(worst_readout / ERFA_DAS2R, 0.01);
+}

@@ -1,0 +1,94 @@
+#include "client/views.hpp"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdio>
+
+#include "util/clock.hpp"
+
+namespace lmt::client {
+
+// format.hpp names the IDL's enums by value: they must be lmt.h's.
+static_assert(kModeIdle == lmt_MODE_IDLE && kModeSlewing == lmt_MODE_SLEWING && kModeTracking == lmt_MODE_TRACKING &&
+              kModeHolding == lmt_MODE_HOLDING && kModeFault == lmt_MODE_FAULT);
+static_assert(kAckAccepted == lmt_ACK_ACCEPTED && kAckInProgress == lmt_ACK_IN_PROGRESS &&
+              kAckComplete == lmt_ACK_COMPLETE && kAckRejected == lmt_ACK_REJECTED && kAckFailed == lmt_ACK_FAILED &&
+              kAckTimeout == lmt_ACK_TIMEOUT);
+static_assert(lmt_MIRROR_STOPPED == 0 && lmt_MIRROR_FAULT == 5 && lmt_EVENT_INFO == 0 && lmt_EVENT_ERROR == 2);
+
+namespace {
+std::string str_or_empty(const char* s) { return s ? s : ""; }
+}  // namespace
+
+StatusView view_of(const lmt_ControllerStatus& s) {
+  StatusView v;
+  v.t_ns = s.t_ns;
+  v.mode = static_cast<int>(s.mode);
+  v.controller = str_or_empty(s.controller);
+  v.target = str_or_empty(s.target);
+  v.fault_reason = str_or_empty(s.fault_reason);
+  for (int i = 0; i < 2; ++i) {
+    v.q[i] = s.q[i];
+    v.qd[i] = s.qd[i];
+    v.ref[i] = s.ref[i];
+    v.err_arcsec[i] = s.err_arcsec[i];
+    v.offset_arcsec[i] = s.offset_arcsec[i];
+  }
+  v.on_target = s.on_target;
+  v.fault = s.fault;
+  v.fault_code = static_cast<int>(s.fault_code);
+  v.parked = s.parked;
+  v.estop = s.estop;
+  v.steps = s.steps;
+  v.switches = s.switches;
+  return v;
+}
+
+AxisView view_of(const lmt_AxisState& s) {
+  AxisView v;
+  v.t_ns = s.t_ns;
+  v.seq = s.seq;
+  for (int i = 0; i < 2; ++i) {
+    v.q[i] = s.q[i];
+    v.qd[i] = s.qd[i];
+  }
+  v.braked = s.braked;
+  v.fault = s.fault;
+  v.fault_reason = str_or_empty(s.fault_reason);
+  v.commands_received = s.commands_received;
+  v.deadline_misses = s.deadline_misses;
+  v.latency_us_p50 = s.latency_us_p50;
+  v.latency_us_p99 = s.latency_us_p99;
+  v.latency_us_p999 = s.latency_us_p999;
+  v.latency_us_max = s.latency_us_max;
+  v.overruns = s.overruns;
+  v.fault_code = static_cast<int>(s.fault_code);
+  return v;
+}
+
+MirrorView view_of(const lmt_MirrorStatus& s) {
+  return MirrorView{static_cast<int>(s.state), s.omega_rad_s,    s.omega_ref_rad_s, s.focal_length_m,
+                    s.focal_length_target_m,   s.focal_error_um, s.depth_of_focus_um, s.ready,
+                    s.fault,                   str_or_empty(s.fault_reason)};
+}
+
+ClockView view_of(const lmt_SimClock& s) { return ClockView{s.t_ns, s.step, s.step_s}; }
+
+EventView view_of(const lmt_Event& e) {
+  return {e.t_ns, str_or_empty(e.source), str_or_empty(e.code), str_or_empty(e.text), static_cast<int>(e.severity)};
+}
+
+AckView view_of(const lmt_CommandAck& a) {
+  return {static_cast<int>(a.state), str_or_empty(a.owner), str_or_empty(a.reason), a.expected_duration_s};
+}
+
+std::string new_command_id() {
+  static std::atomic<unsigned> counter{0};
+  char host[256] = {0};
+  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
+  return std::string(host) + "-" + std::to_string(getpid()) + "-" + std::to_string(Clock::monotonic_ns()) + "-" +
+         std::to_string(++counter);
+}
+
+}  // namespace lmt::client

@@ -1,0 +1,77 @@
+#include "stack_link.hpp"
+
+#include <algorithm>
+
+#include "client/views.hpp"
+#include "util/clock.hpp"
+
+namespace lmt::indi {
+
+StackLink::StackLink(int domain, std::string mount_id)
+    : domain_(domain),
+      mount_id_(std::move(mount_id)),
+      bus_(domain, false),
+      status_reader_(bus_.participant, bus_.controller_status, dds::qos::status()),
+      axis_reader_(bus_.participant, bus_.axis_state, dds::qos::axis_state(false)),  // no deadline
+      clock_reader_(bus_.participant, bus_.sim_clock, dds::qos::sim_clock()),
+      mirror_reader_(bus_.participant, bus_.mirror_status, dds::qos::status()),
+      event_reader_(bus_.participant, bus_.event, dds::qos::events()),
+      ack_reader_(bus_.participant, bus_.command_ack, dds::qos::command()),
+      command_writer_(bus_.participant, bus_.operator_command, dds::qos::command()) {}
+
+StackLink::Arrivals StackLink::poll() {
+  Arrivals a;
+  auto mine = [this](const char* id) { return id != nullptr && mount_id_ == id; };
+  status_reader_.take_each([&](const lmt_ControllerStatus& s) {
+    if (!mine(s.mount_id)) return;
+    status = client::view_of(s);
+    ++a.status;
+  });
+  if (a.status > 0) status_rx_ns = Clock::monotonic_ns();
+  axis_reader_.take_each([&](const lmt_AxisState& s) {
+    if (mine(s.mount_id)) axis = client::view_of(s);  // oldest first: the last is the latest
+  });
+  clock_reader_.take_each([&](const lmt_SimClock& s) {
+    if (!mine(s.mount_id)) return;
+    clock = client::view_of(s);
+    clock_rx_ns_ = Clock::monotonic_ns();
+  });
+  mirror_reader_.take_each([&](const lmt_MirrorStatus& s) {
+    if (mine(s.mount_id)) mirror = client::view_of(s);
+  });
+  event_reader_.take_each([&](const lmt_Event& e) {
+    if (mine(e.mount_id)) a.events.push_back(client::view_of(e));
+  });
+  ack_reader_.take_each([&](const lmt_CommandAck& k) {
+    if (!mine(k.mount_id) || k.command_id == nullptr) return;
+    const auto it = std::find(sent_.begin(), sent_.end(), k.command_id);
+    if (it == sent_.end()) return;  // another client's command
+    a.acks.push_back({k.command_id, client::view_of(k)});
+    const int st = static_cast<int>(k.state);
+    if (st != client::kAckAccepted && st != client::kAckInProgress) sent_.erase(it);
+  });
+  return a;
+}
+
+std::optional<std::string> StackLink::send(const client::Plan& plan) {
+  if (command_writer_.matched() == 0) return std::nullopt;
+  const std::string id = client::new_command_id(), args = plan.args.dump();
+  lmt_OperatorCommand cmd{};
+  cmd.mount_id = service::c_str(mount_id_);
+  cmd.command_id = service::c_str(id);
+  cmd.t_ns = Clock::wall_now();
+  cmd.name = service::c_str(plan.command);
+  cmd.args = service::c_str(args);
+  command_writer_.write(cmd);
+  sent_.push_back(id);
+  return id;
+}
+
+void StackLink::forget(const std::string& command_id) { std::erase(sent_, command_id); }
+
+TimeNs StackLink::now() const {
+  if (!clock) return Clock::wall_now();
+  return clock->t_ns + (Clock::monotonic_ns() - clock_rx_ns_);
+}
+
+}  // namespace lmt::indi
