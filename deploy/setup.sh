@@ -15,6 +15,7 @@ packages=(
   nftables iproute2
   libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev nodejs
   chromium chromium-driver python3-selenium
+  libindi-dev indi-bin libnova-dev
 )
 
 missing=()

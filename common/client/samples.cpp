@@ -1,5 +1,12 @@
 #include "client/samples.hpp"
 
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdio>
+
+#include "util/clock.hpp"
+
 namespace lmt::client {
 
 // client/format.hpp names the IDL's enums by value: they must be lmt.h's.
@@ -73,6 +80,14 @@ EventView event_view(const lmt_Event& e) {
 
 AckView ack_view(const lmt_CommandAck& a) {
   return AckView{static_cast<int>(a.state), str_or_empty(a.owner), str_or_empty(a.reason), a.expected_duration_s};
+}
+
+std::string new_command_id(const std::string& prefix) {
+  static std::atomic<unsigned> counter{0};
+  char host[256] = {0};
+  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
+  return prefix + host + "-" + std::to_string(getpid()) + "-" + std::to_string(Clock::monotonic_ns()) + "-" +
+         std::to_string(++counter);
 }
 
 }  // namespace lmt::client

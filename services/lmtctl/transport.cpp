@@ -295,14 +295,6 @@ int run_events(Context& ctx, bool watch) {
 // ------------------------------------------------------------------------------------------------
 // Commands
 
-std::string make_command_id() {
-  static std::atomic<unsigned> counter{0};
-  char host[256] = {0};
-  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
-  return std::string(host) + "-" + std::to_string(getpid()) + "-" + std::to_string(Clock::monotonic_ns()) + "-" +
-         std::to_string(++counter);
-}
-
 int run_command(Context& ctx, const Plan& plan) {
   const Options& o = ctx.opts;
   const std::string& name = plan.command;
@@ -349,7 +341,7 @@ int run_command(Context& ctx, const Plan& plan) {
   if (counts.second == 0) spdlog::warn("no CommandAck writer matched; sending anyway");
 
   // 3. Send.
-  const std::string id = o.command_id.value_or(make_command_id());
+  const std::string id = o.command_id.value_or(client::new_command_id());
   const std::string args = plan.args.dump();
   lmt_OperatorCommand cmd{};
   cmd.mount_id = service::c_str(o.mount_id);

@@ -21,13 +21,6 @@ bool final_ack(int state) {
   return state != client::kAckAccepted && state != client::kAckInProgress;
 }
 
-std::string new_command_id() {
-  static std::atomic<unsigned> counter{0};
-  char host[256] = {0};
-  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
-  return std::string("web-") + host + "-" + std::to_string(getpid()) + "-" + std::to_string(Clock::monotonic_ns()) +
-         "-" + std::to_string(++counter);
-}
 }  // namespace
 
 OJson ack_json(const AckRecord& a) {
@@ -192,7 +185,7 @@ CommandResult Monitor::send(const CommandRequest& r, double timeout_s, double ma
     throw ApiError(503, "name",
                    "no owner for '" + r.name + "' on domain " + std::to_string(domain_) + " (no OperatorCommand reader; is " +
                        client::owner_hint(r.name) + " running?)");
-  const std::string id = new_command_id();
+  const std::string id = client::new_command_id("web-");
   {
     std::lock_guard l(mutex_);
     pending_[id].command_id = id;
