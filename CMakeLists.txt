@@ -37,6 +37,7 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ERFA REQUIRED IMPORTED_TARGET erfa)
 find_package(CycloneDDS REQUIRED)
+find_package(OpenSSL REQUIRED)  # DDS Security: the keystore's checks (common/dds/security.cpp)
 find_package(SQLite3 REQUIRED)
 
 # Where executables find deploy/ (config, scenarios, catalogue) unless told otherwise.

@@ -25,8 +25,8 @@ add_library(lmt_simulation sim/scenario.cpp sim/simulation.cpp sim/metrics.cpp s
 target_link_libraries(lmt_simulation PUBLIC lmt_control lmt_astro lmt_plant lmt_mirror lmt_telemetry lmt_motion lmt_supervisor lmt_tracking Threads::Threads)
 
 # dds: RAII over the Cyclone DDS C API and every QoS profile (the only DDS code in common/).
-add_library(lmt_dds dds/dds.cpp dds/qos.cpp)
-target_link_libraries(lmt_dds PUBLIC lmt_util lmt_idl CycloneDDS::ddsc)
+add_library(lmt_dds dds/dds.cpp dds/qos.cpp dds/security.cpp)
+target_link_libraries(lmt_dds PUBLIC lmt_util lmt_idl CycloneDDS::ddsc PRIVATE OpenSSL::Crypto)
 
 # operator commands' arguments, parsed and validated (no DDS: the fuzz target runs them too).
 add_library(lmt_operator service/operator_args.cpp)

@@ -3,6 +3,7 @@
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
 #                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON]
+#                   [--secure [--keystore DIR]]
 #
 # Executables come from $LMT_BIN (default <repo>/build/release/bin). The run directory (default
 # <repo>/run/domain-N) holds logs/<daemon>.log (the previous run's as .log.prev),
@@ -21,6 +22,10 @@
 #           it), up to 5 s to stop, then SIGKILL; removes the pid files. Exit 0 also when nothing
 #           runs.
 #   status  each daemon running (with its pid) or not; exit 0 when all run, 3 otherwise.
+# --secure (up): DDS Security (issue 14): each daemon authenticates as its own identity from the
+# keystore (--keystore DIR, default <run-dir>/keystore; when it has no keystore, a development
+# one is made there with deploy/pki.sh init, and said so); the readiness check's lmtctl is the
+# keystore's `observer`.
 # Bad usage: exit 2.
 set -euo pipefail
 
@@ -64,6 +69,8 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --start UTC      sim time starts at this instant (no scenario; lmt-plant) (up)
   --run-dir DIR    logs/ and pids/ (default <repo>/run/domain-N)
   --without NAME   do not start this daemon (e.g. lmt-telemetry, to measure what it costs) (up)
+  --secure         DDS Security: every daemon with its identity from the keystore (up)
+  --keystore DIR   the keystore (default <run-dir>/keystore, made by deploy/pki.sh init if absent) (up)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -90,9 +97,13 @@ duration=""
 start=""
 run_dir=""
 without=()
+secure=0
+keystore=""
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
+    --secure) secure=1; shift; continue ;;
+    --keystore) [ $# -ge 2 ] || usage_error "$1: missing value"; keystore="$2"; shift 2; continue ;;
     --domain | --mode | --scenario | --duration | --start | --run-dir | --without)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
@@ -141,6 +152,11 @@ if [ -n "$scenario" ]; then
   scenario="$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")"  # daemons may not share our cwd
 fi
 run_dir="${run_dir:-$repo/run/domain-$domain}"
+if [ -n "$keystore" ] && [ "$secure" = 0 ]; then usage_error "--keystore: only with --secure"; fi
+if [ "$secure" = 1 ]; then
+  [ "$action" = up ] || usage_error "--secure: only with up"
+  keystore="${keystore:-$run_dir/keystore}"
+fi
 logs_dir="$run_dir/logs"
 pids_dir="$run_dir/pids"
 telemetry_dir="$run_dir/telemetry"
@@ -285,6 +301,16 @@ do_up() {
   rm -f "$pids_dir"/*.pid  # stale: none of them runs
 
   local -a args=(--domain "$domain" --mode "$mode")
+  local -a ctl_security=()
+  if [ "$secure" = 1 ]; then
+    if [ ! -f "$keystore/governance.p7s" ]; then
+      echo "stack.sh: no keystore in $keystore; creating a development keystore there (deploy/pki.sh init)"
+      "$repo/deploy/pki.sh" init "$keystore" >/dev/null || { echo "stack.sh: deploy/pki.sh init $keystore failed" >&2; exit 1; }
+    fi
+    keystore="$(cd "$keystore" && pwd)"
+    ctl_security=(--keystore "$keystore" --identity observer)
+    echo "stack.sh: DDS Security on, keystore $keystore"
+  fi
   [ -n "$scenario" ] && args+=(--scenario "$scenario")
   [ -n "$duration" ] && args+=(--duration "$duration")
 
@@ -321,6 +347,7 @@ do_up() {
     fi
     [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
     [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
+    [ "$secure" = 1 ] && extra+=(--keystore "$keystore" --identity "${name#lmt-}")
     setsid ${prefix[@]+"${prefix[@]}"} "$bin/$name" "${args[@]}" "${extra[@]}" </dev/null >"$log" 2>&1 &
     pid=$!
     echo "$pid" >"$pids_dir/$name.pid"
@@ -354,7 +381,7 @@ do_up() {
       pid="$(recorded_pid "$name")"
       alive "$pid" || { rm -f "$out" "$err"; up_failed "$name (pid $pid) exited (status $(exit_status "$pid"))"; }
     done
-    if "$bin/lmtctl" --domain "$domain" status --json --timeout 2 >"$out" 2>"$err" && [ -s "$out" ] &&
+    if "$bin/lmtctl" --domain "$domain" ${ctl_security[@]+"${ctl_security[@]}"} status --json --timeout 2 >"$out" 2>"$err" && [ -s "$out" ] &&
       ! grep -q '"t_s":null' "$out" && grep -Eq '"controller_steps":[1-9]' "$out"; then
       break
     fi
@@ -368,7 +395,7 @@ do_up() {
   done
   rm -f "$out" "$err"
   trap - INT TERM
-  echo "stack.sh: stack up on domain $domain (mode $mode), run dir $run_dir"
+  echo "stack.sh: stack up on domain $domain (mode $mode$([ "$secure" = 1 ] && echo ", secured")), run dir $run_dir"
 }
 
 do_down() {

@@ -30,6 +30,8 @@ lmt_unit_test(test_limits lmt_motion)
 lmt_unit_test(test_telemetry lmt_telemetry)
 lmt_unit_test(test_supervisor lmt_simulation)
 lmt_unit_test(test_realtime lmt_service)
+lmt_unit_test(test_keystore lmt_dds)
+target_compile_definitions(test_keystore PRIVATE LMT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)
   find_package(benchmark REQUIRED)
@@ -65,6 +67,17 @@ if(NOT LMT_SANITIZE)
   target_compile_definitions(test_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   add_dependencies(test_stack lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmtctl)
   gtest_discover_tests(test_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+
+  # DDS Security (issue 14, domains 20-39): the secured stack, refusals, expiry, restarts.
+  add_executable(lmt-intruder integration/intruder.cpp)
+  target_link_libraries(lmt-intruder PRIVATE lmt_service)
+  add_executable(test_security integration/test_security.cpp)
+  target_link_libraries(test_security PRIVATE lmt_simulation lmt_service GTest::gtest_main)
+  target_compile_definitions(test_security PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+                             LMT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  add_dependencies(test_security lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmt-telemetry
+                   lmtctl lmt-intruder)
+  gtest_discover_tests(test_security PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 
   # lmt-mirror-controller killed and restarted with --state-file (domain 160).
   add_executable(test_mirror_restart integration/test_mirror_restart.cpp)
@@ -129,7 +142,7 @@ endif()
 # build/fuzz and runs it for a short time; longer runs: tests/fuzz/README.md).
 if(LMT_FUZZ)
   add_executable(fuzz_inputs fuzz/fuzz_inputs.cpp)
-  target_link_libraries(fuzz_inputs PRIVATE lmt_simulation lmt_operator)
+  target_link_libraries(fuzz_inputs PRIVATE lmt_simulation lmt_operator lmt_dds)
   target_link_options(fuzz_inputs PRIVATE -fsanitize=fuzzer)
   # New inputs go to the first directory (the build tree's), never into the seed corpus.
   file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz-corpus)

@@ -19,6 +19,8 @@ const char* const kUsage =
     "                     an owner's expected duration adds to it)\n"
     "  --command-id ID    send the command under this id (default: host-pid-monotonic_ns-counter)\n"
     "  --log-level L      trace, debug, info, warn, error, critical, off (default warn)\n"
+    "  --keystore DIR     DDS Security: the keystore of deploy/pki.sh (default $LMT_KEYSTORE; none: plain DDS)\n"
+    "  --identity NAME    DDS Security: who lmtctl is, e.g. operator or observer (default $LMT_IDENTITY)\n"
     "commands:\n"
     "  status [--watch]                        ControllerStatus + latest AxisState and SimClock;\n"
     "                                          --watch: once per second until SIGINT/SIGTERM\n"
@@ -47,7 +49,8 @@ std::string owner_hint(const std::string& command) {
 
 namespace {
 
-const std::vector<std::string> kGlobalFlags = {"domain", "mount-id", "json", "timeout", "command-id", "log-level"};
+const std::vector<std::string> kGlobalFlags = {"domain", "mount-id", "json",     "timeout",
+                                               "command-id", "log-level", "keystore", "identity"};
 
 /// The whole word must be a finite number (JSON cannot carry NaN or infinity).
 double strict_number(const CommandLine& cli, const std::string& flag) {
@@ -72,6 +75,8 @@ std::vector<CommandLine::Flag> all_flags() {
           {"timeout", "S", "seconds (default 5)"},
           {"command-id", "ID", "command id"},
           {"log-level", "L", "log level (default warn)"},
+          {"keystore", "DIR", "DDS Security keystore"},
+          {"identity", "NAME", "DDS Security identity"},
           {"watch", "", "status: print once per second", false},
           {"star", "NAME", "track: catalogue star"},
           {"ra", "DEG", "track: right ascension"},
@@ -99,6 +104,8 @@ Options read_options(const CommandLine& cli) {
     o.command_id = *id;
   }
   o.log_level = cli.str("log-level", "warn");
+  o.keystore = cli.str("keystore");
+  o.identity = cli.str("identity");
   return o;
 }
 

@@ -33,6 +33,8 @@ struct Options {
   double timeout_s = 5;
   std::optional<std::string> command_id;
   std::string log_level = "warn";
+  std::optional<std::string> keystore;  ///< DDS Security (else LMT_KEYSTORE; neither: plain DDS)
+  std::optional<std::string> identity;  ///< in the keystore (else LMT_IDENTITY)
 };
 
 /// What to do, fully checked.

@@ -8,6 +8,7 @@
 #include <string>
 #include <filesystem>
 
+#include "dds/security.hpp"
 #include "util/config.hpp"
 
 namespace lmt::dds {
@@ -87,7 +88,10 @@ Listener::~Listener() { dds_delete_listener(l_); }
 
 Participant::Participant(dds_domainid_t domain) {
   use_loopback_config();
-  h_ = check(dds_create_participant(domain, nullptr, nullptr), "dds_create_participant");
+  Qos qos;
+  const bool secured = apply_security(qos.get());  // DDS Security: dds/security.hpp
+  h_ = check(dds_create_participant(domain, secured ? qos.get() : nullptr, nullptr),
+             secured ? "dds_create_participant (secured; Cyclone's log above says why)" : "dds_create_participant");
 }
 
 }  // namespace lmt::dds

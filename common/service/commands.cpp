@@ -1,5 +1,9 @@
 #include "service/commands.hpp"
 
+#include <spdlog/spdlog.h>
+
+#include "dds/security.hpp"
+
 namespace lmt::service {
 
 static_assert(static_cast<int>(supervisor::AckState::accepted) == lmt_ACK_ACCEPTED &&
@@ -9,6 +13,22 @@ static_assert(static_cast<int>(supervisor::AckState::accepted) == lmt_ACK_ACCEPT
               static_cast<int>(supervisor::AckState::failed) == lmt_ACK_FAILED &&
               static_cast<int>(supervisor::AckState::timeout) == lmt_ACK_TIMEOUT,
               "supervisor::AckState follows idl AckState");
+
+namespace {
+/// The GUID of the participant of the writer `publication` matched by `reader`, as hex.
+std::string writer_participant(dds_entity_t reader, dds_instance_handle_t publication) {
+  dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(reader, publication);
+  if (ep == nullptr) return "(unknown)";
+  std::string hex = "participant ";
+  for (std::size_t i = 0; i < sizeof ep->participant_key.v; ++i) {
+    hex += fmt::format("{:02x}", ep->participant_key.v[i]);
+    if (i % 4 == 3 && i + 1 < sizeof ep->participant_key.v) hex += ':';
+  }
+  if (const auto who = dds::identity_of_guid(ep->participant_key.v)) hex += " (identity '" + *who + "')";
+  dds_builtintopic_free_endpoint(ep);
+  return hex;
+}
+}  // namespace
 
 CommandPort::CommandPort(Bus& bus, std::string owner, std::string mount_id, const Clock& clock)
     : owner_(std::move(owner)),
@@ -39,9 +59,14 @@ std::size_t CommandPort::poll() {
     std::string id, name, args;
   };
   std::vector<Pending> pending;
-  reader_.take_each([&](const lmt_OperatorCommand& c) {
+  reader_.take_each_with_info([&](const lmt_OperatorCommand& c, const dds_sample_info_t& info) {
     if (c.mount_id == nullptr || mount_id_ != c.mount_id || c.name == nullptr || !desk_.owns(c.name)) return;
     pending.push_back({c.command_id ? c.command_id : "", c.name, c.args ? c.args : ""});
+    // Who sent it: Cyclone 0.10 does not expose the sender's authenticated subject (README.md,
+    // DDS Security), so the log names its writer's participant GUID and, secured, the identity
+    // whose certificate that GUID derives from.
+    spdlog::info("command '{}' ({}) from {}", pending.back().name, pending.back().id,
+                 writer_participant(reader_.handle(), info.publication_handle));
   });
   for (const auto& p : pending) desk_.handle(p.id, p.name, p.args);
   return pending.size();

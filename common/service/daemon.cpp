@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include "dds/dds.hpp"
+#include "dds/security.hpp"
 #include "util/log.hpp"
 
 namespace lmt::service {
@@ -23,10 +24,12 @@ std::vector<CommandLine::Flag> common_flags() {
           {"rt-priority", "N", "SCHED_FIFO priority 1..99 of the loop's thread; 0: normal scheduling (default 0)"},
           {"rt-cpu", "N", "pin the loop's thread to CPU N (default: any)"},
           {"mlock", "", "lock the process's memory (mlockall) against page faults", false},
-          {"rt-recv", "", "Cyclone's receive thread at SCHED_FIFO 70 (deploy/cyclonedds-rt.xml)", false}};
+          {"rt-recv", "", "Cyclone's receive thread at SCHED_FIFO 70 (deploy/cyclonedds-rt.xml)", false},
+          {"keystore", "DIR", "DDS Security: the keystore of deploy/pki.sh (default $LMT_KEYSTORE; none: plain DDS)"},
+          {"identity", "NAME", "DDS Security: the identity in the keystore (default $LMT_IDENTITY, else the daemon's name)"}};
 }
 
-DaemonOptions read_common(const CommandLine& cli) {
+DaemonOptions read_common(const CommandLine& cli, const std::string& program) {
   DaemonOptions o;
   o.domain = static_cast<int>(cli.integer("domain", 0, 230, 0));
   o.mount_id = cli.str("mount-id", "lmt1");
@@ -40,6 +43,11 @@ DaemonOptions read_common(const CommandLine& cli) {
   o.realtime.cpu = static_cast<int>(cli.integer("rt-cpu", -1, CPU_SETSIZE - 1, -1));
   o.realtime.lock_memory = cli.flag("mlock");
   o.realtime.receive_thread = cli.flag("rt-recv");
+  const std::string own = program.rfind("lmt-", 0) == 0 ? program.substr(4) : program;
+  if (auto ks = dds::keystore_from(cli.str("keystore"), cli.str("identity"), own)) {
+    o.keystore = ks->dir;
+    o.identity = ks->identity;
+  }
   return o;
 }
 
@@ -85,7 +93,7 @@ int run_main(const std::string& program, const std::string& summary, std::vector
       std::fputs(cli.usage().c_str(), stdout);
       return 0;
     }
-    opts = read_common(cli);
+    opts = read_common(cli, program);
     setup_logging(program, opts.log_level);
     if (opts.realtime.receive_thread) dds::use_realtime_receive_thread();  // before any participant
   } catch (const std::exception& e) {
@@ -93,6 +101,7 @@ int run_main(const std::string& program, const std::string& summary, std::vector
     return 2;
   }
   try {
+    if (opts.keystore) dds::use_security(*opts.keystore, opts.identity);  // before any participant
     return body(cli, opts);
   } catch (const ConfigError& e) {
     spdlog::error("{}", e.what());

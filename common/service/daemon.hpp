@@ -24,11 +24,15 @@ struct DaemonOptions {
   std::optional<std::filesystem::path> scenario;
   std::optional<double> duration_s;
   RealtimeOptions realtime;  ///< --rt-priority --rt-cpu --mlock: the loop thread's scheduling
+  std::optional<std::filesystem::path> keystore;  ///< --keystore (or LMT_KEYSTORE): DDS Security on
+  std::string identity;                           ///< --identity (or LMT_IDENTITY); default: the daemon's name
 };
 
-/// --config --domain --mount-id --log-level --mode --scenario --duration --rt-priority --rt-cpu --mlock.
+/// --config --domain --mount-id --log-level --mode --scenario --duration --rt-priority --rt-cpu --mlock
+/// --rt-recv --keystore --identity.
 std::vector<CommandLine::Flag> common_flags();
-DaemonOptions read_common(const CommandLine& cli);
+/// `program` (lmt-plant, ...) names the default identity: the program without "lmt-".
+DaemonOptions read_common(const CommandLine& cli, const std::string& program = "");
 
 /// Blocks SIGTERM and SIGINT in every thread (construct it first, before any other thread) and
 /// runs a thread that waits for them and calls `on_signal` once. stop_requested() tells the rest.

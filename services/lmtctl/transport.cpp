@@ -12,6 +12,7 @@
 #include <utility>
 
 #include "client/format.hpp"
+#include "dds/security.hpp"
 #include "service/bus.hpp"
 #include "util/clock.hpp"
 #include "util/time.hpp"
@@ -21,6 +22,7 @@ namespace lmt::lmtctl {
 using client::kExitInterrupted;
 using client::kExitNothing;
 using client::kExitOk;
+using client::kExitUsage;
 using client::Options;
 using client::Plan;
 
@@ -313,12 +315,30 @@ std::string make_command_id() {
          std::to_string(++counter);
 }
 
+/// The OperatorCommand writer, or nothing (said on stderr) when DDS Security does not permit this
+/// identity to write commands (an observer).
+std::optional<dds::Writer<lmt_OperatorCommand>> command_writer(Context& ctx, const std::string& name) {
+  try {
+    return std::optional<dds::Writer<lmt_OperatorCommand>>(
+        std::in_place, ctx.bus.participant, ctx.bus.operator_command, dds::qos::command());
+  } catch (const dds::DdsError& e) {
+    if (e.code() != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
+    std::fprintf(stderr,
+                 "lmtctl: '%s' not permitted: identity '%s' may not send operator commands (its permissions grant "
+                 "no write on OperatorCommand; an identity with role operator may)\n",
+                 name.c_str(), dds::security_identity().value_or("?").c_str());
+    return std::nullopt;
+  }
+}
+
 int run_command(Context& ctx, const Plan& plan) {
   const Options& o = ctx.opts;
   const std::string& name = plan.command;
   // The ack reader before the command writer: discovered first, so the owner knows it when it answers.
   dds::Reader<lmt_CommandAck> ack_reader(ctx.bus.participant, ctx.bus.command_ack, dds::qos::command());
-  dds::Writer<lmt_OperatorCommand> writer(ctx.bus.participant, ctx.bus.operator_command, dds::qos::command());
+  auto writer_or_refusal = command_writer(ctx, name);
+  if (!writer_or_refusal) return kExitUsage;
+  dds::Writer<lmt_OperatorCommand>& writer = *writer_or_refusal;
   dds::ReadCondition ack_ready(ack_reader);
   Waiter sleeper(ctx);  // the stop guard only: for polling the matched status
   Waiter acks(ctx);
@@ -415,6 +435,7 @@ int run_command(Context& ctx, const Plan& plan) {
 }  // namespace
 
 int execute(const Plan& plan, const Options& o, service::ShutdownSignal& shutdown) {
+  if (auto ks = dds::keystore_from(o.keystore, o.identity, "")) dds::use_security(ks->dir, ks->identity);
   Context ctx(o, shutdown);
   if (plan.command == "status") return run_status(ctx, plan.watch);
   if (plan.command == "wait") return run_wait_on_target(ctx);

@@ -4,7 +4,8 @@
 // byte picks the target, the rest is its input. What must hold: bad input is a ConfigError (a
 // message naming the field), never another exception, a crash or undefined behaviour (ASan +
 // UBSan); a rejected `gains` changes nothing, and an accepted command's values lie inside the
-// ranges they were checked against.
+// ranges they were checked against. Also a DDS Security permissions document's <validity>
+// (dds/security.hpp: read before Cyclone reads the file).
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -15,6 +16,7 @@
 
 #include "astro/observer.hpp"
 #include "control/bank.hpp"
+#include "dds/security.hpp"
 #include "mirror/spin_control.hpp"
 #include "model/params.hpp"
 #include "service/operator_args.hpp"
@@ -113,11 +115,11 @@ void command_line(const std::string& text) {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
-  const int target = data[0] % 9;
+  const int target = data[0] % 10;
   const std::string text(reinterpret_cast<const char*>(data + 1), size - 1);
   static const char* names[] = {"telescope.json", "controllers.json", "scenario", "mirror.json",
                                 "site.json",      "gains command",    "command line", "limits",
-                                "operator command"};
+                                "operator command", "permissions validity"};
   try {
     if (target == 6) {
       command_line(text);
@@ -125,6 +127,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     if (target == 8) {
       operator_command(text);
+      return 0;
+    }
+    if (target == 9) {
+      const auto v = dds::permissions_validity(text);
+      if (v.not_after < v.not_before) finding("permissions validity", "an accepted period that ends before it starts");
       return 0;
     }
     const Json j = parse_json_text(text, "fuzz input");

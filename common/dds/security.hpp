@@ -1,0 +1,77 @@
+#pragma once
+// DDS Security for one process (issue 14): an identity in a keystore made by deploy/pki.sh
+// becomes the security properties of its participants (the Property QoS that Cyclone reads in
+// preference to the Domain/Security configuration, with the same keys; per participant, so it is
+// not inherited by the processes this one starts), after the files are checked here (Cyclone's
+// own errors name neither the file nor the date).
+//
+// A keystore DIR holds identity_ca.pem, permissions_ca.pem, governance.p7s, crl.pem and, per
+// identity NAME, identities/NAME/{cert.pem,key.pem,permissions.p7s}.
+#include <dds/dds.h>
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "util/time.hpp"
+
+namespace lmt::dds {
+
+struct KeystoreFiles {
+  std::filesystem::path dir;
+  std::string identity;
+  std::filesystem::path identity_ca, permissions_ca, governance, crl;    ///< the keystore's
+  std::filesystem::path certificate, private_key, permissions;           ///< the identity's
+};
+
+/// The files of `identity` in keystore `dir` (not checked yet).
+KeystoreFiles keystore_files(const std::filesystem::path& dir, const std::string& identity);
+
+/// A validity period [not_before, not_after].
+struct Validity {
+  TimeNs not_before = 0;
+  TimeNs not_after = 0;
+};
+
+/// The <validity> of a permissions document's grant (its XML text). Throws ConfigError naming
+/// what is missing or malformed.
+Validity permissions_validity(std::string_view xml);
+
+/// Checks, at `now`: every file is there; the CA certificates, the identity's certificate and its
+/// permissions are within their validity; the certificate was issued by the identity CA; the
+/// permissions and the governance are signed by the permissions CA. Throws ConfigError naming
+/// the file, and for a validity the date, and what would fix it.
+void check_keystore(const KeystoreFiles& files, TimeNs now);
+
+/// Sets the DDS Security properties of a participant's QoS (the keys of Cyclone's
+/// Domain/Security configuration: the Debian plugins, the files as file: URIs, the CRL).
+void set_security_properties(dds_qos_t* qos, const KeystoreFiles& files);
+
+/// Checks the keystore (check_keystore at the wall clock's now) and makes every participant this
+/// process creates from now on (dds::Participant) authenticate as `identity`, with its
+/// permissions. Call before the first participant.
+void use_security(const std::filesystem::path& dir, const std::string& identity);
+
+/// What dds::Participant calls: sets use_security's properties on `qos`; false when none.
+bool apply_security(dds_qos_t* qos);
+
+/// The keystore identity whose certificate gives a participant GUID starting with these 6 bytes:
+/// Cyclone's authentication plugin derives a secured participant's GUID prefix from the SHA-256
+/// of its certificate's subject (bit 0 set, then 47 bits of the hash). Only as good as the peer is
+/// honest: Cyclone 0.10.2 does not check a remote GUID against the remote certificate. Looks in
+/// the installed keystore's identities/ (nothing without use_security, or for no match).
+std::optional<std::string> identity_of_guid(const unsigned char* guid_prefix6);
+
+/// The identity use_security installed, if any.
+std::optional<std::string> security_identity();
+
+/// The keystore and identity from the flags, else from LMT_KEYSTORE / LMT_IDENTITY; the identity
+/// defaults to `default_identity` (a daemon's own name; empty: required). Nothing when neither
+/// flag nor LMT_KEYSTORE names a keystore (plain DDS). Throws ConfigError on an identity without
+/// a keystore or a keystore without an identity.
+std::optional<KeystoreFiles> keystore_from(const std::optional<std::string>& keystore_flag,
+                                           const std::optional<std::string>& identity_flag,
+                                           const std::string& default_identity);
+
+}  // namespace lmt::dds

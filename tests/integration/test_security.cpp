@@ -1,0 +1,334 @@
+// DDS Security (issue 14) with real daemons, each test on its own domain (20-39) with its own
+// keystore made by deploy/pki.sh in the test's directory: the secured stack tracks and switches
+// its law; unauthenticated participants, observers, a daemon writing a topic it does not own and
+// forged permissions are refused; expired documents are a clear error at start-up; every
+// secured daemon killed with SIGKILL and restarted authenticates again and the mount tracks.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <thread>
+
+#include "dds/security.hpp"
+#include "harness.hpp"
+#include "sim/simulation.hpp"
+#include "stack_support.hpp"
+#include "util/clock.hpp"
+
+using namespace lmt;
+using namespace lmt::testing;
+namespace fs = std::filesystem;
+
+namespace {
+
+const fs::path kRepo = LMT_SOURCE_DIR;
+
+/// Runs a shell command with stdout and stderr into files of the test's directory.
+CommandResult run(Stack& st, const std::string& cmd, const std::string& env = "") {
+  const fs::path out = st.dir() / "cmd.out", err = st.dir() / "cmd.err";
+  const std::string line = env + " timeout 60 " + cmd + " > '" + out.string() + "' 2> '" + err.string() + "'";
+  const int rc = std::system(line.c_str());
+  return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, read_file(out), read_file(err)};
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+/// `p` in single quotes for the shell (appended, not concatenated: GCC 12's -Wrestrict).
+std::string q(const fs::path& p) {
+  std::string s(1, '\'');
+  s.append(p.string());
+  s.push_back('\'');
+  return s;
+}
+
+/// A development keystore (deploy/pki.sh init) in the test's directory.
+fs::path make_keystore(Stack& st, const std::string& name = "keystore") {
+  const fs::path ks = st.dir() / name;
+  const auto r = run(st, (kRepo / "deploy" / "pki.sh").string() + " init " + q(ks));
+  EXPECT_EQ(r.status, 0) << r.out << r.err;
+  return ks;
+}
+
+CommandResult pki(Stack& st, const std::string& args) {
+  return run(st, (kRepo / "deploy" / "pki.sh").string() + " " + args);
+}
+
+/// lmt-intruder on the test's domain; `args` after --domain, `env` before the command.
+CommandResult intruder(Stack& st, const std::string& args, const std::string& env = "") {
+  return run(st, bin("lmt-intruder").string() + " --domain " + std::to_string(st.domain()) + " " + args, env);
+}
+
+std::vector<std::string> as(const fs::path& ks, const std::string& identity, std::vector<std::string> args) {
+  args.insert(args.begin(), {"--keystore", ks.string(), "--identity", identity});
+  return args;
+}
+
+std::vector<std::string> daemon(const fs::path& ks, std::vector<std::string> args = {}) {
+  args.insert(args.begin(), {"--mode", "realtime", "--keystore", ks.string()});
+  return args;
+}
+
+/// A Cyclone configuration file with a Security section for `identity`, its permissions from
+/// `permissions`, the identity CA `identity_ca`: a participant that does not go through
+/// lmt::dds's checks (as an attacker's would not).
+fs::path raw_security_config(Stack& st, const fs::path& ks, const fs::path& identity_dir, const fs::path& permissions,
+                             const fs::path& identity_ca) {
+  const fs::path f = st.dir() / "raw-security.xml";
+  std::ofstream(f) << "<CycloneDDS xmlns=\"https://cdds.io/config\"><Domain Id=\"any\"><Security>"
+                   << "<Authentication><IdentityCA>file:" << identity_ca.string() << "</IdentityCA>"
+                   << "<IdentityCertificate>file:" << (identity_dir / "cert.pem").string() << "</IdentityCertificate>"
+                   << "<PrivateKey>file:" << (identity_dir / "key.pem").string() << "</PrivateKey></Authentication>"
+                   << "<AccessControl><PermissionsCA>file:" << (ks / "permissions_ca.pem").string()
+                   << "</PermissionsCA><Governance>file:" << (ks / "governance.p7s").string() << "</Governance>"
+                   << "<Permissions>file:" << permissions.string() << "</Permissions></AccessControl>"
+                   << "</Security></Domain></CycloneDDS>\n";
+  return f;
+}
+std::string with_config(const fs::path& xml) {
+  return "CYCLONEDDS_URI='file://" + (default_deploy_dir() / "cyclonedds.xml").string() + ",file://" + xml.string() +
+         "'";
+}
+
+/// `name`'s permissions with OperatorCommand added to what it publishes (or a publish rule made
+/// for it), signed with the certificate and key given: the forgery of Cyclone #1546.
+fs::path forge_permissions(Stack& st, const fs::path& xml, const fs::path& cert, const fs::path& key) {
+  std::string doc = read_file(xml);
+  const std::string subscribe = "<subscribe>";
+  doc.replace(doc.find(subscribe), 0, "<publish><topics><topic>OperatorCommand</topic></topics></publish>\n        ");
+  const fs::path forged_xml = st.dir() / "forged.xml", forged = st.dir() / "forged.p7s";
+  std::ofstream(forged_xml) << doc;
+  const auto r = run(st, "openssl smime -sign -text -in " + q(forged_xml) + " -out " + q(forged) + " -signer " + q(cert) +
+                             " -inkey " + q(key));
+  EXPECT_EQ(r.status, 0) << r.err;
+  return forged;
+}
+
+}  // namespace
+
+// ---- the secured stack ------------------------------------------------------------------------
+
+TEST(Secured, TheStackTracksAndSwitchesItsLawAndRefusesWhoeverMayNotAct) {
+  const std::string star = star_up_now();
+  ASSERT_FALSE(star.empty());
+  Stack st(20, "secured");
+  const fs::path ks = make_keystore(st);
+  dds::use_security(ks, "telemetry");  // this process's observer reads as the recorder does
+  Observer obs(20);
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"}) st.start(d, daemon(ks));
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
+  EXPECT_NE(st.log("lmt-plant").find("DDS Security: identity 'plant'"), std::string::npos) << st.log("lmt-plant");
+
+  auto r = st.lmtctl(as(ks, "operator", {"track", "--star", star}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-ephemeris");
+  r = st.lmtctl(as(ks, "operator", {"--timeout", "90", "wait", "on-target"}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-axis-controller");
+  r = st.lmtctl(as(ks, "operator", {"controller", "idc"}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.controller == "idc" && l.on_target; }, 10));
+
+  // An observer reads the status and may not command.
+  r = st.lmtctl(as(ks, "observer", {"--json", "status"}));
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("\"mode\":\"TRACKING\""), std::string::npos) << r.out;
+  r = st.lmtctl(as(ks, "observer", {"slew", "--az", "10", "--alt", "30"}));
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find("not permitted"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("'observer'"), std::string::npos) << r.err;
+
+  // A plain participant sees nothing and reaches no one.
+  r = st.lmtctl({"--timeout", "3", "status"});
+  EXPECT_EQ(r.status, 3) << r.out << r.err;
+  r = st.lmtctl({"--timeout", "3", "slew", "--az", "10", "--alt", "30"});
+  EXPECT_EQ(r.status, 3) << r.out << r.err;
+  EXPECT_NE(r.err.find("no owner"), std::string::npos) << r.err;
+
+  // Full torque from an unauthenticated AxisCommand writer, then slews: matched by no one, and
+  // the mount stays on target.
+  obs.take_max_err();
+  r = intruder(st, "--topic AxisCommand --duration 3");
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("\"matched\":0,"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"publications\":0}"), std::string::npos) << "an unauthenticated participant saw topics: " << r.out;
+  r = intruder(st, "--topic OperatorCommand --duration 1");
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("\"matched\":0,"), std::string::npos) << r.out;
+  const double worst = obs.take_max_err();
+  const auto l = obs.last();
+  EXPECT_EQ(l.mode, "TRACKING");
+  EXPECT_TRUE(l.on_target);
+  EXPECT_EQ(l.controller, "idc");
+  EXPECT_LT(worst, 1.0) << "arcsec, while the unauthenticated writers ran";
+
+  // The ephemeris's identity may not write AxisCommand (it owns TrackReference only).
+  r = intruder(st, "--keystore " + q(ks) + " --identity ephemeris --topic AxisCommand --duration 1");
+  EXPECT_EQ(r.status, 4) << r.out << r.err;
+  EXPECT_NE(r.out.find("\"refused\":\"writer\""), std::string::npos) << r.out;
+  // ... and an operator's may (the same helper is not refused for what is granted).
+  r = intruder(st, "--keystore " + q(ks) + " --identity operator --topic OperatorCommand --duration 0.5");
+  EXPECT_EQ(r.status, 0) << r.out << r.err;
+  std::printf("secured: tracking %s with idc; largest error %.3f arcsec while unauthenticated writers ran\n",
+              star.c_str(), worst);
+}
+
+// ---- forged permissions (Cyclone #1546) --------------------------------------------------------
+
+TEST(Secured, PermissionsAnIdentitySignsItselfAreRejectedBecauseIdentitiesDoNotComeFromThePermissionsCA) {
+  Stack st(21, "forged");
+  const fs::path ks = make_keystore(st);
+  const fs::path observer = ks / "identities" / "observer";
+  const fs::path forged = forge_permissions(st, observer / "permissions.xml", observer / "cert.pem", observer / "key.pem");
+
+  // Cyclone itself, without lmt's checks: the participant is refused.
+  const fs::path xml = raw_security_config(st, ks, observer, forged, ks / "identity_ca.pem");
+  auto r = intruder(st, "--topic OperatorCommand --duration 0.5", with_config(xml));
+  EXPECT_EQ(r.status, 4) << r.out << r.err;
+  EXPECT_NE(r.out.find("\"refused\":\"participant\""), std::string::npos) << r.out << r.err;
+
+  // lmt's check before Cyclone names the file.
+  fs::copy_file(forged, observer / "permissions.p7s", fs::copy_options::overwrite_existing);
+  r = st.lmtctl(as(ks, "observer", {"--timeout", "2", "slew", "--az", "10", "--alt", "30"}));
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find((observer / "permissions.p7s").string() + "' is not signed by the permissions CA"),
+            std::string::npos)
+      << r.err;
+
+  // The control: had the identity come from the permissions CA (one CA for both), the same
+  // forgery would be accepted by Cyclone 0.10.2 (#1546). This is why pki.sh keeps two CAs.
+  const fs::path mallory = st.dir() / "mallory";
+  fs::create_directories(mallory);
+  const fs::path pca = ks / "ca" / "permissions";
+  r = run(st, "openssl ecparam -name prime256v1 -genkey -noout -out " + q(mallory / "key.pem") +
+                  " && openssl req -new -key " + q(mallory / "key.pem") + " -subj /C=MX/O=LMT/OU=observer/CN=observer" +
+                  " -out " + q(mallory / "csr.pem") + " && openssl x509 -req -in " + q(mallory / "csr.pem") + " -CA " +
+                  q(pca / "cert.pem") + " -CAkey " + q(pca / "key.pem") + " -CAcreateserial -days 1 -out " +
+                  q(mallory / "cert.pem"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const fs::path forged_by_mallory =
+      forge_permissions(st, observer / "permissions.xml", mallory / "cert.pem", mallory / "key.pem");
+  const fs::path xml2 = raw_security_config(st, ks, mallory, forged_by_mallory, ks / "permissions_ca.pem");
+  r = intruder(st, "--topic OperatorCommand --duration 0.5", with_config(xml2));
+  EXPECT_EQ(r.status, 0) << "with one CA the forgery was not accepted: has Cyclone fixed #1546? " << r.out << r.err;
+  std::printf("forged permissions: refused with separate CAs; accepted with one CA (Cyclone #1546)\n");
+}
+
+// ---- validity -----------------------------------------------------------------------------------
+
+TEST(Secured, AnExpiredCertificateOrPermissionsDocumentIsAClearErrorNamingTheFileAndTheDate) {
+  Stack st(22, "expired");
+  const fs::path ks = make_keystore(st);
+  const std::string plant = bin("lmt-plant").string() + " --domain 22 --mode realtime --keystore " + q(ks);
+  auto r = pki(st, "renew " + q(ks) + " plant --from 2020-01-01T00:00:00Z --until 2021-01-01T00:00:00Z --only cert");
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run(st, plant);
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  const std::string cert = (ks / "identities" / "plant" / "cert.pem").string();
+  EXPECT_NE(r.err.find("identity certificate '" + cert + "' expired on 2021-01-01T00:00:00Z"), std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("deploy/pki.sh renew"), std::string::npos) << r.err;
+
+  r = pki(st, "renew " + q(ks) + " plant");
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = pki(st, "renew " + q(ks) + " plant --from 2024-06-01T00:00:00Z --until 2025-06-30T12:00:00Z --only permissions");
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run(st, plant);
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  const std::string perm = (ks / "identities" / "plant" / "permissions.p7s").string();
+  EXPECT_NE(r.err.find("permissions '" + perm + "' expired on 2025-06-30T12:00:00Z"), std::string::npos) << r.err;
+
+  // Not yet valid, for lmtctl too.
+  r = pki(st, "renew " + q(ks) + " operator --from 2040-01-01T00:00:00Z --until 2041-01-01T00:00:00Z");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto c = st.lmtctl(as(ks, "operator", {"status"}));
+  EXPECT_EQ(c.status, 2) << c.err;
+  EXPECT_NE(c.err.find("is not valid before 2040-01-01T00:00:00Z"), std::string::npos) << c.err;
+
+  // A revoked identity's files are gone from identities/: it cannot start.
+  r = pki(st, "revoke " + q(ks) + " observer");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto o = st.lmtctl(as(ks, "observer", {"status"}));
+  EXPECT_EQ(o.status, 2) << o.err;
+  EXPECT_NE(o.err.find("no identity 'observer'"), std::string::npos) << o.err;
+}
+
+// ---- restarts (Cyclone #1548) -------------------------------------------------------------------
+
+TEST(Secured, EachDaemonKilledAndRestartedAuthenticatesAgainAndTheMountTracks) {
+  const std::string star = star_up_now();
+  ASSERT_FALSE(star.empty());
+  Stack st(23, "restarts");
+  const fs::path ks = make_keystore(st);
+  dds::use_security(ks, "telemetry");
+  Observer obs(23);
+  const std::string plant_state = (st.dir() / "plant.json").string(), eph_state = (st.dir() / "eph.json").string();
+  const std::map<std::string, std::vector<std::string>> args = {
+      {"lmt-plant", daemon(ks, {"--state-file", plant_state})},
+      {"lmt-ephemeris", daemon(ks, {"--state-file", eph_state})},
+      {"lmt-axis-controller", daemon(ks)},
+      {"lmt-mirror-controller", daemon(ks, {"--state-file", (st.dir() / "mirror.json").string()})},
+      {"lmt-telemetry", {"--keystore", ks.string(), "--dir", (st.dir() / "telemetry").string()}}};
+  const std::vector<std::string> order = {"lmt-telemetry", "lmt-plant", "lmt-ephemeris", "lmt-axis-controller",
+                                          "lmt-mirror-controller"};
+  std::map<std::string, pid_t> pids;
+  std::map<std::string, int> generation;
+  for (const auto& d : order) pids[d] = st.start(d, args.at(d), d + "-0");
+  for (const auto& d : order) ASSERT_TRUE(st.wait_log(d + "-0", "ready")) << st.log(d + "-0");
+  ASSERT_EQ(st.lmtctl(as(ks, "operator", {"track", "--star", star})).status, 0);
+  ASSERT_EQ(st.lmtctl(as(ks, "operator", {"--timeout", "90", "wait", "on-target"})).status, 0);
+
+  for (const auto& d : order) {
+    const auto t0 = std::chrono::steady_clock::now();
+    st.kill9(pids[d]);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    const std::string label = d + "-" + std::to_string(++generation[d]);
+    pids[d] = st.start(d, args.at(d), label);
+    ASSERT_TRUE(st.wait_log(label, "ready", 30)) << st.log(label);
+    const TimeNs restarted = Clock::wall_now();
+    ASSERT_TRUE(obs.wait(
+        [&](const Observer::Last& l) { return l.status_t_ns > restarted && l.mode == "TRACKING" && l.on_target; }, 60))
+        << d << " restarted; mode " << obs.last().mode << "\n" << st.log(label) << obs.event_text();
+    // The restarted daemon is authenticated and matched: it answers, or it hears the plant.
+    if (d == "lmt-mirror-controller") {
+      const auto r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "mirror", "focal-length", "1.0"}));
+      EXPECT_EQ(r.status, 0) << r.out << r.err << st.log(label);
+    } else if (d == "lmt-telemetry") {
+      EXPECT_TRUE(st.wait_log(label, "AxisState: 1 writer matched", 20)) << st.log(label);
+    } else {
+      const auto r = st.lmtctl(as(ks, "operator", {"controller", d == "lmt-axis-controller" ? "nbc-stsm" : "idc"}));
+      EXPECT_EQ(r.status, 0) << d << ": " << r.out << r.err;
+    }
+    for (const auto& other : order) EXPECT_TRUE(st.running(pids[other])) << other << " died after " << d << "'s restart";
+    std::printf("%s killed (SIGKILL) and restarted: TRACKING on target again %.1f s later\n", d.c_str(),
+                seconds_since(t0));
+  }
+}
+
+// ---- lockstep, secured ---------------------------------------------------------------------------
+
+TEST(Secured, LockstepStillReproducesTheBatchRunToOneNanoradian) {
+  Stack st(24, "lockstep");
+  const fs::path ks = make_keystore(st);
+  dds::use_security(ks, "telemetry");
+  Json sc = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
+  sc["controller"] = "nbc-stsm";
+  sc["duration_s"] = 10.0;
+  const auto file = st.dir() / "scenario.json";
+  std::ofstream(file) << sc.dump(2);
+  Observer obs(24);
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "lockstep", "--scenario", file.string(), "--keystore", ks.string()});
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.seq >= 10000; }, 150))
+      << "stack reached step " << obs.last().seq << "\n" << st.log("lmt-plant") << st.log("lmt-axis-controller");
+  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
+  const auto ref = sim::make_reference(s, env());
+  const sim::RunResult batch = sim::run_closed_loop(s, env(), ref, "nbc-stsm", {});
+  const auto d = obs.last();
+  const double dq = (d.q - batch.final_state.q).cwiseAbs().maxCoeff();
+  const double dqd = (d.qd - batch.final_state.qd).cwiseAbs().maxCoeff();
+  std::printf("secured lockstep vs lmt-sim after 10000 steps: |dq| = %.3e rad, |dqd| = %.3e rad/s\n", dq, dqd);
+  EXPECT_LE(dq, 1e-9);
+  EXPECT_LE(dqd, 1e-9);
+}
