@@ -12,6 +12,7 @@ packages=(
   gnuplot-nox
   clang libclang-rt-14-dev
   rt-tests stress-ng python3
+  openssl libssl-dev libddsc0debian  # DDS Security: pki.sh, the keystore checks, the plugins
 )
 
 missing=()

@@ -9,10 +9,13 @@
 #include <openssl/x509v3.h>
 #include <spdlog/spdlog.h>
 
+#include <array>
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
 #include <memory>
+#include <mutex>
+#include <vector>
 
 #include "util/clock.hpp"
 #include "util/config.hpp"
@@ -219,10 +222,12 @@ void use_security(const fs::path& dir, const std::string& identity) {
   spdlog::info("DDS Security: identity '{}' from keystore {}", identity, dir.string());
 }
 
-std::optional<std::string> identity_of_guid(const unsigned char* prefix) {
-  if (!installed) return std::nullopt;
+namespace {
+/// Each identity of the keystore with the GUID prefix its certificate gives (read once).
+std::vector<std::pair<std::array<unsigned char, 6>, std::string>> guid_prefixes(const fs::path& dir) {
+  std::vector<std::pair<std::array<unsigned char, 6>, std::string>> out;
   std::error_code ec;
-  for (const auto& e : fs::directory_iterator(installed->dir / "identities", ec)) {
+  for (const auto& e : fs::directory_iterator(dir / "identities", ec)) {
     BioPtr bio(BIO_new_file((e.path() / "cert.pem").c_str(), "r"));
     X509Ptr cert(bio ? PEM_read_bio_X509(bio.get(), nullptr, nullptr, nullptr) : nullptr);
     if (!cert) continue;
@@ -232,15 +237,27 @@ std::optional<std::string> identity_of_guid(const unsigned char* prefix) {
     unsigned char hash[SHA256_DIGEST_LENGTH];
     SHA256(der, static_cast<std::size_t>(n), hash);
     OPENSSL_free(der);
-    unsigned char expect[6];
+    std::array<unsigned char, 6> p{};
     unsigned char high = 0x80;  // as the plugin's get_adjusted_participant_guid
     for (int i = 0; i < 6; ++i) {
-      expect[i] = static_cast<unsigned char>(high | hash[i] >> 1);
+      p[static_cast<std::size_t>(i)] = static_cast<unsigned char>(high | hash[i] >> 1);
       high = static_cast<unsigned char>(hash[i] << 7);
     }
-    if (std::memcmp(expect, prefix, 6) == 0) return e.path().filename().string();
+    out.emplace_back(p, e.path().filename().string());
   }
   ERR_clear_error();
+  return out;
+}
+}  // namespace
+
+std::optional<std::string> identity_of_guid(const unsigned char* prefix) {
+  if (!installed) return std::nullopt;
+  static std::mutex mutex;
+  static std::optional<std::vector<std::pair<std::array<unsigned char, 6>, std::string>>> known;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (!known) known = guid_prefixes(installed->dir);
+  for (const auto& [p, name] : *known)
+    if (std::memcmp(p.data(), prefix, p.size()) == 0) return name;
   return std::nullopt;
 }
 

@@ -315,6 +315,25 @@ std::string make_command_id() {
          std::to_string(++counter);
 }
 
+/// Whether identity `owner` holds a reader matched by `writer` and a writer matched by `reader`.
+bool owner_matched(dds_entity_t writer, dds_entity_t reader, const std::string& owner) {
+  auto any = [&](dds_entity_t e, bool subscriptions) {
+    dds_instance_handle_t hs[64];
+    const dds_return_t n =
+        subscriptions ? dds_get_matched_subscriptions(e, hs, 64) : dds_get_matched_publications(e, hs, 64);
+    for (dds_return_t i = 0; i < std::min<dds_return_t>(n, 64); ++i) {
+      dds_builtintopic_endpoint_t* ep =
+          subscriptions ? dds_get_matched_subscription_data(e, hs[i]) : dds_get_matched_publication_data(e, hs[i]);
+      if (ep == nullptr) continue;
+      const bool is_owner = dds::identity_of_guid(ep->participant_key.v) == owner;
+      dds_builtintopic_free_endpoint(ep);
+      if (is_owner) return true;
+    }
+    return false;
+  };
+  return any(writer, true) && any(reader, false);
+}
+
 /// The OperatorCommand writer, or nothing (said on stderr) when DDS Security does not permit this
 /// identity to write commands (an observer).
 std::optional<dds::Writer<lmt_OperatorCommand>> command_writer(Context& ctx, const std::string& name) {
@@ -358,6 +377,23 @@ int run_command(Context& ctx, const Plan& plan) {
   //    command and its acks are volatile: a command written before the owner's reader matched
   //    never reaches it. Discovery of the other daemons follows within milliseconds, so wait until
   //    the matches (writer and ack reader) have not changed for kSettleNs, at most kSettleMaxNs.
+  //    Secured (DDS Security), each daemon matches only after its own handshake and key exchange,
+  //    hundreds of ms apart on a loaded machine, so quiet time says little. But a secured peer's
+  //    GUID names its identity (dds::identity_of_guid): wait for the owner's own reader and
+  //    acknowledgement writer instead.
+  if (dds::security_identity()) {
+    const std::string owner = client::owner_hint(name).substr(4);  // lmt-axis-controller -> axis-controller
+    while (!owner_matched(writer.handle(), ack_reader.handle(), owner) && !ctx.stopped() &&
+           Clock::monotonic_ns() < match_deadline)
+      sleeper.wait(match_deadline, std::chrono::milliseconds(5));
+    if (ctx.stopped()) return kExitInterrupted;
+    if (!owner_matched(writer.handle(), ack_reader.handle(), owner)) {
+      std::fprintf(stderr, "lmtctl: identity '%s' (the owner of '%s') not matched on %s within %s s (is %s running, "
+                   "with its identity from the same keystore?)\n", owner.c_str(), name.c_str(),
+                   ctx.domain_text().c_str(), num(o.timeout_s).c_str(), client::owner_hint(name).c_str());
+      return kExitNothing;
+    }
+  }
   constexpr std::int64_t kSettleNs = 250 * kMs, kSettleMaxNs = 2000 * kMs;
   const std::int64_t first_match = Clock::monotonic_ns();
   std::int64_t last_change = first_match;

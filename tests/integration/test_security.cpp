@@ -5,6 +5,9 @@
 // secured daemon killed with SIGKILL and restarted authenticates again and the mount tracks.
 #include <gtest/gtest.h>
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <cstdlib>
 #include <fstream>
 #include <map>
@@ -104,6 +107,26 @@ fs::path forge_permissions(Stack& st, const fs::path& xml, const fs::path& cert,
                              " -inkey " + q(key));
   EXPECT_EQ(r.status, 0) << r.err;
   return forged;
+}
+
+/// Starts `program` as deploy/stack.sh does in realtime mode where SCHED_FIFO is permitted: the
+/// controllers whole at SCHED_FIFO 60 (stack.sh's `chrt -f 60`: the child inherits this thread's
+/// policy), the others at normal scheduling (the plant raises its own step thread with the
+/// --rt-priority 80 --mlock it is given), every receive thread at SCHED_FIFO 70. Without it, on this 2-core machine under other builds,
+/// the controllers' stalls beyond the plant's 50 ms watchdog spend their recovery budget.
+pid_t start_as_stack_sh(Stack& st, const std::string& program, std::vector<std::string> args, const std::string& label) {
+  const bool controller = program == "lmt-axis-controller" || program == "lmt-mirror-controller";
+  sched_param fifo{};
+  fifo.sched_priority = 60;
+  const bool raised = controller && pthread_setschedparam(pthread_self(), SCHED_FIFO, &fifo) == 0;
+  if (program == "lmt-plant") args.insert(args.end(), {"--rt-priority", "80", "--mlock"});
+  args.push_back("--rt-recv");  // Cyclone's receive thread at SCHED_FIFO 70 where permitted
+  const pid_t pid = st.start(program, std::move(args), label);
+  if (raised) {
+    sched_param normal{};
+    pthread_setschedparam(pthread_self(), SCHED_OTHER, &normal);
+  }
+  return pid;
 }
 
 }  // namespace
@@ -264,6 +287,7 @@ TEST(Secured, EachDaemonKilledAndRestartedAuthenticatesAgainAndTheMountTracks) {
   dds::use_security(ks, "telemetry");
   Observer obs(23);
   const std::string plant_state = (st.dir() / "plant.json").string(), eph_state = (st.dir() / "eph.json").string();
+  fs::create_directories(st.dir() / "telemetry");
   const std::map<std::string, std::vector<std::string>> args = {
       {"lmt-plant", daemon(ks, {"--state-file", plant_state})},
       {"lmt-ephemeris", daemon(ks, {"--state-file", eph_state})},
@@ -274,17 +298,21 @@ TEST(Secured, EachDaemonKilledAndRestartedAuthenticatesAgainAndTheMountTracks) {
                                           "lmt-mirror-controller"};
   std::map<std::string, pid_t> pids;
   std::map<std::string, int> generation;
-  for (const auto& d : order) pids[d] = st.start(d, args.at(d), d + "-0");
+  for (const auto& d : order) pids[d] = start_as_stack_sh(st, d, args.at(d), d + "-0");
   for (const auto& d : order) ASSERT_TRUE(st.wait_log(d + "-0", "ready")) << st.log(d + "-0");
-  ASSERT_EQ(st.lmtctl(as(ks, "operator", {"track", "--star", star})).status, 0);
-  ASSERT_EQ(st.lmtctl(as(ks, "operator", {"--timeout", "90", "wait", "on-target"})).status, 0);
+  // The ephemeris (normal scheduling beside the SCHED_FIFO controllers, on 2 cores) may take
+  // seconds to plan the track: a longer timeout than lmtctl's 5 s.
+  auto r = st.lmtctl(as(ks, "operator", {"--timeout", "30", "track", "--star", star}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  r = st.lmtctl(as(ks, "operator", {"--timeout", "90", "wait", "on-target"}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
 
   for (const auto& d : order) {
     const auto t0 = std::chrono::steady_clock::now();
     st.kill9(pids[d]);
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     const std::string label = d + "-" + std::to_string(++generation[d]);
-    pids[d] = st.start(d, args.at(d), label);
+    pids[d] = start_as_stack_sh(st, d, args.at(d), label);
     ASSERT_TRUE(st.wait_log(label, "ready", 30)) << st.log(label);
     const TimeNs restarted = Clock::wall_now();
     ASSERT_TRUE(obs.wait(
@@ -292,12 +320,12 @@ TEST(Secured, EachDaemonKilledAndRestartedAuthenticatesAgainAndTheMountTracks) {
         << d << " restarted; mode " << obs.last().mode << "\n" << st.log(label) << obs.event_text();
     // The restarted daemon is authenticated and matched: it answers, or it hears the plant.
     if (d == "lmt-mirror-controller") {
-      const auto r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "mirror", "focal-length", "1.0"}));
+      r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "mirror", "focal-length", "1.0"}));
       EXPECT_EQ(r.status, 0) << r.out << r.err << st.log(label);
     } else if (d == "lmt-telemetry") {
       EXPECT_TRUE(st.wait_log(label, "AxisState: 1 writer matched", 20)) << st.log(label);
     } else {
-      const auto r = st.lmtctl(as(ks, "operator", {"controller", d == "lmt-axis-controller" ? "nbc-stsm" : "idc"}));
+      r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "controller", d == "lmt-axis-controller" ? "nbc-stsm" : "idc"}));
       EXPECT_EQ(r.status, 0) << d << ": " << r.out << r.err;
     }
     for (const auto& other : order) EXPECT_TRUE(st.running(pids[other])) << other << " died after " << d << "'s restart";
