@@ -16,6 +16,7 @@ packages=(
   libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev nodejs
   chromium chromium-driver python3-selenium
   libindi-dev indi-bin libnova-dev
+  openssl libddsc0debian  # DDS Security: pki.sh, the keystore checks, the plugins
 )
 
 missing=()

@@ -4,6 +4,7 @@
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
 #                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--colocate]
 #                   [--mounts ID,ID,...] [--mount-config ID=DIR] [--web PORT [--web-token-file FILE]]
+#                   [--secure [--keystore DIR]]
 #
 # A fleet (--mounts lmt1,lmt2): each mount gets its own plant, ephemeris, axis controller and
 # mirror controller (instances named DAEMON@ID: logs/lmt-plant@lmt2.log, pids/, state/, stats/),
@@ -34,6 +35,11 @@
 #           intra-process delivery); its log is logs/lmt-drive.log. status with --colocate
 #           too (it names the daemons of the run); down stops whichever ran.
 #   status  each daemon running (with its pid) or not; exit 0 when all run, 3 otherwise.
+# --secure (up): DDS Security (issue 14): each daemon authenticates as its own identity from the
+# keystore (--keystore DIR, default <run-dir>/keystore; when it has no keystore, a development
+# one is made there with deploy/pki.sh init, and said so); the readiness check's lmtctl is the
+# keystore's `observer`. Not with --colocate (one process holds one DDS configuration, so one
+# identity, and the plant's and the controller's permissions must stay apart).
 # Bad usage: exit 2.
 set -euo pipefail
 
@@ -85,6 +91,8 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --mount-config ID=DIR  mount ID's daemons take --config DIR (default deploy/config)  (up)
   --web PORT       also start lmt-web, the web console, on 127.0.0.1:PORT (up)
   --web-token-file FILE  the operator token lmt-web accepts commands with (up; without: read-only)
+  --secure         DDS Security: every daemon with its identity from the keystore (up)
+  --keystore DIR   the keystore (default <run-dir>/keystore, made by deploy/pki.sh init if absent) (up)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -115,11 +123,15 @@ colocate=0
 mounts_arg=""
 web_port=""
 web_token_file=""
+secure=0
+keystore=""
 mount_configs=()
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
     --colocate) colocate=1; shift; continue ;;
+    --secure) secure=1; shift; continue ;;
+    --keystore) [ $# -ge 2 ] || usage_error "$1: missing value"; keystore="$2"; shift 2; continue ;;
     --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config | --web | --web-token-file)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
@@ -197,6 +209,12 @@ if [ -n "$scenario" ]; then
   scenario="$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")"  # daemons may not share our cwd
 fi
 run_dir="${run_dir:-$repo/run/domain-$domain}"
+if [ -n "$keystore" ] && [ "$secure" = 0 ]; then usage_error "--keystore: only with --secure"; fi
+if [ "$secure" = 1 ]; then
+  [ "$action" = up ] || usage_error "--secure: only with up"
+  [ "$colocate" = 0 ] || usage_error "--secure: not with --colocate (one process, one identity)"
+  keystore="${keystore:-$run_dir/keystore}"
+fi
 # lmt-web goes last (after the loop is up); down and status include it when it was started.
 if [ -n "$web_port" ] || { [ "$action" != up ] && [ -f "$run_dir/pids/lmt-web.pid" ]; }; then DAEMONS+=(lmt-web); fi
 logs_dir="$run_dir/logs"
@@ -411,6 +429,7 @@ daemon_flags() {
   fi
   [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
   [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
+  [ "$secure" = 1 ] && extra+=(--keystore "$keystore" --identity "${name#lmt-}")
   return 0
 }
 
@@ -442,6 +461,16 @@ do_up() {
   rm -f "$pids_dir"/*.pid  # stale: none of them runs
 
   local -a args=(--domain "$domain" --mode "$mode")
+  local -a ctl_security=()
+  if [ "$secure" = 1 ]; then
+    if [ ! -f "$keystore/governance.p7s" ]; then
+      echo "stack.sh: no keystore in $keystore; creating a development keystore there (deploy/pki.sh init)"
+      "$repo/deploy/pki.sh" init "$keystore" >/dev/null || { echo "stack.sh: deploy/pki.sh init $keystore failed" >&2; exit 1; }
+    fi
+    keystore="$(cd "$keystore" && pwd)"
+    ctl_security=(--keystore "$keystore" --identity observer)
+    echo "stack.sh: DDS Security on, keystore $keystore"
+  fi
   [ -n "$scenario" ] && args+=(--scenario "$scenario")
   [ -n "$duration" ] && args+=(--duration "$duration")
 
@@ -505,7 +534,7 @@ do_up() {
         pid="$(recorded_pid "$name")"
         alive "$pid" || { rm -f "$out" "$err"; up_failed "$name (pid $pid) exited (status $(exit_status "$pid"))"; }
       done
-      if "$bin/lmtctl" --domain "$domain" --mount-id "$m" status --json --timeout 2 >"$out" 2>"$err" && [ -s "$out" ] &&
+      if "$bin/lmtctl" --domain "$domain" --mount-id "$m" ${ctl_security[@]+"${ctl_security[@]}"} status --json --timeout 2 >"$out" 2>"$err" && [ -s "$out" ] &&
         ! grep -q '"t_s":null' "$out" && grep -Eq '"controller_steps":[1-9]' "$out"; then
         break
       fi
@@ -520,7 +549,7 @@ do_up() {
   done
   rm -f "$out" "$err"
   trap - INT TERM
-  echo "stack.sh: stack up on domain $domain (mode $mode, mounts ${mounts[*]}), run dir $run_dir"
+  echo "stack.sh: stack up on domain $domain (mode $mode, mounts ${mounts[*]}$([ "$secure" = 1 ] && echo ", secured")), run dir $run_dir"
   [ -n "$web_port" ] && echo "stack.sh: web console on http://127.0.0.1:$web_port/"
   return 0
 }
