@@ -23,8 +23,9 @@ namespace {
 constexpr double kDeg = M_PI / 180.0;
 constexpr double kArcsec = kDeg / 3600.0;
 constexpr std::int64_t kMs = 1'000'000;
-/// No ControllerStatus for this long: the stack is gone (it publishes at about 10 Hz).
-constexpr std::int64_t kStackLostNs = 2000 * kMs;
+/// No ControllerStatus for this long: the stack is gone (it publishes at about 10 Hz; a loaded host
+/// has stalled the daemons for over 2 s here).
+constexpr std::int64_t kStackLostNs = 5000 * kMs;
 /// How long Connect() waits for the first ControllerStatus.
 constexpr std::int64_t kConnectWaitNs = 5000 * kMs;
 /// A goto has arrived when the controller tracks, on target, a reference this close to the target's place.
@@ -606,7 +607,22 @@ bool LmtTelescope::ISNewText(const char* dev, const char* name, char* texts[], c
     return true;
   }
   if (prop == TimeTP.name) {
-    // The time is the stack's (its SimClock in sim modes).
+    // The time is the stack's (its SimClock in sim modes). A client that sends the same time
+    // (within 5 s; KStars does on connect) is answered Ok; another one is refused.
+    for (int i = 0; link_ && i < n; ++i) {
+      if (std::strcmp(names[i], "UTC") != 0 || texts[i] == nullptr) continue;
+      std::string utc = texts[i];
+      if (!utc.empty() && utc.back() != 'Z') utc += 'Z';
+      try {
+        if (std::abs(parse_utc_iso8601(utc) - link_->now()) < 5 * kNsPerSecond) {
+          TimeTP.s = IPS_OK;
+          IDSetText(&TimeTP, nullptr);
+          return true;
+        }
+      } catch (const std::exception&) {
+        // not a time: refused below
+      }
+    }
     LOGF_ERROR("TIME_UTC is the stack's clock (now %s UTC); a client cannot set it; nothing changed.",
                link_ ? indi_utc(link_->now()).c_str() : "unknown: not connected");
     TimeTP.s = IPS_ALERT;
@@ -636,7 +652,7 @@ void LmtTelescope::stack_lost() {
   stack_alive_ = false;
   const std::string why = "the LMT stack went away: no ControllerStatus of mount '" + link_->mount_id() +
                           "' on DDS domain " + std::to_string(link_->domain()) +
-                          " for 2 s; the driver reconnects by itself when it is back";
+                          " for 5 s; the driver reconnects by itself when it is back";
   LOGF_ERROR("%s.", why.c_str());
   for (const auto& [id, p] : pending_) link_->forget(id);
   pending_.clear();

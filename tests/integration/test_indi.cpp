@@ -352,6 +352,33 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
   EXPECT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "HOLDING"; }, 5)) << obs().last().mode;
 }
 
+TEST_F(Indi, ASlewOfAStarStopsThereIdle) {
+  const std::string name = star_up_now(35, 70);
+  ASSERT_FALSE(name.empty());
+  const astro::Star& star = env().catalogue.find(name);
+  const astro::RaDec jnow = astro::jnow_from_icrs(star, Clock::wall_now());
+  const std::size_t mark = sniff().mark();
+  setprop("-s", "LMT.ON_COORD_SET.SLEW=On");
+  char spec[200];
+  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
+                jnow.dec_rad / kRad);
+  setprop("-n", spec);
+  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==2", 10)) << sniff().messages(mark);
+  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==0", 60)) << state_of("EQUATORIAL_EOD_COORD");
+  const auto seq = sniff().states_ending("EQUATORIAL_EOD_COORD", mark, "Idle");
+  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Ok"), seq.end()) << "a SLEW does not track";
+  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Alert"), seq.end()) << sniff().messages(mark);
+  ASSERT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "HOLDING"; }, 5)) << obs().last().mode;
+  const auto l = obs().last();
+  astro::ErfaObserver place(env().site);
+  const astro::HorizontalPlace p = place.observe(star, l.status_t_ns);
+  const double d = separation(l.q[0], l.q[1], p.az_rad, p.alt_rad) / kArcsec;
+  std::printf("SLEW: holding %.1f arcsec from %s (the sky moves on by up to 15\"/s since arrival)\n", d,
+              name.c_str());
+  EXPECT_LT(d, 120.0);
+  setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
+}
+
 TEST_F(Indi, AnAbortDuringASlewLeavesItIdleAndTheMountHolds) {
   const auto start = obs().last().q;
   const double az = std::fmod(std::fmod(start[0] / kRad, 360.0) + 360.0 + 120.0, 360.0);
@@ -435,6 +462,10 @@ TEST_F(Indi, AGotoBelowTheHorizonIsAlertWithTheStacksReasonAndNothingMoves) {
   EXPECT_TRUE(sniff().wait_message("GEOGRAPHIC_COORD is the mount", mark, 5)) << sniff().messages(mark);
   setprop("-x", "LMT.TIME_UTC.UTC;OFFSET=2020-01-01T00:00:00;0");
   EXPECT_TRUE(sniff().wait_message("TIME_UTC is the stack", mark, 5)) << sniff().messages(mark);
+  EXPECT_TRUE(eval_wait("\"LMT.TIME_UTC._STATE\"==3", 5));
+  const std::string stack_now = format_utc_iso8601(obs().last().status_t_ns, 0);
+  setprop("-x", "LMT.TIME_UTC.UTC;OFFSET=" + stack_now.substr(0, stack_now.size() - 1) + ";0");
+  EXPECT_TRUE(eval_wait("\"LMT.TIME_UTC._STATE\"==1", 5)) << "the stack's own time is accepted";
   const auto site = getprop("LMT.GEOGRAPHIC_COORD.*");
   EXPECT_NEAR(number(site, "LMT.GEOGRAPHIC_COORD.LAT"), env().site.latitude_deg, 1e-6);
 
