@@ -199,6 +199,14 @@ double number(const std::map<std::string, std::string>& m, const std::string& ke
   return std::stod(it->second);
 }
 
+/// The EQUATORIAL_EOD_COORD write of a JNow place.
+std::string eod_spec(const astro::RaDec& jnow) {
+  char spec[200];
+  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
+                jnow.dec_rad / kRad);
+  return spec;
+}
+
 std::string state_of(const std::string& prop) {
   static const char* names[] = {"Idle", "Ok", "Busy", "Alert"};
   for (int s = 0; s < 4; ++s)
@@ -287,9 +295,7 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
 
   const std::size_t mark = sniff().mark();
   setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
-  char spec[200];
-  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
-                jnow.dec_rad / kRad);
+  const std::string spec = eod_spec(jnow);
   setprop("-n", spec);
   ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==1", 60))
       << state_of("EQUATORIAL_EOD_COORD") << "\n" << sniff().messages(mark) << obs().last().mode;
@@ -352,33 +358,6 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
   EXPECT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "HOLDING"; }, 5)) << obs().last().mode;
 }
 
-TEST_F(Indi, ASlewOfAStarStopsThereIdle) {
-  const std::string name = star_up_now(35, 70);
-  ASSERT_FALSE(name.empty());
-  const astro::Star& star = env().catalogue.find(name);
-  const astro::RaDec jnow = astro::jnow_from_icrs(star, Clock::wall_now());
-  const std::size_t mark = sniff().mark();
-  setprop("-s", "LMT.ON_COORD_SET.SLEW=On");
-  char spec[200];
-  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
-                jnow.dec_rad / kRad);
-  setprop("-n", spec);
-  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==2", 10)) << sniff().messages(mark);
-  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==0", 60)) << state_of("EQUATORIAL_EOD_COORD");
-  const auto seq = sniff().states_ending("EQUATORIAL_EOD_COORD", mark, "Idle");
-  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Ok"), seq.end()) << "a SLEW does not track";
-  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Alert"), seq.end()) << sniff().messages(mark);
-  ASSERT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "HOLDING"; }, 5)) << obs().last().mode;
-  const auto l = obs().last();
-  astro::ErfaObserver place(env().site);
-  const astro::HorizontalPlace p = place.observe(star, l.status_t_ns);
-  const double d = separation(l.q[0], l.q[1], p.az_rad, p.alt_rad) / kArcsec;
-  std::printf("SLEW: holding %.1f arcsec from %s (the sky moves on by up to 15\"/s since arrival)\n", d,
-              name.c_str());
-  EXPECT_LT(d, 120.0);
-  setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
-}
-
 TEST_F(Indi, AnAbortDuringASlewLeavesItIdleAndTheMountHolds) {
   const auto start = obs().last().q;
   const double az = std::fmod(std::fmod(start[0] / kRad, 360.0) + 360.0 + 120.0, 360.0);
@@ -402,6 +381,31 @@ TEST_F(Indi, AnAbortDuringASlewLeavesItIdleAndTheMountHolds) {
   EXPECT_LT(moved, 1.0);
   EXPECT_GT(short_of, 5.0);
   EXPECT_EQ(state_of("TELESCOPE_ABORT_MOTION"), "Ok");
+}
+
+TEST_F(Indi, ASlewOfAStarStopsThereIdle) {
+  const std::string name = star_up_now(35, 70);
+  ASSERT_FALSE(name.empty());
+  const astro::Star& star = env().catalogue.find(name);
+  const astro::RaDec jnow = astro::jnow_from_icrs(star, Clock::wall_now());
+  const std::size_t mark = sniff().mark();
+  setprop("-s", "LMT.ON_COORD_SET.SLEW=On");
+  const std::string spec = eod_spec(jnow);
+  setprop("-n", spec);
+  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==2", 10)) << sniff().messages(mark);
+  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==0", 60)) << state_of("EQUATORIAL_EOD_COORD");
+  const auto seq = sniff().states_ending("EQUATORIAL_EOD_COORD", mark, "Idle");
+  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Ok"), seq.end()) << "a SLEW does not track";
+  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Alert"), seq.end()) << sniff().messages(mark);
+  ASSERT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "HOLDING"; }, 5)) << obs().last().mode;
+  const auto l = obs().last();
+  astro::ErfaObserver place(env().site);
+  const astro::HorizontalPlace p = place.observe(star, l.status_t_ns);
+  const double d = separation(l.q[0], l.q[1], p.az_rad, p.alt_rad) / kArcsec;
+  std::printf("SLEW: holding %.1f arcsec from %s (the sky moves on by up to 15\"/s since arrival)\n", d,
+              name.c_str());
+  EXPECT_LT(d, 120.0);
+  setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
 }
 
 TEST_F(Indi, ParkIsBusyThenOkWithParkOnAtTheStacksParkPositionAndUnparkReleasesIt) {
@@ -439,9 +443,7 @@ TEST_F(Indi, AGotoBelowTheHorizonIsAlertWithTheStacksReasonAndNothingMoves) {
   const astro::RaDec jnow = astro::jnow_from_icrs(env().catalogue.find(name), Clock::wall_now());
   const auto before = obs().last();
   std::size_t mark = sniff().mark();
-  char spec[200];
-  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
-                jnow.dec_rad / kRad);
+  const std::string spec = eod_spec(jnow);
   setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
   setprop("-n", spec);
   ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==3", 10)) << state_of("EQUATORIAL_EOD_COORD");
