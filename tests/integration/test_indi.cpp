@@ -344,6 +344,14 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
   EXPECT_LT(d_eq, 2.0);
   EXPECT_TRUE(eval_wait("\"LMT.TELESCOPE_TRACK_STATE.TRACK_ON\"==1", 5));
 
+  // A pointing offset while tracking, then none.
+  setprop("-n", "LMT.LMT_OFFSET.DAZ;DALT=20;-10");
+  EXPECT_TRUE(eval_wait("\"LMT.LMT_OFFSET._STATE\"==1 && \"LMT.LMT_OFFSET.DAZ\"==20 && \"LMT.LMT_OFFSET.DALT\"==-10", 10))
+      << state_of("LMT_OFFSET");
+  EXPECT_TRUE(obs().wait([](const Observer::Last& x) { return x.offset_arcsec == Eigen::Vector2d(20, -10); }, 5));
+  setprop("-n", "LMT.LMT_OFFSET.DAZ;DALT=0;0");
+  EXPECT_TRUE(obs().wait([](const Observer::Last& x) { return x.offset_arcsec.isZero(); }, 5));
+
   // SYNC is refused with its reason, and the mount keeps tracking.
   const std::size_t m2 = sniff().mark();
   setprop("-s", "LMT.ON_COORD_SET.SYNC=On");
