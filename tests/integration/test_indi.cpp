@@ -199,6 +199,14 @@ double number(const std::map<std::string, std::string>& m, const std::string& ke
   return std::stod(it->second);
 }
 
+/// The EQUATORIAL_EOD_COORD write of a JNow place.
+std::string eod_spec(const astro::RaDec& jnow) {
+  char spec[200];
+  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
+                jnow.dec_rad / kRad);
+  return spec;
+}
+
 std::string state_of(const std::string& prop) {
   static const char* names[] = {"Idle", "Ok", "Busy", "Alert"};
   for (int s = 0; s < 4; ++s)
@@ -287,9 +295,7 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
 
   const std::size_t mark = sniff().mark();
   setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
-  char spec[200];
-  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
-                jnow.dec_rad / kRad);
+  const std::string spec = eod_spec(jnow);
   setprop("-n", spec);
   ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==1", 60))
       << state_of("EQUATORIAL_EOD_COORD") << "\n" << sniff().messages(mark) << obs().last().mode;
@@ -338,6 +344,14 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
   EXPECT_LT(d_eq, 2.0);
   EXPECT_TRUE(eval_wait("\"LMT.TELESCOPE_TRACK_STATE.TRACK_ON\"==1", 5));
 
+  // A pointing offset while tracking, then none.
+  setprop("-n", "LMT.LMT_OFFSET.DAZ;DALT=20;-10");
+  EXPECT_TRUE(eval_wait("\"LMT.LMT_OFFSET._STATE\"==1 && \"LMT.LMT_OFFSET.DAZ\"==20 && \"LMT.LMT_OFFSET.DALT\"==-10", 10))
+      << state_of("LMT_OFFSET");
+  EXPECT_TRUE(obs().wait([](const Observer::Last& x) { return x.offset_arcsec == Eigen::Vector2d(20, -10); }, 5));
+  setprop("-n", "LMT.LMT_OFFSET.DAZ;DALT=0;0");
+  EXPECT_TRUE(obs().wait([](const Observer::Last& x) { return x.offset_arcsec.isZero(); }, 5));
+
   // SYNC is refused with its reason, and the mount keeps tracking.
   const std::size_t m2 = sniff().mark();
   setprop("-s", "LMT.ON_COORD_SET.SYNC=On");
@@ -377,6 +391,31 @@ TEST_F(Indi, AnAbortDuringASlewLeavesItIdleAndTheMountHolds) {
   EXPECT_EQ(state_of("TELESCOPE_ABORT_MOTION"), "Ok");
 }
 
+TEST_F(Indi, ASlewOfAStarStopsThereIdle) {
+  const std::string name = star_up_now(35, 70);
+  ASSERT_FALSE(name.empty());
+  const astro::Star& star = env().catalogue.find(name);
+  const astro::RaDec jnow = astro::jnow_from_icrs(star, Clock::wall_now());
+  const std::size_t mark = sniff().mark();
+  setprop("-s", "LMT.ON_COORD_SET.SLEW=On");
+  const std::string spec = eod_spec(jnow);
+  setprop("-n", spec);
+  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==2", 10)) << sniff().messages(mark);
+  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==0", 60)) << state_of("EQUATORIAL_EOD_COORD");
+  const auto seq = sniff().states_ending("EQUATORIAL_EOD_COORD", mark, "Idle");
+  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Ok"), seq.end()) << "a SLEW does not track";
+  EXPECT_EQ(std::find(seq.begin(), seq.end(), "Alert"), seq.end()) << sniff().messages(mark);
+  ASSERT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "HOLDING"; }, 5)) << obs().last().mode;
+  const auto l = obs().last();
+  astro::ErfaObserver place(env().site);
+  const astro::HorizontalPlace p = place.observe(star, l.status_t_ns);
+  const double d = separation(l.q[0], l.q[1], p.az_rad, p.alt_rad) / kArcsec;
+  std::printf("SLEW: holding %.1f arcsec from %s (the sky moves on by up to 15\"/s since arrival)\n", d,
+              name.c_str());
+  EXPECT_LT(d, 120.0);
+  setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
+}
+
 TEST_F(Indi, ParkIsBusyThenOkWithParkOnAtTheStacksParkPositionAndUnparkReleasesIt) {
   const auto pos = getprop("LMT.TELESCOPE_PARK_POSITION.*");
   EXPECT_DOUBLE_EQ(number(pos, "LMT.TELESCOPE_PARK_POSITION.PARK_AZ"), kParkDeg[0]);
@@ -412,9 +451,7 @@ TEST_F(Indi, AGotoBelowTheHorizonIsAlertWithTheStacksReasonAndNothingMoves) {
   const astro::RaDec jnow = astro::jnow_from_icrs(env().catalogue.find(name), Clock::wall_now());
   const auto before = obs().last();
   std::size_t mark = sniff().mark();
-  char spec[200];
-  std::snprintf(spec, sizeof spec, "LMT.EQUATORIAL_EOD_COORD.RA;DEC=%.12f;%.12f", jnow.ra_rad / kRad / 15,
-                jnow.dec_rad / kRad);
+  const std::string spec = eod_spec(jnow);
   setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
   setprop("-n", spec);
   ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==3", 10)) << state_of("EQUATORIAL_EOD_COORD");
@@ -435,6 +472,10 @@ TEST_F(Indi, AGotoBelowTheHorizonIsAlertWithTheStacksReasonAndNothingMoves) {
   EXPECT_TRUE(sniff().wait_message("GEOGRAPHIC_COORD is the mount", mark, 5)) << sniff().messages(mark);
   setprop("-x", "LMT.TIME_UTC.UTC;OFFSET=2020-01-01T00:00:00;0");
   EXPECT_TRUE(sniff().wait_message("TIME_UTC is the stack", mark, 5)) << sniff().messages(mark);
+  EXPECT_TRUE(eval_wait("\"LMT.TIME_UTC._STATE\"==3", 5));
+  const std::string stack_now = format_utc_iso8601(obs().last().status_t_ns, 0);
+  setprop("-x", "LMT.TIME_UTC.UTC;OFFSET=" + stack_now.substr(0, stack_now.size() - 1) + ";0");
+  EXPECT_TRUE(eval_wait("\"LMT.TIME_UTC._STATE\"==1", 5)) << "the stack's own time is accepted";
   const auto site = getprop("LMT.GEOGRAPHIC_COORD.*");
   EXPECT_NEAR(number(site, "LMT.GEOGRAPHIC_COORD.LAT"), env().site.latitude_deg, 1e-6);
 
