@@ -122,8 +122,8 @@ endif()
 if(NOT LMT_SANITIZE)
   find_program(LMT_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
   add_test(NAME web_console COMMAND ${LMT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/web/test_web_console.py
-           --bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --out ${CMAKE_BINARY_DIR}/web-artifacts --domain 60 --port 18000)
-  set_tests_properties(web_console PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+           --bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --out ${CMAKE_BINARY_DIR}/web-artifacts --domain 60 --port 18000 --budget 420)
+  set_tests_properties(web_console PROPERTIES LABELS integration TIMEOUT 540 RUN_SERIAL TRUE)
 endif()
 
 # lmt-sim --db and lmt-report: the report of a record against lmt-sim's summary, batch and

@@ -5,6 +5,8 @@
 #include <spdlog/spdlog.h>
 
 #include <charconv>
+#include <deque>
+#include <mutex>
 #include <filesystem>
 #include <memory>
 #include <thread>
@@ -140,8 +142,24 @@ class Console {
     const TimeNs t = monitor_.mount_time(mount);
     const TimeNs start = t > 0 ? t : Clock::wall_now();
     OJson j{{"mount", mount}, {"limits", sky_limits_}, {"utc", format_utc_iso8601(start, 3)}};
-    j["path"] = star ? sky_path(*star, site_, start, hours, 120.0, bounds_) : OJson(nullptr);
+    j["path"] = star ? path_of(*star, start, hours) : OJson(nullptr);
     send_json(res, 200, j);
+  }
+
+  /// sky_path costs about a second of ERFA and keyhole search: one per star, hours and minute of
+  /// the mount's time, however many pages ask (the last few kept).
+  OJson path_of(const astro::Star& star, TimeNs start, double hours) const {
+    constexpr TimeNs kMinute = 60'000'000'000;
+    const TimeNs minute = start - start % kMinute;
+    const std::string key = star.name + "|" + format_number(star.ra_rad, 12) + "|" + format_number(star.dec_rad, 12) + "|" +
+                            format_number(hours) + "|" + std::to_string(minute);
+    std::lock_guard l(sky_mutex_);
+    for (const auto& [k, v] : sky_cache_)
+      if (k == key) return v;
+    OJson path = sky_path(star, site_, minute, hours, 120.0, bounds_);
+    sky_cache_.emplace_back(key, path);
+    if (sky_cache_.size() > 8) sky_cache_.pop_front();
+    return path;
   }
 
   void authorise(const httplib::Request& req) const {
@@ -212,6 +230,8 @@ class Console {
   model::MountLimits limits_;
   astro::TrackBounds bounds_;
   OJson sky_limits_;
+  mutable std::mutex sky_mutex_;
+  mutable std::deque<std::pair<std::string, OJson>> sky_cache_;
 };
 
 int run(const CommandLine& cli, const service::DaemonOptions& o, service::ShutdownSignal& shutdown) {

@@ -204,9 +204,13 @@ CommandResult Monitor::send(const CommandRequest& r, double timeout_s, double ma
   cmd.t_ns = Clock::wall_now();
   cmd.name = service::c_str(r.name);
   cmd.args = service::c_str(args);
-  {
+  try {
     std::lock_guard w(write_mutex_);
     command_writer_.write(cmd);
+  } catch (...) {
+    std::lock_guard l(mutex_);
+    pending_.erase(id);
+    throw;
   }
   spdlog::info("sent {} {} {} to mount '{}'", r.name, id, args, r.mount);
 

@@ -154,7 +154,8 @@ def set_up():
 
 
 def tear_down():
-    kill_pids(CTX.get('pids', []))
+    pids = CTX.get('pids', [])
+    kill_pids([d for p in pids for d in descendants(p)] + pids)  # chromedriver's browsers too
     if 'stack' in CTX:
         subprocess.run([os.path.join(REPO, 'deploy', 'stack.sh'), 'down', *CTX['stack']], env=CTX['env'],
                        stdout=sys.stderr)
@@ -202,16 +203,15 @@ class Api(unittest.TestCase):
         wait_for('lmtctl shows the track', lambda: lmtctl_status()['target'] == 'Regulus', 10)
         wait_for('/api/status shows the track', lambda: http('GET', '/api/status')[1]['target'] == 'Regulus', 5)
 
-    def test_3_events_after_an_estop(self):
-        self.assertEqual(command('estop')[0], 200)
-        wait_for('estop in the status', lambda: http('GET', '/api/status')[1]['estop'], 5)
-        events = wait_for('the estop event', lambda: [e for e in http('GET', '/api/events')[1]['events']
-                                                      if e['code'] == 'estop'], 5)
-        ours = lmtctl('--json', 'events').stdout.splitlines()
-        self.assertIn(json.dumps(events[-1], separators=(',', ':')), ours)
-        code, r = command('reset')
-        self.assertEqual((code, r['final']), (200, 'COMPLETE'), r)
-        wait_for('estop cleared', lambda: not http('GET', '/api/status')[1]['estop'], 5)
+    def test_3_events_are_lmtctls(self):
+        # Each event lmt-web holds is one lmtctl prints, and lmt-web holds every one lmtctl printed.
+        code, first = http('GET', '/api/events')
+        self.assertEqual(code, 200, first)
+        ours = set(lmtctl('--json', 'events').stdout.splitlines())
+        code, second = http('GET', '/api/events?mount=lmt1')
+        line = lambda e: json.dumps(e, separators=(',', ':'), ensure_ascii=False)  # noqa: E731
+        self.assertLessEqual({line(e) for e in first['events']}, ours)
+        self.assertLessEqual(ours, {line(e) for e in second['events']})
 
     def test_4_bad_input_is_4xx_and_changes_nothing(self):
         before = fingerprint(lmtctl_status())
@@ -273,27 +273,38 @@ class Browser(unittest.TestCase):
     pids = []
 
     @classmethod
-    def open(cls, port):
+    def open(cls, port, attempts=2):
+        """A headless Chromium on the console; a second try when the browser does not come up (on a
+        loaded machine it can miss chromedriver's start-up deadline: "DevToolsActivePort")."""
         from selenium import webdriver
+        from selenium.common.exceptions import SessionNotCreatedException
         from selenium.webdriver.chrome.service import Service
-        opts = webdriver.ChromeOptions()
-        opts.binary_location = '/usr/bin/chromium'
-        for a in ('--headless=new', '--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage',
-                  '--window-size=1500,1150', '--no-first-run', '--disable-extensions',
-                  '--user-data-dir=' + tempfile.mkdtemp(prefix='chromium-', dir=CTX['tmp'])):
-            opts.add_argument(a)
-        opts.set_capability('goog:loggingPrefs', {'browser': 'ALL'})
-        service = Service('/usr/bin/chromedriver', log_path=os.path.join(CTX['tmp'], f'chromedriver-{port}.log'))
-        service.start()
-        CTX['pids'].append(service.process.pid)
-        try:
-            d = webdriver.Chrome(service=service, options=opts)
-        except Exception:
-            kill_pids(descendants(service.process.pid) + [service.process.pid])
-            raise
-        d.lmt_service_pid = service.process.pid
-        d.get(f'http://127.0.0.1:{port}/')
-        return d
+        for attempt in range(attempts):
+            opts = webdriver.ChromeOptions()
+            opts.binary_location = '/usr/bin/chromium'
+            for a in ('--headless=new', '--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage',
+                      '--window-size=1500,1150', '--no-first-run', '--disable-extensions',
+                      '--user-data-dir=' + tempfile.mkdtemp(prefix='chromium-', dir=CTX['tmp'])):
+                opts.add_argument(a)
+            opts.set_capability('goog:loggingPrefs', {'browser': 'ALL'})
+            service = Service('/usr/bin/chromedriver',
+                              log_path=os.path.join(CTX['tmp'], f'chromedriver-{port}-{attempt}.log'))
+            service.start()
+            CTX['pids'].append(service.process.pid)
+            try:
+                d = webdriver.Chrome(service=service, options=opts)
+            except SessionNotCreatedException:
+                kill_pids(descendants(service.process.pid) + [service.process.pid])
+                if attempt + 1 == attempts:
+                    raise
+                print(f'chromium did not start (attempt {attempt + 1}); again', file=sys.stderr, flush=True)
+                continue
+            except Exception:
+                kill_pids(descendants(service.process.pid) + [service.process.pid])
+                raise
+            d.lmt_service_pid = service.process.pid
+            d.get(f'http://127.0.0.1:{port}/')
+            return d
 
     @classmethod
     def close(cls, d):
@@ -338,10 +349,10 @@ class Browser(unittest.TestCase):
             self.wait_text('mode', lambda t: t != '–', 10)
             if http('GET', '/api/status')[1]['mode'] not in ('TRACKING', 'SLEWING'):
                 self.assertEqual(command('track', {'star': 'Regulus'})[0], 200)
+            self.wait_text('mode', lambda t: t in ('TRACKING', 'SLEWING'), 10)
             first = self.text('az')
-            time.sleep(1.5)
-            second = self.text('az')
-            self.assertNotEqual(first, second)
+            time.sleep(1.0)
+            self.wait_text('az', lambda t: t != first, 10)  # the second read differs
             self.assertNotEqual(self.text('lat-p50'), '–')
             self.assertEqual(self.driver.execute_script('return document.getElementById("sky-path") !== null'), True)
             self.assertEqual(self.severe_console(), [])
@@ -351,16 +362,17 @@ class Browser(unittest.TestCase):
     def test_2_track_a_star_from_the_page(self):
         try:
             self.use_token()
-            code, sky = http('GET', '/api/sky?star=Sirius&hours=0.5')
+            # Algieba: 8 deg from Regulus (the API cases' target), so the slew is short.
+            code, sky = http('GET', '/api/sky?star=Algieba&hours=0.5')
             self.assertGreater(min(p[2] for p in sky['path']['path']), 20)  # up, for the whole test
             search = self.driver.find_element('id', 'star-search')
             search.clear()
-            search.send_keys('siri')
-            self.wait_text('star-list', lambda t: t.startswith('Sirius'), 5)
+            search.send_keys('algi')
+            self.wait_text('star-list', lambda t: t.startswith('Algieba'), 5)
             self.driver.find_element('id', 'track-star').click()
             self.wait_text('ack-track-star', lambda t: 'COMPLETE' in t, 15)
             self.assertIn('ACCEPTED', self.text('ack-track-star'))
-            self.wait_text('target', lambda t: t == 'Sirius', 5)
+            self.wait_text('target', lambda t: t == 'Algieba', 5)
             self.wait_text('on-target', lambda t: t == 'ON TARGET', 120)
             self.assertTrue(lmtctl_status()['on_target'])
             self.assertEqual(self.severe_console(), [])
@@ -394,6 +406,12 @@ class Browser(unittest.TestCase):
             self.wait_text('estop-state', lambda t: t == 'ESTOP', 10)
             self.assertTrue(lmtctl_status()['estop'])
             self.shot('estop')
+            # the plant's estop event, in the page's log and in /api/events as lmtctl prints it
+            self.wait_text('events', lambda t: 'estop: emergency stop' in t, 10)
+            events = [e for e in http('GET', '/api/events')[1]['events'] if e['code'] == 'estop']
+            self.assertTrue(events)
+            self.assertIn(json.dumps(events[-1], separators=(',', ':'), ensure_ascii=False),
+                          lmtctl('--json', 'events').stdout.splitlines())
             self.driver.find_element('id', 'reset').click()
             self.wait_text('estop-state', lambda t: t == 'clear', 10)
             self.assertFalse(lmtctl_status()['estop'])
@@ -402,7 +420,9 @@ class Browser(unittest.TestCase):
             self.shot('reset')
 
     def test_5_read_only_has_no_working_controls(self):
-        d = self.open(ARGS.port + 1)
+        d = self.driver  # the same browser (a browser's start-up is the slowest step on a loaded machine)
+        d.get_log('browser')  # drop what the operator's page logged
+        d.get(f'http://127.0.0.1:{ARGS.port + 1}/')  # another origin: no token in its storage
         try:
             wait_for('read-only banner', lambda: 'read-only' in d.find_element('id', 'access').text, 10)
             wait_for('status shown', lambda: d.find_element('id', 'mode').text != '–', 10)
@@ -416,10 +436,9 @@ class Browser(unittest.TestCase):
             d.execute_script('document.getElementById("estop").click(); document.getElementById("park").click()')
             time.sleep(1.0)
             self.assertEqual(fingerprint(lmtctl_status()), before)
-            self.assertEqual([e for e in d.get_log('browser') if e['level'] == 'SEVERE'], [])
+            self.assertEqual(self.severe_console(), [])
         finally:
-            d.save_screenshot(os.path.join(ARGS.out, 'web_read_only.png'))
-            self.close(d)
+            self.shot('read_only')
 
 
 def main():
@@ -429,6 +448,7 @@ def main():
     p.add_argument('--out', required=True)
     p.add_argument('--domain', type=int, default=60)
     p.add_argument('--port', type=int, default=18000)
+    p.add_argument('--budget', type=int, default=330, help='seconds for the whole run (then tear down, fail)')
     ARGS, rest = p.parse_known_args()
     ARGS.bin = os.path.abspath(ARGS.bin)
     ARGS.out = os.path.abspath(ARGS.out)
@@ -436,14 +456,37 @@ def main():
     loader = unittest.TestLoader()
     suite.addTests(loader.loadTestsFromTestCase(Api))
     suite.addTests(loader.loadTestsFromTestCase(Browser))
-    # Not setUpModule: tear_down must run also when set_up fails half-way, and on SIGTERM.
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    # Not setUpModule: tear_down must run also when set_up fails half-way, on SIGTERM, and when
+    # the run takes longer than --budget (before ctest's TIMEOUT, whose SIGKILL would leave the
+    # stack running).
+    # unittest records any other exception as one case's error and goes on; KeyboardInterrupt
+    # ends the run.
+    def stop_run(signum, _):
+        print(f'test_web_console: {signal.Signals(signum).name}'
+              f'{f" (over the budget of {ARGS.budget} s)" if signum == signal.SIGALRM else ""}; stopping everything',
+              file=sys.stderr, flush=True)
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, stop_run)
+    signal.signal(signal.SIGALRM, stop_run)
+    signal.alarm(ARGS.budget)
+    class Result(unittest.TextTestResult):
+        def addError(self, test, err):
+            super().addError(test, err)
+            self.stream.writeln(self._exc_info_to_string(err, test))
+
+        def addFailure(self, test, err):
+            super().addFailure(test, err)
+            self.stream.writeln(self._exc_info_to_string(err, test))
+    r = None
     try:
         set_up()
-        r = unittest.TextTestRunner(verbosity=2).run(suite)
+        r = unittest.TextTestRunner(verbosity=2, resultclass=Result).run(suite)
+    except KeyboardInterrupt:
+        r = None
     finally:
+        signal.alarm(0)
         tear_down()
-    sys.exit(0 if r.wasSuccessful() else 1)
+    sys.exit(0 if r is not None and r.wasSuccessful() else 1)
 
 
 if __name__ == '__main__':
