@@ -174,9 +174,9 @@ TEST(Fleet, TwoRealtimeMountsTrackTwoStarsAndACommandEstopOrFaultOnOneLeavesTheO
   };
 
   // 1. Two stars at once.
-  CommandResult r = ctl("lmt1", {"track", "--star", star1});
+  CommandResult r = ctl("lmt1", {"--timeout", "30", "track", "--star", star1});
   ASSERT_EQ(r.status, 0) << r.out << r.err;
-  r = ctl("lmt2", {"track", "--star", star2});
+  r = ctl("lmt2", {"--timeout", "30", "track", "--star", star2});
   ASSERT_EQ(r.status, 0) << r.out << r.err;
   for (const auto& m : kMounts) {
     r = ctl(m, {"--timeout", "90", "wait", "on-target"});

@@ -186,7 +186,7 @@ TEST(Netns, RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfTheControl
   for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller", "lmt-mirror-controller"})
     ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
 
-  CommandResult r = topo.lmtctl(st, {"track", "--star", star});
+  CommandResult r = topo.lmtctl(st, {"--timeout", "30", "track", "--star", star});
   ASSERT_EQ(r.status, 0) << r.out << r.err;
   r = topo.lmtctl(st, {"--timeout", "90", "wait", "on-target"});
   ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-axis-controller");
