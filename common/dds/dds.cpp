@@ -45,6 +45,8 @@ void use_loopback_config() {
   std::string value = uri != nullptr && *uri != '\0' ? std::string(uri) : deploy_file_uri("cyclonedds.xml");
   if (realtime_receive && value.find("cyclonedds-rt.xml") == std::string::npos)
     value.append(1, ',').append(deploy_file_uri("cyclonedds-rt.xml"));
+  if (security_identity() && value.find("cyclonedds-secure.xml") == std::string::npos)
+    value.append(1, ',').append(deploy_file_uri("cyclonedds-secure.xml"));  // DDS Security: see the file
   ::setenv("CYCLONEDDS_URI", value.c_str(), 1);
 }
 
