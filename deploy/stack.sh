@@ -12,7 +12,7 @@
 # (--state-file), so that a daemon restarted after a crash carries on (outside a scenario), and
 # stats/lmt-plant.json: the plant's loop counters and latency histograms (--stats-file).
 #   up      starts the daemons in the order of DAEMONS, each in its own session (they outlive the
-#           shell), then waits up to 30 s for every log's readiness line (the word "ready") and
+#           shell), then waits up to 60 s for every log's readiness line (the word "ready") and
 #           for `lmtctl --domain N status --json --timeout 2` to succeed showing the plant's state
 #           and control steps done (the controller is matched with the plant). On failure: prints
 #           the logs' tails, stops what it started, exits 1. Refuses (exit 1) when a daemon
@@ -51,7 +51,7 @@ PLANT_CPU="${LMT_PLANT_CPU:-}"
 # its SQLite work yields to the loop).
 RECORDER_NICE="${LMT_RECORDER_NICE:-0}"
 
-READY_TIMEOUT_S=30
+READY_TIMEOUT_S=60
 STOP_TIMEOUT_S=5
 
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

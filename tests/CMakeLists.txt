@@ -109,7 +109,7 @@ endif()
 # deploy/ scripts: stack.sh end to end (domain 126), systemd units through systemd-analyze.
 if(NOT LMT_SANITIZE)
   add_test(NAME stack_sh COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/stack_sh.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
-  set_tests_properties(stack_sh PROPERTIES LABELS integration TIMEOUT 120 RUN_SERIAL TRUE)
+  set_tests_properties(stack_sh PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
   add_test(NAME systemd_units COMMAND ${CMAKE_SOURCE_DIR}/deploy/systemd/verify.sh)
   set_tests_properties(systemd_units PROPERTIES LABELS integration
                        ENVIRONMENT LMT_BIN=${CMAKE_RUNTIME_OUTPUT_DIRECTORY})

@@ -11,10 +11,11 @@
 //             background thread's (service::LoopStats). --rt-priority / --rt-cpu / --mlock.
 //   lockstep: waits for the answer to state k before integrating k -> k+1 (deterministic).
 // The answers are taken in the AxisCommand / MirrorCommand data-available listener, on the DDS
-// thread that delivered them (Cyclone's receive thread), as ddsperf's ping takes its pong: no
-// thread is woken on the loop's path. In realtime the step thread sleeps (absolute) to the
-// answer's deadline and integrates with what came; in lockstep the listener that completes the
-// answers to state k integrates and publishes state k+1 itself. A service::LoopGuard keeps the
+// thread that delivered them (Cyclone's receive thread), as ddsperf's ping takes its pong. In
+// realtime no thread is woken on the loop's path: the step thread sleeps (absolute) to the
+// answer's deadline and integrates with what came. In lockstep the listener that completes the
+// answers to state k integrates k -> k+1, and the step thread publishes state k+1 (a write
+// must not block the receive thread). A service::LoopGuard keeps the
 // plant to one thread at a time (the listener's or the step thread) and never blocks a listener.
 #include <spdlog/spdlog.h>
 
@@ -410,12 +411,19 @@ class PlantDaemon {
     if (!(answered_ && mirror_answered_)) return;
     mirror_watchdog_lockstep(k);
     step();
+    answered_ = mirror_answered_ = false;
     if (done() || shutdown_.stop_requested()) {
       loop_ = Loop::ended;
-      ended_.notify_all();
       return;
     }
-    lockstep_publish();
+    // The step thread publishes state k+1: a write may block (Cyclone throttles a writer whose
+    // readers, e.g. a recorder, lag), and the receive thread is the one that would process their
+    // acknowledgements. (Its own lock, not loop_guard_: this runs with loop_guard_ held.)
+    {
+      std::lock_guard lock(publish_mutex_);
+      publish_due_ = true;
+    }
+    publish_cv_.notify_one();
   }
 
   /// Lockstep, with loop_guard_ held: publishes state k and waits for its answers.
@@ -429,17 +437,29 @@ class PlantDaemon {
 
   void run_lockstep() {
     wait_for_peers();
-    std::unique_lock lock(loop_guard_);
-    if (!shutdown_.stop_requested() && !done()) {
-      loop_ = Loop::lockstep;
-      lockstep_publish();
-      lockstep_take();  // answers that came before the listener was looked at
+    {
+      std::lock_guard lock(loop_guard_);
+      if (!shutdown_.stop_requested() && !done()) {
+        loop_ = Loop::lockstep;
+        lockstep_publish();
+        lockstep_take();  // answers that came before the listener was looked at
+      }
     }
-    // The listener runs the loop; this thread republishes a state that no answer came to for
-    // 500 ms (e.g. a controller restarted and missed it) and sees the run end.
-    while (loop_ == Loop::lockstep && !shutdown_.stop_requested()) {
-      ended_.wait_for(lock, std::chrono::milliseconds(100));
+    // The listener integrates; this thread publishes each next state, republishes one that no
+    // answer came to for 500 ms (e.g. a controller restarted and missed it) and sees the run end.
+    while (!shutdown_.stop_requested()) {
+      bool due = false;
+      {
+        std::unique_lock lock(publish_mutex_);
+        publish_cv_.wait_for(lock, std::chrono::milliseconds(100), [this] { return publish_due_; });
+        due = std::exchange(publish_due_, false);
+      }
+      std::lock_guard lock(loop_guard_);
       if (loop_ != Loop::lockstep) break;
+      if (due) {
+        lockstep_publish();
+        continue;
+      }
       lockstep_take();  // a mirror controller that died is waited for no more
       if (loop_ == Loop::lockstep && Clock::monotonic_ns() - last_publish_ns_ > 500'000'000) {
         if (answered_) publish_mirror_state();  // a mirror controller restarted and missed it
@@ -447,8 +467,10 @@ class PlantDaemon {
         last_publish_ns_ = Clock::monotonic_ns();
       }
     }
-    loop_ = Loop::ended;
-    lock.unlock();
+    {
+      std::lock_guard lock(loop_guard_);
+      loop_ = Loop::ended;
+    }
     report_until_stopped();
   }
 
@@ -621,7 +643,9 @@ class PlantDaemon {
   bool answered_ = false;         ///< the answer to the current state came
   bool mirror_answered_ = false;  ///< lockstep: the mirror's too (or no mirror controller is alive)
   std::int64_t last_publish_ns_ = 0;
-  std::condition_variable_any ended_;  ///< lockstep: the listener ended the run
+  std::mutex publish_mutex_;  ///< lockstep: the listener hands the next state's publication to the step thread
+  std::condition_variable publish_cv_;
+  bool publish_due_ = false;
   CommandWatchdog rt_watchdog_;    ///< realtime
   std::uint64_t applied_seq_ = 0;  ///< realtime: the newest answer applied
   service::Background background_;          ///< last: stopped before anything it reads goes
