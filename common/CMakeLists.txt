@@ -45,7 +45,7 @@ add_library(lmt_client client/command.cpp client/format.cpp)
 target_link_libraries(lmt_client PUBLIC lmt_util)
 
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
-add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp
+add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp service/one_voice.cpp
             service/realtime.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_dds lmt_commands Threads::Threads)
 
@@ -53,10 +53,14 @@ target_link_libraries(lmt_service PUBLIC lmt_dds lmt_commands Threads::Threads)
 add_library(lmt_motion motion/profile.cpp motion/limits.cpp)
 target_link_libraries(lmt_motion PUBLIC lmt_astro lmt_model)
 
+# plausible: is a TrackReference sample believable (limits, continuity, seq and id steps)?
+add_library(lmt_plausible tracking/plausible.cpp)
+target_link_libraries(lmt_plausible PUBLIC lmt_model)
+
 # supervisor: the mount's supervisory state machine without transport (lmt-axis-controller
 # carries it on DDS, lmt-sim runs it in one process).
 add_library(lmt_supervisor supervisor/axis_supervisor.cpp supervisor/track.cpp)
-target_link_libraries(lmt_supervisor PUBLIC lmt_commands lmt_control lmt_motion lmt_operator)
+target_link_libraries(lmt_supervisor PUBLIC lmt_commands lmt_control lmt_motion lmt_operator lmt_plausible)
 
 # mirror: the liquid mirror's spin drive (DC motor + rotating fluid) and its speed control.
 add_library(lmt_mirror mirror/drive.cpp mirror/spin_control.cpp mirror/supervisor.cpp)

@@ -30,6 +30,7 @@ lmt_unit_test(test_limits lmt_motion)
 lmt_unit_test(test_telemetry lmt_telemetry)
 lmt_unit_test(test_supervisor lmt_simulation)
 lmt_unit_test(test_realtime lmt_service)
+lmt_unit_test(test_defence lmt_service lmt_plausible)
 
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)
   find_package(benchmark REQUIRED)
@@ -94,6 +95,12 @@ if(NOT LMT_SANITIZE)
   target_compile_definitions(test_safety PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   add_dependencies(test_safety lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
   gtest_discover_tests(test_safety PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+  # Faults and hostile inputs: a rogue participant against a tracking stack (domains 1-19).
+  add_executable(test_defence_stack integration/test_defence.cpp)
+  target_link_libraries(test_defence_stack PRIVATE lmt_simulation lmt_telemetry lmt_service GTest::gtest_main)
+  target_compile_definitions(test_defence_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  add_dependencies(test_defence_stack lmt-plant lmt-ephemeris lmt-axis-controller lmt-telemetry lmtctl)
+  gtest_discover_tests(test_defence_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 endif()
 
 # An operator timeline in lmt-sim and in the stack in lockstep: the same state, acks and Events

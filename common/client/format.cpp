@@ -65,8 +65,9 @@ const char* severity_name(int s) {
 }
 
 const char* fault_code_name(int code) {
-  static const char* const names[] = {"NONE", "WATCHDOG", "ESTOP", "END_STOP", "SOFT_LIMIT", "STALL"};
-  return code >= 0 && code < 6 ? names[code] : "UNKNOWN";
+  static const char* const names[] = {"NONE", "WATCHDOG", "ESTOP", "END_STOP", "SOFT_LIMIT", "STALL", "OVERSPEED",
+                                      "OVERACCEL"};
+  return code >= 0 && code < 8 ? names[code] : "UNKNOWN";
 }
 
 double wrap360(double deg) {

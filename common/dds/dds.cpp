@@ -91,3 +91,20 @@ Participant::Participant(dds_domainid_t domain) {
 }
 
 }  // namespace lmt::dds
+
+namespace lmt::dds {
+
+std::string writer_guid(dds_entity_t reader, dds_instance_handle_t publication) {
+  dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(reader, publication);
+  if (ep == nullptr) return "unknown " + std::to_string(publication);
+  static const char* hex = "0123456789abcdef";
+  std::string s;
+  for (unsigned char b : ep->key.v) {
+    s += hex[b >> 4];
+    s += hex[b & 15];
+  }
+  dds_builtintopic_free_endpoint(ep);
+  return s;
+}
+
+}  // namespace lmt::dds

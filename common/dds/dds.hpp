@@ -250,3 +250,11 @@ class WaitSet : public Entity {
 };
 
 }  // namespace lmt::dds
+
+namespace lmt::dds {
+
+/// The GUID of the writer a sample came from (its sample info's publication_handle), as 32 hex
+/// digits; "unknown <handle>" when the reader no longer knows that writer.
+std::string writer_guid(dds_entity_t reader, dds_instance_handle_t publication);
+
+}  // namespace lmt::dds

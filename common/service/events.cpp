@@ -4,6 +4,37 @@
 
 namespace lmt::service {
 
+bool EventCoalescer::offer(const std::string& code, int severity, const std::string& text, std::int64_t now_ns) {
+  Burst& b = bursts_[code];
+  if (b.count == 0) b.first_ns = now_ns;
+  b.last_ns = now_ns;
+  ++b.count;
+  b.severity = std::max(b.severity, severity);
+  b.last_text = text;
+  return b.count <= static_cast<std::uint64_t>(kBurstFree);
+}
+
+std::vector<EventCoalescer::Summary> EventCoalescer::flush(std::int64_t now_ns) {
+  std::vector<Summary> out;
+  for (auto it = bursts_.begin(); it != bursts_.end();) {
+    Burst& b = it->second;
+    const bool ended = static_cast<double>(now_ns - b.last_ns) * 1e-9 >= kQuiet_s ||
+                       static_cast<double>(now_ns - b.first_ns) * 1e-9 >= kMaxBurst_s;
+    if (!ended) {
+      ++it;
+      continue;
+    }
+    if (b.count > static_cast<std::uint64_t>(kBurstFree))
+      out.push_back({it->first,
+                     fmt::format("{} x{} in {:.1f} s ({} not published one by one); the last: {}", it->first, b.count,
+                                 static_cast<double>(b.last_ns - b.first_ns) * 1e-9, b.count - kBurstFree,
+                                 b.last_text),
+                     b.severity});
+    it = bursts_.erase(it);
+  }
+  return out;
+}
+
 EventPort::EventPort(Bus& bus, std::string source, std::string mount_id, const Clock& clock)
     : source_(std::move(source)),
       mount_id_(std::move(mount_id)),
@@ -11,6 +42,22 @@ EventPort::EventPort(Bus& bus, std::string source, std::string mount_id, const C
       writer_(bus.participant, bus.event, dds::qos::events()) {}
 
 void EventPort::publish(lmt_EventSeverity severity, const std::string& code, const std::string& text) {
+  std::lock_guard<std::mutex> l(m_);
+  const std::int64_t now = Clock::monotonic_ns();
+  flush_locked(now);
+  if (coalescer_.offer(code, static_cast<int>(severity), text, now)) write(severity, code, text);
+}
+
+void EventPort::flush() {
+  std::lock_guard<std::mutex> l(m_);
+  flush_locked(Clock::monotonic_ns());
+}
+
+void EventPort::flush_locked(std::int64_t now_ns) {
+  for (const auto& s : coalescer_.flush(now_ns)) write(static_cast<lmt_EventSeverity>(s.severity), s.code, s.text);
+}
+
+void EventPort::write(lmt_EventSeverity severity, const std::string& code, const std::string& text) {
   const auto level = severity == lmt_EVENT_ERROR     ? spdlog::level::err
                      : severity == lmt_EVENT_WARNING ? spdlog::level::warn
                                                      : spdlog::level::info;

@@ -1,12 +1,49 @@
 #pragma once
 // Events: what a daemon did by itself and why, for operators and the record (idl/lmt.idl Event).
 // Each is logged as well, at the level of its severity.
+//
+// Events stay useful when something repeats: per code, the first kBurstFree occurrences of a
+// burst are published as they come; later ones are counted, not published, until the code has
+// been quiet for kQuiet_s (or the burst has lasted kMaxBurst_s): then one Event of the same code
+// says how many there were over how long, with the last one's text ("plant_restarted x13305 in
+// 40.0 s; the last: ..."). So the history (the last 100 Events, transient-local) keeps the first
+// and the last of each code, and a flood neither fills the log nor pushes the rest out.
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "service/bus.hpp"
 #include "util/clock.hpp"
 
 namespace lmt::service {
+
+/// The rule above, on plain values (a monotonic clock in ns).
+class EventCoalescer {
+ public:
+  static constexpr int kBurstFree = 3;
+  static constexpr double kQuiet_s = 5.0;
+  static constexpr double kMaxBurst_s = 60.0;
+  struct Summary {
+    std::string code, text;
+    int severity = 0;
+  };
+  /// Whether an occurrence of `code` now is published (else it is counted).
+  bool offer(const std::string& code, int severity, const std::string& text, std::int64_t now_ns);
+  /// The summaries of bursts that have ended by now (each once).
+  std::vector<Summary> flush(std::int64_t now_ns);
+
+ private:
+  struct Burst {
+    std::int64_t first_ns = 0, last_ns = 0;
+    std::uint64_t count = 0;  ///< occurrences in this burst, published or not
+    int severity = 0;
+    std::string last_text;
+  };
+  std::map<std::string, Burst> bursts_;
+};
 
 class EventPort {
  public:
@@ -14,12 +51,20 @@ class EventPort {
   void info(const std::string& code, const std::string& text) { publish(lmt_EVENT_INFO, code, text); }
   void warning(const std::string& code, const std::string& text) { publish(lmt_EVENT_WARNING, code, text); }
   void error(const std::string& code, const std::string& text) { publish(lmt_EVENT_ERROR, code, text); }
+  /// Thread-safe (DDS listeners publish too).
   void publish(lmt_EventSeverity severity, const std::string& code, const std::string& text);
+  /// Publishes the summaries of bursts that have ended; call it now and then (publish does too).
+  void flush();
 
  private:
+  void write(lmt_EventSeverity severity, const std::string& code, const std::string& text);
+  void flush_locked(std::int64_t now_ns);
+
   std::string source_, mount_id_;
   const Clock& clock_;
   dds::Writer<lmt_Event> writer_;
+  std::mutex m_;
+  EventCoalescer coalescer_;
 };
 
 }  // namespace lmt::service

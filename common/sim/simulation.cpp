@@ -160,6 +160,7 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
   if (scenario.limits) {
     const motion::SoftLimits limits(env.telescope.limits);
     interlock_.set_end_stops(limits.end_stop_lo(), limits.end_stop_hi());
+    interlock_.set_envelope(plant::Envelope::from_limits(env.telescope.limits, scenario.step_s));
   }
   if (!scenario.direct_track()) {
     tracking::PlaceModel places{env.site, scenario.ephemeris};
@@ -238,6 +239,7 @@ const Eigen::Vector2d& ClosedLoop::step() {
     plant_.step(u_);  // zero-order hold over [t, t + h]
     const model::AxisState& x = plant_.true_state();
     log_.plant_event(interlock_.check_end_stops(x.q, x.qd));
+    log_.plant_event(interlock_.check_envelope(x.qd));
   }
   if (mirror_) mirror_->step(t, h_);
   return u_;

@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include "service/operator_args.hpp"
+#include "util/log.hpp"
 
 namespace lmt::supervisor {
 namespace {
@@ -31,6 +32,8 @@ const char* fault_code_name(FaultCode c) {
     case FaultCode::end_stop: return "END_STOP";
     case FaultCode::soft_limit: return "SOFT_LIMIT";
     case FaultCode::stall: return "STALL";
+    case FaultCode::overspeed: return "OVERSPEED";
+    case FaultCode::overaccel: return "OVERACCEL";
   }
   return "?";
 }
@@ -88,7 +91,8 @@ AxisSupervisor::AxisSupervisor(const SupervisorConfig& config, const model::Moun
       limits_plan_(motion::axis_limits(config.telescope.limits)),
       desk_(desk),
       out_(out),
-      stall_budget_(config.stall_recoveries, config.stall_window_s) {
+      stall_budget_(config.stall_recoveries, config.stall_window_s),
+      plausible_(config.telescope.limits, Track::kPeriod_s, config.limits) {
   if (config_.direct_track) state_ = State::tracking;  // the scenario's track, from t = 0, without an operator
   desk_.own_long("slew", [this](const std::string& id, const Json& a) { return do_slew(id, a); });
   desk_.own("stop", [this](const Json& a) { do_stop(a); });
@@ -104,14 +108,13 @@ AxisSupervisor::AxisSupervisor(const SupervisorConfig& config, const model::Moun
 // ---- references -----------------------------------------------------------------------------
 
 void AxisSupervisor::reference(const TrackSample& r) {
-  if (!(r.q.allFinite() && r.qd.allFinite() && r.qdd.allFinite())) {  // before it can start anything
-    if (rate_limited(++bad_references_))
-      spdlog::warn("TrackReference seq {} of track {}: q/qd/qdd not finite; ignored ({} so far)", r.seq, r.track_id,
-                   bad_references_);
+  if (ignored_tracks_.count(r.track_id)) return;
+  if (const auto why = plausible_.check({r.track_id, r.seq, r.t_ns, r.q, r.qd, r.qdd}, last_ ? last_->t_ns : 0)) {
+    refuse_reference(r, *why);
     return;
   }
+  if (r.track_id == track_.id()) refused_in_a_row_ = 0;
   if (r.track_id != track_.id()) {
-    if (ignored_tracks_.count(r.track_id)) return;
     if (r.track_id < track_.id()) {
       if (rate_limited(++old_samples_))
         spdlog::warn("TrackReference of track {} ignored: an older track than the current {}", r.track_id, track_.id());
@@ -152,6 +155,27 @@ void AxisSupervisor::reference(const TrackSample& r) {
   if (!track_.add(r, why)) spdlog::warn("TrackReference seq {} of track {} ignored: {}", r.seq, r.track_id, why);
 }
 
+/// An implausible sample: one Event; in its slot the track goes on from its last valid sample;
+/// kMaxRefusedInARow of the current track in a row and the track cannot be followed.
+void AxisSupervisor::refuse_reference(const TrackSample& r, const std::string& why) {
+  event(Severity::warning, "reference_refused",
+        fmt::format("TrackReference seq {} of track {} refused: {}; the track goes on from its valid samples", r.seq,
+                    r.track_id, why));
+  if (r.track_id != track_.id() || track_.ended()) return;
+  track_.fill(r.seq);
+  if (++refused_in_a_row_ < kMaxRefusedInARow) return;
+  refused_in_a_row_ = 0;
+  ignored_tracks_.insert(track_.id());
+  track_.end();
+  event(Severity::error, "track_unfollowable",
+        fmt::format("track {} of '{}': {} samples in a row refused (the last: {}); it cannot be followed, stopping",
+                    track_.id(), target_, kMaxRefusedInARow, why));
+  if (last_ && (state_ == State::tracking || state_ == State::acquiring)) {
+    motion_.reset();
+    begin_stop(*last_, State::holding, "the track cannot be followed");
+  }
+}
+
 double AxisSupervisor::track_time(const Measured& s) const {
   return config_.direct_track ? t_law(s) - static_cast<double>(track_.t0_ns() - run_start_ns_) * 1e-9
                               : static_cast<double>(s.t_ns - track_.t0_ns()) * 1e-9;
@@ -166,8 +190,18 @@ std::optional<astro::ReferencePoint> AxisSupervisor::track_point(const Measured&
   return p;
 }
 
-void AxisSupervisor::plant_liveliness(int alive) {
+void AxisSupervisor::own_stall(double gap_s, std::int64_t now_ns) {
+  own_stall_until_ns_ = now_ns + seconds_to_ns(kOwnStallGrace_s);
+  event(Severity::warning, "controller_stalled",
+        fmt::format("this controller did not run for {:.2f} s (held by the host: overload, swap, SIGSTOP); what it "
+                    "missed meanwhile is its own stall, not a lost plant",
+                    gap_s));
+}
+
+void AxisSupervisor::plant_liveliness(int alive, std::int64_t now_ns) {
   if (alive == plant_alive_seen_) return;
+  if (alive == 0 && now_ns < own_stall_until_ns_) return;  // this controller's own stall, not the plant's
+  own_stall_until_ns_ = 0;
   if (alive == 0 && plant_alive_seen_ > 0) {
     plant_lost_ = true;
     event(Severity::error, "plant_lost",
@@ -216,11 +250,13 @@ AxisSupervisor::Step AxisSupervisor::step(const Measured& s, bool hold_without_r
   ++steps_;
   r_ = *r;
   err_ = r->q - s.x.q;
-  if (s.fault && !plant_fault_seen_) spdlog::warn("plant reports a fault: {}", s.fault_reason);
+  // The plant's fault text is for people, quoted (bounded) and never matched: what the fault is,
+  // is its FaultCode.
+  if (s.fault && !plant_fault_seen_) spdlog::warn("plant reports a fault: {}", bounded(s.fault_reason));
   plant_fault_seen_ = s.fault;
   if (!s.fault) rearm_pending_ = false;  // the plant has cleared it (or never had one)
   if (s.fault && !rearm_pending_ && state_ != State::fault && state_ != State::estop && !recover_from_stall(s))
-    latch_fault(s.fault_code, "plant fault: " + s.fault_reason +
+    latch_fault(s.fault_code, "plant fault: " + bounded(s.fault_reason) +
                                   "; waiting for an operator command (reset, track, slew, stop)");
   if (steps_ % kStatusEvery == 0) publish_status();
   return {Outcome::answered, d};
@@ -231,7 +267,17 @@ std::optional<control::Reference> AxisSupervisor::follow(const Measured& s) {
     case State::tracking: {
       const auto p = track_point(s);
       if (!p) {
-        if (!track_.has_samples() || track_time(s) <= track_.last_t_s()) return std::nullopt;  // not here yet
+        if (!track_.has_samples()) return std::nullopt;  // not here yet
+        if (!config_.direct_track && track_time(s) < track_.first_t_s()) {
+          // Its samples start ahead of now (a gap in the stream): tracking without a reference
+          // is never shown.
+          event(Severity::warning, "reference_lost",
+                fmt::format("track {} of '{}': its samples resume {:.1f} s ahead of now; stopped (acquired again "
+                            "when its reference covers now)",
+                            track_.id(), target_, track_.first_t_s() - track_time(s)));
+          return begin_stop(s, State::reference_lost, "no reference now");
+        }
+        if (track_time(s) <= track_.last_t_s()) return std::nullopt;  // not here yet
         if (track_.ended()) {
           event(Severity::info, "track_complete",
                 fmt::format("track {} of '{}' complete; stopping", track_.id(), target_));

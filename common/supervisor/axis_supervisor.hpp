@@ -60,6 +60,7 @@
 #include "supervisor/command_desk.hpp"
 #include "supervisor/fault.hpp"
 #include "supervisor/track.hpp"
+#include "tracking/plausible.hpp"
 
 namespace lmt::supervisor {
 
@@ -152,10 +153,21 @@ class AxisSupervisor {
   /// the answer waits: no_reference, and nothing of the step is done.
   Step step(const Measured& s, bool hold_without_reference);
 
-  /// A TrackReference sample.
+  /// After this many refused samples in a row the current track cannot be followed: the mount
+  /// stops (Event track_unfollowable) and the track is not followed again.
+  static constexpr std::uint64_t kMaxRefusedInARow = 10;
+  /// A TrackReference sample. An implausible one (tracking::PlausibleReference) is refused with
+  /// an Event reference_refused; in its slot the track continues from its last valid sample.
   void reference(const TrackSample& r);
   /// The plant's AxisState writers alive (liveliness): a lost plant, and its return, are Events.
-  void plant_liveliness(int alive);
+  /// `now_ns`: the caller's monotonic clock (only compared with own_stall's).
+  void plant_liveliness(int alive, std::int64_t now_ns = 0);
+  /// This controller itself was not running for gap_s (held by the OS, SIGSTOP): an Event
+  /// controller_stalled that says so. The plant's liveliness may lapse as seen from here
+  /// meanwhile; for kOwnStallGrace_s after it, a lapse is this stall, not a lost plant (a plant
+  /// still not alive after that is reported lost).
+  void own_stall(double gap_s, std::int64_t now_ns);
+  static constexpr double kOwnStallGrace_s = 2.0;
 
   State state() const { return state_; }
   Mode mode() const { return mode_of(state_); }
@@ -189,6 +201,7 @@ class AxisSupervisor {
   void replan(const Measured& s, const std::string& why);
 
   // planned motion
+  void refuse_reference(const TrackSample& r, const std::string& why);
   void begin_acquire(const std::string& why);
   bool start_acquire(const Measured& s);
   void plan_fixed(const Measured& s, const Eigen::Vector2d& to, const std::string& purpose);
@@ -227,6 +240,8 @@ class AxisSupervisor {
   State state_ = State::idle;
   FaultCode fault_code_ = FaultCode::none;  ///< in fault / estop: what latched it
   Track track_;
+  tracking::PlausibleReference plausible_;
+  std::uint64_t refused_in_a_row_ = 0;
   std::unordered_set<std::uint64_t> ignored_tracks_;
   std::optional<Motion> motion_;  ///< slewing, parking, stopping, reference_lost (its stop), acquiring once planned
   Eigen::Vector2d hold_ = Eigen::Vector2d::Zero();
@@ -242,10 +257,11 @@ class AxisSupervisor {
   bool logged_extrapolation_ = false;
   int plant_alive_seen_ = 0;
   bool plant_lost_ = false;
+  std::int64_t own_stall_until_ns_ = 0;  ///< a plant's lapse before this is this controller's own stall
   control::Reference r_;
   bool ref_valid_ = false;  ///< the last answer followed a real reference (not a stand-in hold)
   Eigen::Vector2d err_ = Eigen::Vector2d::Zero();
-  std::uint64_t steps_ = 0, bad_states_ = 0, bad_references_ = 0, old_samples_ = 0;
+  std::uint64_t steps_ = 0, bad_states_ = 0, old_samples_ = 0;
   Status status_;
 };
 

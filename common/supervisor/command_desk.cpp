@@ -2,6 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "util/log.hpp"
+
 namespace lmt::supervisor {
 
 const char* ack_state_name(AckState s) {
@@ -67,19 +69,19 @@ void CommandDesk::handle(const std::string& id, const std::string& name, const s
       const double expected_s = it->second(id, args);
       ack(id, AckState::accepted, "", expected_s);
       ack(id, AckState::in_progress, "", expected_s);
-      spdlog::info("{} {} {}: in progress, expected {:.1f} s", name, id, args_text, expected_s);
+      spdlog::info("{} {} {}: in progress, expected {:.1f} s", name, id, bounded(args_text), expected_s);
       return;
     }
     handlers_.at(name)(args);
     ack(id, AckState::accepted, "");
     ack(id, AckState::complete, "");
-    spdlog::info("{} {} {}: complete", name, id, args_text);
+    spdlog::info("{} {} {}: complete", name, id, bounded(args_text));
   } catch (const ConfigError& e) {
     ack(id, AckState::rejected, e.what());
-    spdlog::warn("{} {} {}: rejected: {}", name, id, args_text, e.what());
+    spdlog::warn("{} {} {}: rejected: {}", name, id, bounded(args_text), bounded(e.what(), 1000));
   } catch (const std::exception& e) {
     ack(id, AckState::failed, e.what());
-    spdlog::error("{} {} {}: failed: {}", name, id, args_text, e.what());
+    spdlog::error("{} {} {}: failed: {}", name, id, bounded(args_text), bounded(e.what(), 1000));
   }
 }
 

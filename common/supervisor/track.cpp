@@ -42,6 +42,15 @@ bool Track::add(const TrackSample& r, std::string& why) {
   return true;
 }
 
+void Track::fill(std::uint64_t seq) {
+  if (!has_samples()) return;
+  const auto& last = trajectory_.samples().back();
+  const double t_s = static_cast<double>(seq) * kPeriod_s, dt = t_s - last.t_s;
+  if (std::abs(dt - kPeriod_s) > 1e-9) return;  // not the next slot
+  trajectory_.append(astro::ReferenceSample{t_s, last.q + last.qd * dt + 0.5 * last.qdd * dt * dt,
+                                            last.qd + last.qdd * dt, last.qdd});
+}
+
 std::optional<astro::ReferencePoint> Track::at(double t, bool* extrapolated) const {
   if (extrapolated) *extrapolated = false;
   if (trajectory_.covers(t)) return trajectory_.at(t);

@@ -36,6 +36,9 @@ class Track {
   /// appended: a t_ns off the track's time grid, or not finite; an older sample is dropped
   /// silently (a restarted ephemeris sends again what it sent).
   bool add(const TrackSample& s, std::string& why);
+  /// In place of a refused sample `seq`, if it is the next one: the last sample's
+  /// constant-acceleration continuation, so that the track goes on from its valid samples.
+  void fill(std::uint64_t seq);
   /// Leaves the track (a slew, a stop, an emergency stop): it is not extrapolated any more.
   void end() { ended_ = true; }
 
@@ -44,6 +47,8 @@ class Track {
   const std::string& target() const { return target_; }
   bool ended() const { return ended_; }
   bool has_samples() const { return !trajectory_.samples().empty(); }
+  /// The first sample's track time (s since its start); 0 when none.
+  double first_t_s() const { return has_samples() ? trajectory_.samples().front().t_s : 0.0; }
   /// The last sample's track time (s since its start); 0 when none.
   double last_t_s() const { return has_samples() ? trajectory_.samples().back().t_s : 0.0; }
   /// The last sample's position (rad).

@@ -18,4 +18,9 @@ void setup_logging(std::string_view program, std::string_view level) {
   spdlog::set_default_logger(logger);
 }
 
+std::string bounded(std::string_view s, std::size_t max_bytes) {
+  if (s.size() <= max_bytes) return std::string(s);
+  return fmt::format("{}... ({} bytes in all)", s.substr(0, max_bytes), s.size());
+}
+
 }  // namespace lmt

@@ -8,4 +8,8 @@ namespace lmt {
 /// Sets the default spdlog logger: name, level ("trace".."off"); throws ConfigError on a bad level.
 void setup_logging(std::string_view program, std::string_view level);
 
+/// At most `max_bytes` of `s`, for a log line or a message quoting outside input: the prefix and
+/// how long the whole was.
+std::string bounded(std::string_view s, std::size_t max_bytes = 200);
+
 }  // namespace lmt

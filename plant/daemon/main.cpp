@@ -32,6 +32,7 @@
 #include "service/daemon.hpp"
 #include "service/events.hpp"
 #include "service/loop_stats.hpp"
+#include "service/one_voice.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
 
@@ -41,6 +42,7 @@ namespace {
 
 constexpr std::int64_t kWatchdogNs = 50'000'000;  // 50 ms without a valid command -> brake
 constexpr std::uint64_t kStaleSteps = 10;          // realtime: older answers are not applied
+constexpr std::int64_t kVoiceTakeoverNs = 500'000'000;  // AxisCommand's liveliness lease: a silent controller has gone
 
 /// The mirror drive's latched fault: its code for machines (idl FaultCode), its reason for people.
 struct MirrorFault {
@@ -112,6 +114,7 @@ class PlantDaemon {
                                 st.last_policy_id, st.total_count);
                 }}),
         command_reader_(bus_.participant, bus_.axis_command, dds::qos::axis_command(), &command_listener_),
+        command_voice_("AxisCommand", command_reader_.handle(), kVoiceTakeoverNs, events_),
         mirror_(env_.mirror.params),
         mirror_writer_(bus_.participant, bus_.mirror_state, dds::qos::axis_state_writer(bus_.realtime)),
         mirror_reader_(bus_.participant, bus_.mirror_command, dds::qos::axis_command()),
@@ -125,7 +128,10 @@ class PlantDaemon {
     shutdown_.on_signal([this] { guard_.trigger(); });
     steps_limit_ = o.duration_s ? std::lround(*o.duration_s / scenario_.step_s)
                                 : (o.scenario ? scenario_.steps() : -1);
-    if (scenario_.limits) interlock_.set_end_stops(limits_.end_stop_lo(), limits_.end_stop_hi());
+    if (scenario_.limits) {
+      interlock_.set_end_stops(limits_.end_stop_lo(), limits_.end_stop_hi());
+      interlock_.set_envelope(plant::Envelope::from_limits(env_.telescope.limits, scenario_.step_s));
+    }
     stats_file_ = std::move(stats_file);
     explicit_start_ = start.has_value() || o.scenario.has_value();
     saved_q_[0] = scenario_.x0.q[0];
@@ -135,6 +141,7 @@ class PlantDaemon {
     // file once a second.
     if (state_file_) background_.every(std::chrono::milliseconds(100), [this] { save_state(); });
     background_.every(std::chrono::milliseconds(1000), [this] {
+      events_.flush();  // the summary of a burst of Events that has ended
       stats_.update_window();
       if (!stats_file_) return;
       if (const std::string err = save_json_file_atomically(*stats_file_, stats_.to_json(sim_t_ns_.load()));
@@ -357,6 +364,7 @@ class PlantDaemon {
       plant_.step(interlock_.torque());
       const model::AxisState& x = plant_.true_state();
       report(interlock_.check_end_stops(x.q, x.qd));
+      report(interlock_.check_envelope(x.qd));
     }
     stats_.add_step();
     const model::AxisState& x = plant_.true_state();
@@ -385,7 +393,8 @@ class PlantDaemon {
       while (!(answered && mirror_answered) && !shutdown_.stop_requested()) {
         waitset_.wait(std::chrono::milliseconds(200));
         command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
-          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq != k) return;
+          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || !command_voice_.accept(info) || c.seq != k)
+            return;
           ++commands_;
           record_latency(k, c.seq, info);
           if (valid(c)) apply(c);
@@ -461,7 +470,8 @@ class PlantDaemon {
       bool answered = false;
       for (;;) {
         command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
-          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || c.seq > k) return;
+          if (c.mount_id == nullptr || opts_.mount_id != c.mount_id || !command_voice_.accept(info) || c.seq > k)
+            return;
           ++commands_;
           record_latency(k, c.seq, info);
           if (!valid(c) || c.seq < applied_seq) return;
@@ -528,6 +538,7 @@ class PlantDaemon {
   dds::Writer<lmt_SimClock> clock_writer_;
   dds::Listener command_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_AxisCommand> command_reader_;
+  service::StreamVoice command_voice_;  ///< only the mount's own controller drives it
   mirror::MirrorDrive mirror_;
   dds::Writer<lmt_MirrorState> mirror_writer_;
   dds::Reader<lmt_MirrorCommand> mirror_reader_;

@@ -16,6 +16,7 @@
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/events.hpp"
+#include "service/one_voice.hpp"
 #include "sim/simulation.hpp"
 #include "supervisor/axis_supervisor.hpp"
 
@@ -24,10 +25,15 @@ namespace sv = lmt::supervisor;
 
 namespace {
 
+/// A stream's writer silent this long has gone (the liveliness lease): the next one is followed.
+constexpr std::int64_t kVoiceTakeoverNs = 500'000'000;
+/// The control loop's wait ends within 100 ms; one this long is a stall of this process.
+constexpr std::int64_t kOwnStallNs = 400'000'000;
+
 static_assert(static_cast<int>(sv::Mode::idle) == lmt_MODE_IDLE && static_cast<int>(sv::Mode::fault) == lmt_MODE_FAULT,
               "supervisor::Mode follows idl ControllerMode");
 static_assert(static_cast<int>(sv::FaultCode::none) == lmt_FAULT_NONE &&
-                  static_cast<int>(sv::FaultCode::stall) == lmt_FAULT_STALL,
+                  static_cast<int>(sv::FaultCode::overaccel) == lmt_FAULT_OVERACCEL,
               "supervisor::FaultCode follows idl FaultCode");
 static_assert(static_cast<int>(sv::Severity::error) == lmt_EVENT_ERROR, "supervisor::Severity follows idl");
 
@@ -65,6 +71,8 @@ class AxisControllerDaemon : public sv::Outputs {
         state_reader_(bus_.participant, bus_.axis_state, dds::qos::axis_state(bus_.realtime), &state_listener_),
         command_writer_(bus_.participant, bus_.axis_command, dds::qos::axis_command_writer()),
         ref_reader_(bus_.participant, bus_.track_reference, dds::qos::track_reference()),
+        state_voice_("AxisState", state_reader_.handle(), kVoiceTakeoverNs, events_),
+        ref_voice_("TrackReference", ref_reader_.handle(), kVoiceTakeoverNs, events_),
         status_writer_(bus_.participant, bus_.controller_status, dds::qos::status()),
         commands_(bus_, "lmt-axis-controller", o.mount_id, clock_),
         supervisor_(sim::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),
@@ -95,20 +103,26 @@ class AxisControllerDaemon : public sv::Outputs {
                  opts_.mode, supervisor_.bank().active(), scenario_ ? ", scenario " + scenario_->name : std::string());
     std::vector<sv::Measured> pending;
     while (!shutdown_.stop_requested()) {
+      const std::int64_t before_ns = Clock::monotonic_ns();
       waitset_.wait(std::chrono::milliseconds(100));
+      // Far longer than the wait's timeout: this process was held.
+      if (const std::int64_t now_ns = Clock::monotonic_ns(); now_ns - before_ns > kOwnStallNs)
+        supervisor_.own_stall(static_cast<double>(now_ns - before_ns) * 1e-9, now_ns);
+      events_.flush();
       // A track is judged against sim time (begun before this controller started?), so outside
       // a scenario references wait in the reader until the first AxisState has told the time.
       if (scenario_ || seen_state_) take_references();
       commands_.poll();
-      state_reader_.take_each([&](const lmt_AxisState& s) {
-        if (s.mount_id != nullptr && opts_.mount_id == s.mount_id) pending.push_back(measured(s));
+      state_reader_.take_each_with_info([&](const lmt_AxisState& s, const dds_sample_info_t& info) {
+        if (s.mount_id != nullptr && opts_.mount_id == s.mount_id && state_voice_.accept(info))
+          pending.push_back(measured(s));
       });
       // Lockstep answers every state in order; realtime answers only the newest (older answers
       // would be stale by the time they arrive).
       if (!lockstep_ && pending.size() > 1) pending.erase(pending.begin(), pending.end() - 1);
       for (const auto& s : pending) answer(s);
       pending.clear();
-      supervisor_.plant_liveliness(plant_alive_.load());
+      supervisor_.plant_liveliness(plant_alive_.load(), Clock::monotonic_ns());
     }
     status(supervisor_.status());
     lmt_AxisCommand key{};
@@ -164,8 +178,8 @@ class AxisControllerDaemon : public sv::Outputs {
   }
 
   void take_references() {
-    ref_reader_.take_each([this](const lmt_TrackReference& r) {
-      if (r.mount_id == nullptr || opts_.mount_id != r.mount_id) return;
+    ref_reader_.take_each_with_info([this](const lmt_TrackReference& r, const dds_sample_info_t& info) {
+      if (r.mount_id == nullptr || opts_.mount_id != r.mount_id || !ref_voice_.accept(info)) return;
       sv::TrackSample t;
       t.track_id = r.track_id;
       t.seq = r.seq;
@@ -242,6 +256,7 @@ class AxisControllerDaemon : public sv::Outputs {
   dds::Reader<lmt_AxisState> state_reader_;
   dds::Writer<lmt_AxisCommand> command_writer_;
   dds::Reader<lmt_TrackReference> ref_reader_;
+  service::StreamVoice state_voice_, ref_voice_;  ///< one plant, one ephemeris: a second is never believed
   dds::Writer<lmt_ControllerStatus> status_writer_;
   service::CommandPort commands_;
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris

@@ -1,6 +1,8 @@
 // libFuzzer over every parser of outside input: the JSON configuration files and scenarios,
 // every operator command's arguments (service/operator_args: what lmt-axis-controller and
-// lmt-ephemeris parse; `gains` also applied to a controller bank), and command lines. The first
+// lmt-ephemeris parse; `gains` also applied to a controller bank), command lines, the
+// TrackReference checker (tracking::PlausibleReference) and the operator command desk's bounds
+// (supervisor::CommandDesk: id, size and duplicate checks before any parsing). The first
 // byte picks the target, the rest is its input. What must hold: bad input is a ConfigError (a
 // message naming the field), never another exception, a crash or undefined behaviour (ASan +
 // UBSan); a rejected `gains` changes nothing, and an accepted command's values lie inside the
@@ -10,6 +12,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -19,6 +22,8 @@
 #include "model/params.hpp"
 #include "service/operator_args.hpp"
 #include "sim/scenario.hpp"
+#include "supervisor/command_desk.hpp"
+#include "tracking/plausible.hpp"
 #include "util/cli.hpp"
 #include "util/config.hpp"
 
@@ -109,15 +114,103 @@ void command_line(const std::string& text) {
   (void)cli.one_of("mode", {"realtime", "lockstep"}, "realtime");
 }
 
+/// Reads a T from the input at `at`, if there is one.
+template <class T>
+bool take(const std::string& text, std::size_t& at, T& out) {
+  if (at + sizeof(T) > text.size()) return false;
+  std::memcpy(&out, text.data() + at, sizeof(T));
+  at += sizeof(T);
+  return true;
+}
+
+/// TrackReference samples, each: a step of seq (u16), a t_ns offset (i32 ms from the seq's
+/// instant), a flag byte (bit 0: a new track id from the next u64), then q, qd, qdd as 6 doubles.
+/// What must hold: every accepted sample is finite and within v_max and a_max; an accepted
+/// sample of the same track after the previous one lies within the jerk-limited bound.
+void track_references(const std::string& text) {
+  const model::MountLimits limits;
+  tracking::PlausibleReference p(limits, 0.1);
+  constexpr TimeNs kNow = 1'800'000'000'000'000'000;
+  tracking::ReferenceSample s;
+  s.track_id = kNow;
+  std::size_t at = 0;
+  for (;;) {
+    std::uint16_t dk = 0;
+    std::int32_t dt_ms = 0;
+    std::uint8_t flags = 0;
+    if (!take(text, at, dk) || !take(text, at, dt_ms) || !take(text, at, flags)) return;
+    tracking::ReferenceSample n = s;
+    if (flags & 1) {
+      if (!take(text, at, n.track_id)) return;
+      n.seq = 0;
+    }
+    n.seq += dk;
+    n.t_ns = static_cast<TimeNs>(n.track_id) + static_cast<TimeNs>(n.seq % 100000) * 100'000'000 +
+             static_cast<TimeNs>(dt_ms) * 1'000'000;
+    double v[6];
+    for (double& x : v)
+      if (!take(text, at, x)) return;
+    n.q = {v[0], v[1]};
+    n.qd = {v[2], v[3]};
+    n.qdd = {v[4], v[5]};
+    const auto before = p.previous();
+    if (p.check(n, kNow)) continue;
+    if (!(n.q.allFinite() && n.qd.allFinite() && n.qdd.allFinite())) finding("TrackReference", "accepted not finite");
+    for (int i = 0; i < 2; ++i)
+      if (std::abs(n.qd[i]) > limits.v_max_deg_s[i] * 3.1415926535897932 / 180 ||
+          std::abs(n.qdd[i]) > limits.a_max_deg_s2[i] * 3.1415926535897932 / 180)
+        finding("TrackReference", "an accepted sample beyond v_max or a_max");
+    if (before && before->track_id == n.track_id && n.seq > before->seq) {
+      const double dt = static_cast<double>(n.seq - before->seq) * 0.1;
+      for (int i = 0; i < 2; ++i)
+        if (std::abs(n.qdd[i] - before->qdd[i]) >
+            limits.j_max_deg_s3[i] * 3.1415926535897932 / 180 * dt + tracking::PlausibleReference::kTolerance)
+          finding("TrackReference", "an accepted sample beyond the jerk bound");
+    }
+    s = n;
+  }
+}
+
+/// Operator commands as the desk receives them: id, name and args split at the first two NULs.
+/// What must hold: too long an id or args is refused before its handler (or the JSON parser)
+/// sees it; every owned command gets exactly one final answer.
+void command_desk(const std::string& text) {
+  std::vector<supervisor::Ack> acks;
+  supervisor::CommandDesk desk([&](const supervisor::Ack& a) { acks.push_back(a); });
+  std::size_t handled = 0;
+  desk.own("stop", [&](const Json&) { ++handled; });
+  const std::size_t a = text.find('\0'), b = a == std::string::npos ? a : text.find('\0', a + 1);
+  std::string id = text.substr(0, a), name = a == std::string::npos ? "stop" : text.substr(a + 1, b - a - 1),
+              args = b == std::string::npos ? "" : text.substr(b + 1);
+  if (name.empty()) name = "stop";
+  // Sizes past the bounds without a huge input: a byte of the id repeats it.
+  if (!id.empty() && static_cast<unsigned char>(id[0]) % 4 == 0) id = std::string(300, id[0]);
+  if (!args.empty() && static_cast<unsigned char>(args[0]) % 4 == 0) args += std::string(70 * 1024, ' ');
+  desk.handle(id, name, args);
+  desk.handle(id, name, args);  // the same id again: a duplicate
+  if (!desk.owns(name)) {
+    if (!acks.empty()) finding("command desk", "a command it does not own was answered");
+    return;
+  }
+  const bool too_big = id.empty() || id.size() > supervisor::CommandDesk::kMaxIdBytes ||
+                       args.size() > supervisor::CommandDesk::kMaxArgsBytes;
+  if (too_big && handled != 0) finding("command desk", "an oversized command reached its handler");
+  if (handled > 1) finding("command desk", "a duplicate id was handled twice");
+  std::size_t finals = 0;
+  for (const auto& x : acks)
+    finals += x.state != supervisor::AckState::accepted && x.state != supervisor::AckState::in_progress;
+  if (finals != 2) finding("command desk", "not exactly one final answer per command");
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
-  const int target = data[0] % 9;
+  const int target = data[0] % 11;
   const std::string text(reinterpret_cast<const char*>(data + 1), size - 1);
   static const char* names[] = {"telescope.json", "controllers.json", "scenario", "mirror.json",
                                 "site.json",      "gains command",    "command line", "limits",
-                                "operator command"};
+                                "operator command", "TrackReference", "command desk"};
   try {
     if (target == 6) {
       command_line(text);
@@ -125,6 +218,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     if (target == 8) {
       operator_command(text);
+      return 0;
+    }
+    if (target == 9) {
+      track_references(text);
+      return 0;
+    }
+    if (target == 10) {
+      command_desk(text);
       return 0;
     }
     const Json j = parse_json_text(text, "fuzz input");

@@ -16,6 +16,7 @@
 #include "model/mount_model.hpp"
 #include "model/rk4.hpp"
 #include "model/trig.hpp"
+#include "plant/interlock.hpp"
 #include "plant/plant.hpp"
 
 using namespace lmt;
@@ -950,5 +951,112 @@ TEST(MountPlantDelay, OneStepOfDelayAppliesThePreviousCommandBitForBit) {
     prev = u;
     ASSERT_EQ(a.true_state().q, b.true_state().q) << k;
     ASSERT_EQ(a.true_state().qd, b.true_state().qd) << k;
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The drive's envelope (plant/interlock): whatever the command says.
+
+namespace {
+
+constexpr double kDegRad = std::numbers::pi / 180.0;
+
+Interlock armed_interlock(const model::MountLimits& lim, double h) {
+  Interlock il(false);
+  il.set_envelope(Envelope::from_limits(lim, h));
+  return il;
+}
+
+}  // namespace
+
+TEST(InterlockEnvelope, AProfileWithinTheLimitsNeverTrips) {
+  const model::MountLimits lim;
+  const double h = 0.001;
+  Interlock il = armed_interlock(lim, h);
+  ASSERT_FALSE(il.apply({{1, 1}, true, false, false}));
+  // Up to v_max at a_max, cruise, then down at a_max: what the slew planner asks at most.
+  const Eigen::Vector2d v = lim.v_max_deg_s * kDegRad, a = lim.a_max_deg_s2 * kDegRad;
+  const double t_ramp = v[0] / a[0];
+  for (double t = 0; t < 3 * t_ramp; t += h) {
+    const double s = t < t_ramp ? t / t_ramp : t < 2 * t_ramp ? 1.0 : 3 - t / t_ramp;
+    const auto e = il.check_envelope(v * s);
+    ASSERT_FALSE(e) << "t = " << t << ": " << e->text;
+  }
+  EXPECT_FALSE(il.fault().latched());
+  EXPECT_FALSE(il.braked());
+}
+
+TEST(InterlockEnvelope, OverspeedTripsBrakesAndLatchesWithItsCode) {
+  const model::MountLimits lim;
+  Interlock il = armed_interlock(lim, 0.001);
+  ASSERT_FALSE(il.apply({{1, 1}, true, false, false}));
+  const double trip = lim.v_max_deg_s[1] * kDegRad * (1 + Envelope::kOverspeedMargin);
+  EXPECT_FALSE(il.check_envelope({0, 0.999 * trip}));
+  const auto e = il.check_envelope({0, 1.001 * trip});
+  ASSERT_TRUE(e);
+  EXPECT_EQ(e->code, "overspeed");
+  EXPECT_EQ(il.fault().code, supervisor::FaultCode::overspeed);
+  EXPECT_NE(il.fault().reason.find("altitude"), std::string::npos) << il.fault().reason;
+  EXPECT_TRUE(il.braked());
+  EXPECT_EQ(il.torque(), Eigen::Vector2d::Zero());
+  // Commands without clear_fault do not release it; a re-armed one does.
+  EXPECT_FALSE(il.apply({{1, 1}, true, false, false}));
+  EXPECT_TRUE(il.braked());
+  EXPECT_FALSE(il.apply({{1, 1}, true, true, false}));
+  EXPECT_FALSE(il.braked());
+  EXPECT_FALSE(il.fault().latched());
+}
+
+TEST(InterlockEnvelope, NotAFiniteVelocityTripsOverspeed) {
+  Interlock il = armed_interlock({}, 0.001);
+  ASSERT_FALSE(il.apply({{1, 1}, true, false, false}));
+  const auto e = il.check_envelope({std::numeric_limits<double>::quiet_NaN(), 0});
+  ASSERT_TRUE(e);
+  EXPECT_EQ(il.fault().code, supervisor::FaultCode::overspeed);
+}
+
+TEST(InterlockEnvelope, TorqueIsClampedToUmaxWhateverTheCommand) {
+  const model::MountLimits lim;
+  Interlock il = armed_interlock(lim, 0.001);
+  il.apply({{1e6, -1e6}, true, false, false});
+  EXPECT_EQ(il.torque(), Eigen::Vector2d(lim.u_max[0], -lim.u_max[1]));
+  Interlock free(false);  // no envelope: the paper's experiment, the controller's torque as it is
+  free.apply({{1e6, -1e6}, true, false, false});
+  EXPECT_EQ(free.torque(), Eigen::Vector2d(1e6, -1e6));
+}
+
+// The hostile case of issue 13: u_max on the azimuth axis from rest, each step. The azimuth axis
+// reaches v_max within a few ms at u_max; the drive trips on its acceleration envelope at once,
+// before the overspeed trip.
+TEST(InterlockEnvelope, FullTorqueFromRestTripsOnAccelerationBeforeVmax) {
+  const model::MountLimits lim;
+  const double h = 0.001;
+  MountPlant plant(kTable1, PlantConfig{}, state(0, 0.7, 0, 0));
+  Interlock il = armed_interlock(lim, h);
+  std::optional<InterlockEvent> e;
+  double max_v = 0;
+  for (int k = 0; k < 5000 && !e; ++k) {
+    il.apply({{lim.u_max[0], plant.model().gravity(plant.true_state().q)[1]}, true, true, false});
+    if (il.braked()) break;
+    plant.step(il.torque());
+    max_v = std::max(max_v, std::abs(plant.true_state().qd[0]));
+    e = il.check_envelope(plant.true_state().qd);
+  }
+  ASSERT_TRUE(e) << "no trip; max |qd1| " << max_v / kDegRad << " deg/s";
+  EXPECT_EQ(e->code, "overaccel");
+  EXPECT_EQ(il.fault().code, supervisor::FaultCode::overaccel);
+  EXPECT_LT(max_v, lim.v_max_deg_s[0] * kDegRad * (1 + Envelope::kOverspeedMargin));
+  EXPECT_TRUE(il.braked());
+}
+
+TEST(InterlockEnvelope, AccelerationJustAboveTheEnvelopeTripsJustBelowDoesNot) {
+  const model::MountLimits lim;
+  const double h = 0.001, a_trip = lim.a_max_deg_s2[0] * kDegRad * Envelope::kAccelFactor;
+  for (const double f : {0.98, 1.02}) {
+    Interlock il = armed_interlock(lim, h);
+    il.apply({{1, 1}, true, false, false});
+    std::optional<InterlockEvent> e;
+    for (int k = 0; k < 200 && !e; ++k) e = il.check_envelope({f * a_trip * k * h, 0});
+    EXPECT_EQ(e.has_value(), f > 1) << f;
   }
 }

@@ -519,3 +519,116 @@ TEST(SupervisorProperty, RandomCommandSequencesStayInsideTheLimits) {
     for (const auto& [id, n] : finals) EXPECT_EQ(n, 1) << id << " seed " << seed;
   }
 }
+
+// ---- implausible references (issue 13) --------------------------------------------------------
+
+namespace {
+/// A tracking rig: on track (constant rates) at 8 s; samples to 30 s fed.
+struct TrackingRig : Rig {
+  TrackingRig() {
+    step();
+    new_track();
+    feed_track(31, 40.5, 0.004, 0.002, 0, 30);
+    run(8.0);
+  }
+  TrackSample sample(std::uint64_t seq, double daz_deg = 0) const {
+    TrackSample s;
+    s.track_id = track_id;
+    s.seq = seq;
+    const double t = static_cast<double>(seq) * 0.1;
+    s.t_ns = static_cast<TimeNs>(track_id) + seconds_to_ns(t);
+    s.q = {(31 + 0.004 * t + daz_deg) * kRad, (40.5 + 0.002 * t) * kRad};
+    s.qd = {0.004 * kRad, 0.002 * kRad};
+    s.target = "test star";
+    return s;
+  }
+  int count(const std::string& code) const {
+    int n = 0;
+    for (const auto& e : events) n += e.code == code;
+    return n;
+  }
+};
+}  // namespace
+
+TEST(SupervisorReference, ASpikeIsRefusedWithOneEventAndTheTrackGoesOn) {
+  for (const double spike_deg : {3.0, 90.0}) {
+    TrackingRig rig;
+    ASSERT_EQ(rig.sup.state(), State::tracking) << spike_deg;
+    rig.sup.reference(rig.sample(301, spike_deg));  // the next sample, +3 deg (+90 deg) in azimuth
+    EXPECT_EQ(rig.count("reference_refused"), 1) << spike_deg;
+    for (std::uint64_t k = 302; k <= 400; ++k) rig.sup.reference(rig.sample(k));  // the real ones go on
+    EXPECT_EQ(rig.count("reference_refused"), 1);
+    double max_err = 0, max_v = 0;
+    for (int k = 0; k < 25000; ++k) {  // through the refused sample's instant (30.1 s) to 33 s
+      rig.step();
+      max_err = std::max(max_err, rig.sup.status().err_arcsec.cwiseAbs().maxCoeff());
+      max_v = std::max(max_v, rig.plant.true_state().qd.cwiseAbs().maxCoeff());
+    }
+    EXPECT_EQ(rig.sup.state(), State::tracking) << rig.events.back().code;
+    EXPECT_LT(max_err, 1.0) << "arcsec";
+    EXPECT_LT(max_v, 0.01 * kRad);
+  }
+}
+
+TEST(SupervisorReference, FarAheadSeqAndAHugeTrackIdAreRefusedAndTheTrackGoesOn) {
+  TrackingRig rig;
+  TrackSample far = rig.sample(301 + 100000);
+  rig.sup.reference(far);
+  TrackSample huge = rig.sample(301);
+  huge.track_id = std::numeric_limits<std::uint64_t>::max();
+  rig.sup.reference(huge);
+  EXPECT_EQ(rig.count("reference_refused"), 2);
+  for (std::uint64_t k = 301; k <= 400; ++k) rig.sup.reference(rig.sample(k));
+  EXPECT_EQ(rig.count("reference_refused"), 2);
+  rig.run(25.0);  // past the 30 s of the first samples: the real ones go on being followed
+  EXPECT_EQ(rig.sup.state(), State::tracking);
+  EXPECT_TRUE(rig.sup.status().on_target);
+  // A new, real track afterwards is followed.
+  rig.new_track();
+  rig.feed_track(31.2, 40.6, 0.004, 0.002, 0, 30);
+  rig.run(8.0);
+  EXPECT_EQ(rig.sup.state(), State::tracking);
+  EXPECT_EQ(rig.sup.track().id(), rig.track_id);
+}
+
+TEST(SupervisorReference, AnUnfollowableTrackStopsTheMountWithAnEventAndIsNotShownTracking) {
+  TrackingRig rig;
+  for (std::uint64_t k = 301; k < 301 + AxisSupervisor::kMaxRefusedInARow; ++k) rig.sup.reference(rig.sample(k, 3.0));
+  EXPECT_EQ(rig.count("reference_refused"), static_cast<int>(AxisSupervisor::kMaxRefusedInARow));
+  EXPECT_EQ(rig.count("track_unfollowable"), 1);
+  EXPECT_EQ(rig.sup.mode(), Mode::slewing);  // stopping
+  rig.run(5.0);
+  EXPECT_EQ(rig.sup.mode(), Mode::holding);
+  EXPECT_LT(rig.plant.true_state().qd.cwiseAbs().maxCoeff(), 1e-5);
+  rig.sup.reference(rig.sample(320));  // the track's further samples are not followed
+  rig.run(1.0);
+  EXPECT_EQ(rig.sup.mode(), Mode::holding);
+}
+
+TEST(SupervisorReference, SamplesResumingAheadOfNowAreNotShownAsTracking) {
+  TrackingRig rig;
+  // A gap: the stream resumes 20 s ahead (within the seq bound), while now is 8 s.
+  for (std::uint64_t k = 500; k <= 600; ++k) rig.sup.reference(rig.sample(k));
+  rig.run(23.0);  // the held samples were dropped for the ones at 50 s: nothing covers now
+  EXPECT_NE(rig.sup.mode(), Mode::tracking);
+  EXPECT_TRUE(rig.has_event("reference_lost"));
+  rig.run(22.0);  // then they cover now: acquired again
+  EXPECT_EQ(rig.sup.mode(), Mode::tracking);
+}
+
+TEST(SupervisorBlame, AfterItsOwnStallTheControllerBlamesItselfNotThePlant) {
+  Rig rig;
+  rig.sup.plant_liveliness(1, 0);
+  rig.sup.own_stall(3.0, 1'000'000'000);
+  rig.sup.plant_liveliness(0, 1'100'000'000);  // the lease lapsed as seen from the stalled controller
+  rig.sup.plant_liveliness(1, 1'200'000'000);
+  EXPECT_TRUE(rig.has_event("controller_stalled"));
+  EXPECT_FALSE(rig.has_event("plant_lost"));
+  EXPECT_FALSE(rig.has_event("plant_back"));
+  // A plant still not alive after the grace is lost.
+  rig.sup.own_stall(3.0, 10'000'000'000);
+  rig.sup.plant_liveliness(0, 10'100'000'000);
+  EXPECT_FALSE(rig.has_event("plant_lost"));
+  rig.sup.plant_liveliness(0, 10'000'000'000 + seconds_to_ns(AxisSupervisor::kOwnStallGrace_s) + 1);
+  EXPECT_TRUE(rig.has_event("plant_lost"));
+}

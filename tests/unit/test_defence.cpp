@@ -1,0 +1,224 @@
+// Defence in depth (issue 13) without transport: one voice per stream (service::OneVoice), Events
+// that stay useful under a flood (service::EventCoalescer), the plausible reference
+// (tracking::PlausibleReference) and bounded quotes of outside input.
+#include <gtest/gtest.h>
+
+#include <limits>
+#include <numbers>
+#include <random>
+
+#include "service/events.hpp"
+#include "service/one_voice.hpp"
+#include "tracking/plausible.hpp"
+#include "util/log.hpp"
+
+using namespace lmt;
+
+namespace {
+constexpr double kRad = std::numbers::pi / 180.0;
+constexpr std::int64_t kMs = 1'000'000;
+}  // namespace
+
+// ---- one voice ---------------------------------------------------------------------------------
+
+TEST(OneVoice, TheFirstWriterIsFollowedASecondIsRefusedAndReportedOnce) {
+  service::OneVoice v(500 * kMs);
+  EXPECT_EQ(v.judge(11, 0), service::OneVoice::Verdict::adopt);
+  EXPECT_EQ(v.previous(), 0u);
+  for (int k = 1; k < 2000; ++k) {  // both at 1 kHz: the voice's samples followed, the other's never
+    EXPECT_EQ(v.judge(11, k * kMs), service::OneVoice::Verdict::follow);
+    EXPECT_EQ(v.judge(22, k * kMs), k == 1 ? service::OneVoice::Verdict::refuse_new : service::OneVoice::Verdict::refuse);
+  }
+  EXPECT_EQ(v.voice(), 11u);
+  EXPECT_EQ(v.refused(), 1999u);
+}
+
+TEST(OneVoice, ASilentVoiceHasGoneTheNextWriterIsFollowed) {
+  service::OneVoice v(500 * kMs);
+  v.judge(11, 0);
+  EXPECT_EQ(v.judge(22, 499 * kMs), service::OneVoice::Verdict::refuse_new);  // 11 spoke 499 ms ago
+  EXPECT_EQ(v.judge(22, 1001 * kMs), service::OneVoice::Verdict::adopt);       // 11 silent for 1 s: gone
+  EXPECT_EQ(v.previous(), 11u);
+  EXPECT_EQ(v.judge(11, 1002 * kMs), service::OneVoice::Verdict::refuse_new);  // the old one back: refused
+  EXPECT_EQ(v.judge(22, 1003 * kMs), service::OneVoice::Verdict::follow);
+}
+
+TEST(OneVoice, ManyWritersAreRefusedWithBoundedMemoryAndBoundedReports) {
+  service::OneVoice v(500 * kMs);
+  v.judge(1, 0);
+  int reports = 0;
+  for (std::uint64_t w = 2; w < 10'000; ++w) {
+    v.judge(1, static_cast<std::int64_t>(w));
+    reports += v.judge(w, static_cast<std::int64_t>(w)) == service::OneVoice::Verdict::refuse_new;
+  }
+  EXPECT_EQ(reports, static_cast<int>(service::OneVoice::kMaxRemembered) + 1);  // each remembered one, then once
+  EXPECT_EQ(v.voice(), 1u);
+}
+
+// ---- Events under a flood ---------------------------------------------------------------------
+
+TEST(EventCoalescer, AFloodIsTheFirstFewThenOneSummaryWithTheCount) {
+  service::EventCoalescer c;
+  int published = 0;
+  std::vector<service::EventCoalescer::Summary> summaries;
+  // 13305 plant_restarted in 40 s (the issue's second plant), with the flush every 100 ms.
+  const int n = 13305;
+  for (int k = 0; k < n; ++k) {
+    const std::int64_t t = static_cast<std::int64_t>(k) * 40'000 * kMs / n;
+    published += c.offer("plant_restarted", 1, "restarted at step " + std::to_string(k), t);
+    if (k % 33 == 0)
+      for (auto& s : c.flush(t)) summaries.push_back(s);
+  }
+  for (auto& s : c.flush(40'000 * kMs + 5'001 * kMs)) summaries.push_back(s);
+  EXPECT_EQ(published, service::EventCoalescer::kBurstFree);
+  ASSERT_EQ(summaries.size(), 1u);
+  EXPECT_EQ(summaries[0].code, "plant_restarted");
+  EXPECT_NE(summaries[0].text.find("x13305 in 40.0 s"), std::string::npos) << summaries[0].text;
+  EXPECT_NE(summaries[0].text.find("restarted at step 13304"), std::string::npos) << summaries[0].text;  // the last
+  // After the burst, the next one is published again as it comes.
+  EXPECT_TRUE(c.offer("plant_restarted", 1, "again", 50'000 * kMs));
+}
+
+TEST(EventCoalescer, CodesAreIndependentAndAFewRepeatsAreAllPublished) {
+  service::EventCoalescer c;
+  for (int k = 0; k < service::EventCoalescer::kBurstFree; ++k) {
+    EXPECT_TRUE(c.offer("recovered", 1, "r", k * 1000 * kMs));
+    EXPECT_TRUE(c.offer("stall_fault", 2, "s", k * 1000 * kMs));
+  }
+  EXPECT_TRUE(c.flush(100'000 * kMs).empty());  // nothing held back: no summary
+}
+
+TEST(EventCoalescer, ALongBurstIsSummarisedAtLeastEveryMaxBurst) {
+  service::EventCoalescer c;
+  int summaries = 0;
+  for (std::int64_t t = 0; t < 300'000 * kMs; t += 100 * kMs) {
+    c.offer("x", 0, "x", t);
+    summaries += static_cast<int>(c.flush(t).size());
+  }
+  EXPECT_GE(summaries, 4);  // 300 s of a continuous burst: one each 60 s, not none
+  EXPECT_LE(summaries, 5);
+}
+
+TEST(Bounded, QuotesAtMostThePrefixAndSaysHowLongTheWholeWas) {
+  const std::string big(1 << 20, 'x');
+  const std::string b = bounded(big, 200);
+  EXPECT_LT(b.size(), 260u);
+  EXPECT_NE(b.find("1048576 bytes"), std::string::npos);
+  EXPECT_EQ(bounded("short"), "short");
+}
+
+// ---- the plausible reference ------------------------------------------------------------------
+
+namespace {
+constexpr TimeNs kNow = 1'800'000'000'000'000'000;
+
+/// A star-like track: constant acceleration from (az, alt) at the rates given, from now.
+tracking::ReferenceSample star(std::uint64_t seq, std::uint64_t id = kNow) {
+  const double t = static_cast<double>(seq) * 0.1;
+  tracking::ReferenceSample s;
+  s.track_id = id;
+  s.seq = seq;
+  s.t_ns = static_cast<TimeNs>(id) + static_cast<TimeNs>(seq) * 100'000'000;
+  const Eigen::Vector2d q0(120 * kRad, 40 * kRad), v(0.004 * kRad, -0.003 * kRad), a(1e-7 * kRad, 2e-7 * kRad);
+  s.q = q0 + v * t + 0.5 * a * t * t;
+  s.qd = v + a * t;
+  s.qdd = a;
+  return s;
+}
+}  // namespace
+
+TEST(PlausibleReference, AStarTrackIsAcceptedAllTheWay) {
+  tracking::PlausibleReference p({}, 0.1);
+  for (std::uint64_t k = 0; k < 36000; ++k) {  // an hour, each sample 20 s ahead of now
+    const TimeNs now = star(k).t_ns - 20 * kNsPerSecond;
+    ASSERT_FALSE(p.check(star(k), now)) << k << ": " << *p.check(star(k), now);
+  }
+}
+
+TEST(PlausibleReference, AJerkLimitedProfileAtTheLimitsIsAcceptedBeyondThemRefused) {
+  // A bang-bang jerk at j_max on the azimuth axis: the largest change the profile allows.
+  const model::MountLimits lim;
+  tracking::PlausibleReference p(lim, 0.1);
+  const double j = lim.j_max_deg_s3[0] * kRad;
+  tracking::ReferenceSample s = star(0);
+  s.qd.setZero();
+  s.qdd.setZero();
+  ASSERT_FALSE(p.check(s, kNow));
+  for (int k = 1; k <= 2; ++k) {  // jerk +j for 0.2 s (a reaches 1.6 deg/s^2 < a_max)
+    const double dt = 0.1;
+    tracking::ReferenceSample n = s;
+    n.seq = s.seq + 1;
+    n.t_ns = s.t_ns + 100'000'000;
+    n.q[0] = s.q[0] + s.qd[0] * dt + 0.5 * s.qdd[0] * dt * dt + j * dt * dt * dt / 6;
+    n.qd[0] = s.qd[0] + s.qdd[0] * dt + 0.5 * j * dt * dt;
+    n.qdd[0] = s.qdd[0] + j * dt;
+    ASSERT_FALSE(p.check(n, kNow)) << k << ": " << *p.check(n, kNow);
+    s = n;
+  }
+  tracking::ReferenceSample bad = s;  // twice the jerk bound in acceleration
+  bad.seq = s.seq + 1;
+  bad.t_ns = s.t_ns + 100'000'000;
+  bad.q[0] = s.q[0] + s.qd[0] * 0.1 + 0.5 * s.qdd[0] * 0.01;
+  bad.qd[0] = s.qd[0] + s.qdd[0] * 0.1;
+  bad.qdd[0] = s.qdd[0] + 2.5 * j * 0.1;
+  const auto why = p.check(bad, kNow);
+  ASSERT_TRUE(why);
+  EXPECT_NE(why->find("qdd[0]"), std::string::npos) << *why;
+}
+
+TEST(PlausibleReference, EachHostileSampleIsRefusedNamingTheFieldAndTheRealOnesGoOn) {
+  tracking::PlausibleReference p({}, 0.1);
+  for (std::uint64_t k = 0; k <= 100; ++k) ASSERT_FALSE(p.check(star(k), kNow));
+  const auto refused = [&](tracking::ReferenceSample s, const std::string& needle) {
+    const auto why = p.check(s, kNow);
+    ASSERT_TRUE(why) << needle;
+    EXPECT_NE(why->find(needle), std::string::npos) << *why;
+  };
+  auto s = star(101);
+  s.q[0] += 3 * kRad;
+  refused(s, "q[0]");
+  s = star(101);
+  s.q[0] += 90 * kRad;
+  refused(s, "q[0]");
+  refused(star(101 + 100000), "seq");
+  s = star(101);
+  s.t_ns += 5'000'000'000;
+  refused(s, "t_ns");
+  s = star(101);
+  s.track_id = std::numeric_limits<std::uint64_t>::max();
+  refused(s, "track_id");
+  s = star(101);
+  s.qd[1] = 6 * kRad;
+  refused(s, "v_max");
+  s = star(101);
+  s.qdd[0] = std::numeric_limits<double>::quiet_NaN();
+  refused(s, "not finite");
+  auto ahead = star(0, kNow + 1000'000'000'000);  // a new track starting 1000 s from now
+  refused(ahead, "ahead of now");
+  // None of them changed what the next real sample is judged against.
+  for (std::uint64_t k = 101; k <= 200; ++k) ASSERT_FALSE(p.check(star(k), kNow)) << k;
+  // A new track (a later id, near now) is accepted; the older track's samples then are not judged.
+  EXPECT_FALSE(p.check(star(0, kNow + 60'000'000'000), kNow + 60'000'000'000));
+  EXPECT_FALSE(p.check(star(201), kNow + 60'000'000'000));
+}
+
+TEST(PlausibleReference, RandomSamplesNeverCrashAndEveryAcceptedOneIsWithinTheLimits) {
+  const model::MountLimits lim;
+  tracking::PlausibleReference p(lim, 0.1);
+  std::mt19937_64 rng(13);
+  std::uniform_real_distribution<double> u(-1, 1);
+  tracking::ReferenceSample s = star(0);
+  for (int k = 0; k < 100000; ++k) {
+    tracking::ReferenceSample n = s;
+    n.seq = s.seq + (rng() % 3);
+    n.t_ns = s.t_ns + static_cast<TimeNs>(n.seq - s.seq) * 100'000'000 + (rng() % 4 == 0 ? 3'000'000 : 0);
+    n.q += Eigen::Vector2d(u(rng), u(rng)) * 1e-4;
+    n.qd += Eigen::Vector2d(u(rng), u(rng)) * 1e-3;
+    n.qdd += Eigen::Vector2d(u(rng), u(rng)) * 1e-2;
+    if (!p.check(n, kNow)) {
+      EXPECT_LE(n.qd.cwiseAbs().maxCoeff(), lim.v_max_deg_s.maxCoeff() * kRad);
+      EXPECT_LE(n.qdd.cwiseAbs().maxCoeff(), lim.a_max_deg_s2.maxCoeff() * kRad);
+      s = n;
+    }
+  }
+}
