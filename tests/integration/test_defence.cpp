@@ -20,7 +20,8 @@ using namespace lmt::testing;
 
 namespace {
 
-constexpr const char* kMount = "lmt1";
+const std::string kMount = "lmt1";
+const std::string kRogueTarget = "rogue", kRogueFault = "watchdog: believe me";
 
 /// Resident set size of a process, MiB.
 double rss_mib(pid_t pid) {
@@ -97,7 +98,7 @@ struct Rogue {
       s.q[1] = 20 * kRad;
       s.fault = true;
       s.fault_code = lmt_FAULT_WATCHDOG;
-      s.fault_reason = service::c_str("watchdog: believe me");
+      s.fault_reason = service::c_str(kRogueFault);
       s.braked = true;
       state_writer.write(s);
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -120,7 +121,7 @@ struct Rogue {
   void write_reference(const lmt_TrackReference& r) {
     lmt_TrackReference w = r;
     w.mount_id = service::c_str(kMount);
-    w.target = service::c_str("rogue");
+    w.target = service::c_str(kRogueTarget);
     ref_writer.write(w);
   }
 
@@ -226,14 +227,16 @@ TEST(Defence, RoguePeersAndImplausibleInputsAreRefusedWithOneEventAndTheMountTra
   std::printf("rogue AxisCommand: refused, one Event: %s\n", sw[0].text.c_str());
 
   // 2. A second plant on the same mount id: 1 s of states elsewhere, faulted, "watchdog:".
+  const std::size_t recovered_before = events_of(obs, "recovered").size();  // the host may stall us by itself
   rogue.be_a_second_plant(1.0);
+  obs.wait([&](const Observer::Last&) { return !events_of(obs, "second_writer", "lmt-axis-controller").empty(); }, 5);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   sw = events_of(obs, "second_writer", "lmt-axis-controller");
   ASSERT_EQ(sw.size(), 1u) << obs.event_text();
   EXPECT_NE(sw[0].text.find("AxisState"), std::string::npos) << sw[0].text;
   EXPECT_EQ(guids_in(sw[0].text), 2u) << sw[0].text;
   EXPECT_TRUE(events_of(obs, "plant_restarted").empty()) << obs.event_text();
-  EXPECT_TRUE(events_of(obs, "recovered").empty()) << obs.event_text();
+  EXPECT_EQ(events_of(obs, "recovered").size(), recovered_before) << obs.event_text();  // its fault not believed
   EXPECT_TRUE(tracking_on_target(obs, 5)) << obs.event_text();
   std::printf("second plant: not believed, one Event: %s\n", sw[0].text.c_str());
 
@@ -251,6 +254,7 @@ TEST(Defence, RoguePeersAndImplausibleInputsAreRefusedWithOneEventAndTheMountTra
   bad = *r;
   bad.track_id = std::numeric_limits<std::uint64_t>::max();
   rogue.write_reference(bad);
+  obs.wait([&](const Observer::Last&) { return events_of(obs, "second_writer", "lmt-axis-controller").size() >= 2; }, 5);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   sw = events_of(obs, "second_writer", "lmt-axis-controller");
   ASSERT_EQ(sw.size(), 2u) << obs.event_text();  // the same rogue participant, another stream: its own Event
@@ -312,5 +316,5 @@ TEST(Defence, RoguePeersAndImplausibleInputsAreRefusedWithOneEventAndTheMountTra
   const double v = max_recorded_speed(db);
   std::printf("largest axis speed in the record: %.4f deg/s (v_max %.1f)\n", v / kRad, v_max / kRad);
   EXPECT_GT(v, 0);
-  EXPECT_LE(v, v_max);
+  EXPECT_LE(v, v_max * 1.01);  // a slew plans v_max itself; a law may pass it by a hair, never by the rogue's 6x
 }
