@@ -52,11 +52,13 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 // ---- limits ---------------------------------------------------------------------------------
 
 TEST(Limits, ThePlantsHardEndStopBrakesAndLatchesAFault) {
-  // The plant alone, its altitude axis 0.1 deg inside the end-stop (soft limit 90 + margin 1)
-  // and moving outwards at 10 deg/s with no controller to stop it.
+  // The plant alone, its altitude axis 0.005 deg inside the end-stop (soft limit 90 + margin 1)
+  // and moving outwards at 5.5 deg/s (below the drive's overspeed trip, v_max + 20 %) with no
+  // controller to stop it: it reaches the stop in its first step, before the drive's
+  // acceleration envelope (which trips on an axis falling without torque) has a window.
   Stack st(150, "endstop");
   Observer obs(150);
-  const auto scenario = scenario_from(st, {100.0, 90.9}, {0.0, 10.0});
+  const auto scenario = scenario_from(st, {100.0, 90.995}, {0.0, 5.5});
   st.start("lmt-plant", {"--mode", "realtime", "--scenario", scenario.string()});
   ASSERT_TRUE(obs.wait_event("end_stop", 10)) << st.log("lmt-plant");
   // The state of the step the stop was reached in still moves; the next ones are braked at rest.
@@ -66,7 +68,7 @@ TEST(Limits, ThePlantsHardEndStopBrakesAndLatchesAFault) {
   std::printf("end-stop: altitude braked at %.4f deg (stop at 91 deg), event: %s\n", q2,
               obs.event("end_stop")->text.c_str());
   EXPECT_GE(q2, 91.0);
-  EXPECT_LT(q2, 91.0 + 10.0 * 0.002);  // within two 1 ms steps at 10 deg/s
+  EXPECT_LT(q2, 91.0 + 5.5 * 0.002);  // within two 1 ms steps at 5.5 deg/s
   EXPECT_EQ(l.qd[1], 0.0);
   EXPECT_NE(obs.event("end_stop")->text.find("altitude axis"), std::string::npos);
   // Braked and latched: a second later it has not moved.
@@ -290,7 +292,7 @@ TEST(Restarts, AKilledEphemerisResumesItsTrackFromItsStateFileAndTheMountNeverSt
 // tests/unit/test_supervisor.cpp); the track manager ends a track without duration at the
 // setting (test_track_manager).
 
-TEST(Inputs, ATrackReferenceWithNaNIsIgnoredWithAMessageAndStartsNothing) {
+TEST(Inputs, ATrackReferenceWithNaNIsRefusedWithAnEventAndStartsNothing) {
   Stack st(163, "nanref");
   Observer obs(163);
   start_realtime_stack(st);
@@ -307,8 +309,9 @@ TEST(Inputs, ATrackReferenceWithNaNIsIgnoredWithAMessageAndStartsNothing) {
   r.q[0] = std::nan("");
   r.q[1] = 0.5;
   w.write(r);
-  ASSERT_TRUE(st.wait_log("lmt-axis-controller", "not finite; ignored", 5)) << st.log("lmt-axis-controller");
+  ASSERT_TRUE(obs.wait_event("reference_refused", 5)) << st.log("lmt-axis-controller");
+  EXPECT_NE(obs.event("reference_refused")->text.find("not finite"), std::string::npos);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   EXPECT_EQ(obs.last().mode, "IDLE");  // nothing started
-  std::printf("a TrackReference with q[0] = NaN: ignored, logged, mode %s\n", obs.last().mode.c_str());
+  std::printf("a TrackReference with q[0] = NaN: refused with an Event, mode %s\n", obs.last().mode.c_str());
 }
