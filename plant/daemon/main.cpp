@@ -44,6 +44,7 @@
 #include "service/mount_writers.hpp"
 #include "service/loop_guard.hpp"
 #include "service/loop_stats.hpp"
+#include "service/one_voice.hpp"
 #include "sim/scenario.hpp"
 #include "util/clock.hpp"
 
@@ -53,6 +54,7 @@ namespace {
 
 constexpr std::int64_t kWatchdogNs = 50'000'000;  // 50 ms without a valid command -> brake
 constexpr std::uint64_t kStaleSteps = 10;          // realtime: older answers are not applied
+constexpr std::int64_t kVoiceTakeoverNs = 500'000'000;  // AxisCommand's liveliness lease: a silent controller has gone
 
 /// The mirror drive's latched fault: its code for machines (idl FaultCode), its reason for people.
 struct MirrorFault {
@@ -127,6 +129,7 @@ class PlantDaemon {
                 },
             .data_available = [this] { loop_guard_.notify(); }}),
         command_reader_(bus_.participant, bus_.axis_command, dds::qos::axis_command(), &command_listener_),
+        command_voice_("AxisCommand", command_reader_.handle(), kVoiceTakeoverNs, events_),
         mirror_(env_.mirror.params),
         mirror_writer_(bus_.participant, bus_.mirror_state, dds::qos::axis_state_writer(bus_.realtime)),
         mirror_listener_(dds::on_data_available([this] { loop_guard_.notify(); })),
@@ -141,7 +144,10 @@ class PlantDaemon {
     shutdown_.on_signal([this] { guard_.trigger(); }, this);
     steps_limit_ = o.duration_s ? std::lround(*o.duration_s / scenario_.step_s)
                                 : (o.scenario ? scenario_.steps() : -1);
-    if (scenario_.limits) interlock_.set_end_stops(limits_.end_stop_lo(), limits_.end_stop_hi());
+    if (scenario_.limits) {
+      interlock_.set_end_stops(limits_.end_stop_lo(), limits_.end_stop_hi());
+      interlock_.set_envelope(plant::Envelope::from_limits(env_.telescope.limits, scenario_.step_s));
+    }
     stats_file_ = std::move(stats_file);
     explicit_start_ = start.has_value() || o.scenario.has_value();
     saved_q_[0] = scenario_.x0.q[0];
@@ -151,6 +157,7 @@ class PlantDaemon {
     // file once a second.
     if (state_file_) background_.every(std::chrono::milliseconds(100), [this] { save_state(); });
     background_.every(std::chrono::milliseconds(1000), [this] {
+      events_.flush();  // the summary of a burst of Events that has ended
       stats_.update_window();
       if (!stats_file_) return;
       if (const std::string err = save_json_file_atomically(*stats_file_, stats_.to_json(sim_t_ns_.load()));
@@ -377,6 +384,7 @@ class PlantDaemon {
       plant_.step(interlock_.torque());
       const model::AxisState& x = plant_.true_state();
       report(interlock_.check_end_stops(x.q, x.qd));
+      report(interlock_.check_envelope(x.qd));
     }
     stats_.add_step();
     const model::AxisState& x = plant_.true_state();
@@ -406,6 +414,7 @@ class PlantDaemon {
     command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
       if (c.mount_id == nullptr || opts_.mount_id != c.mount_id) return;
       command_writers_.wrote(info.publication_handle);
+      if (!command_voice_.accept(info)) return;
       if (c.seq != k) return;
       ++commands_;
       record_latency(k, c.seq, info);
@@ -569,6 +578,7 @@ class PlantDaemon {
     command_reader_.take_each_with_info([&](const lmt_AxisCommand& c, const dds_sample_info_t& info) {
       if (c.mount_id == nullptr || opts_.mount_id != c.mount_id) return;
       command_writers_.wrote(info.publication_handle);
+      if (!command_voice_.accept(info)) return;
       if (c.seq > k) return;
       ++commands_;
       record_latency(k, c.seq, info);
@@ -622,6 +632,7 @@ class PlantDaemon {
   service::LoopGuard loop_guard_{[this] { take_answers(); }};
   dds::Listener command_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_AxisCommand> command_reader_;
+  service::StreamVoice command_voice_;  ///< only the mount's own controller drives it
   mirror::MirrorDrive mirror_;
   dds::Writer<lmt_MirrorState> mirror_writer_;
   dds::Listener mirror_listener_;  ///< before the reader it is attached to

@@ -27,6 +27,7 @@
 #include "service/events.hpp"
 #include "service/mount_writers.hpp"
 #include "service/loop_guard.hpp"
+#include "service/one_voice.hpp"
 #include "sim/simulation.hpp"
 #include "supervisor/axis_supervisor.hpp"
 
@@ -35,10 +36,15 @@ namespace sv = lmt::supervisor;
 
 namespace {
 
+/// A stream's writer silent this long has gone (the liveliness lease): the next one is followed.
+constexpr std::int64_t kVoiceTakeoverNs = 500'000'000;
+/// The control loop's wait ends within 100 ms; one this long is a stall of this process.
+constexpr std::int64_t kOwnStallNs = 400'000'000;
+
 static_assert(static_cast<int>(sv::Mode::idle) == lmt_MODE_IDLE && static_cast<int>(sv::Mode::fault) == lmt_MODE_FAULT,
               "supervisor::Mode follows idl ControllerMode");
 static_assert(static_cast<int>(sv::FaultCode::none) == lmt_FAULT_NONE &&
-                  static_cast<int>(sv::FaultCode::stall) == lmt_FAULT_STALL,
+                  static_cast<int>(sv::FaultCode::overaccel) == lmt_FAULT_OVERACCEL,
               "supervisor::FaultCode follows idl FaultCode");
 static_assert(static_cast<int>(sv::Severity::error) == lmt_EVENT_ERROR, "supervisor::Severity follows idl");
 
@@ -77,6 +83,8 @@ class AxisControllerDaemon : public sv::Outputs {
         state_reader_(bus_.participant, bus_.axis_state, dds::qos::axis_state(bus_.realtime), &state_listener_),
         command_writer_(bus_.participant, bus_.axis_command, dds::qos::axis_command_writer()),
         ref_reader_(bus_.participant, bus_.track_reference, dds::qos::track_reference()),
+        state_voice_("AxisState", state_reader_.handle(), kVoiceTakeoverNs, events_),
+        ref_voice_("TrackReference", ref_reader_.handle(), kVoiceTakeoverNs, events_),
         status_writer_(bus_.participant, bus_.controller_status, dds::qos::status()),
         commands_(bus_, "lmt-axis-controller", o.mount_id, clock_),
         supervisor_(sim::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),
@@ -113,12 +121,17 @@ class AxisControllerDaemon : public sv::Outputs {
       // A state waiting for a timeline's track also looks for its refusal (CommandAck) every 50 ms.
       const auto timeout = std::chrono::milliseconds(awaited_track_ ? 50 : 100);
       lock.unlock();
+      const std::int64_t before_ns = Clock::monotonic_ns();
       waitset_.wait(timeout);
+      // Far longer than the wait's timeout: this process was held.
+      const std::int64_t now_ns = Clock::monotonic_ns();
       lock.lock();
+      if (now_ns - before_ns > kOwnStallNs) supervisor_.own_stall(static_cast<double>(now_ns - before_ns) * 1e-9, now_ns);
+      events_.flush();
       wake_.clear();
       take_inputs();
       answer_pending();  // lockstep: a state that waits for its reference
-      supervisor_.plant_liveliness(plant_writers_.alive());
+      supervisor_.plant_liveliness(plant_writers_.alive(), Clock::monotonic_ns());
     }
     answering_ = false;
     lock.unlock();
@@ -178,8 +191,8 @@ class AxisControllerDaemon : public sv::Outputs {
   }
 
   void take_references() {
-    ref_reader_.take_each([this](const lmt_TrackReference& r) {
-      if (r.mount_id == nullptr || opts_.mount_id != r.mount_id) return;
+    ref_reader_.take_each_with_info([this](const lmt_TrackReference& r, const dds_sample_info_t& info) {
+      if (r.mount_id == nullptr || opts_.mount_id != r.mount_id || !ref_voice_.accept(info)) return;
       sv::TrackSample t;
       t.track_id = r.track_id;
       t.seq = r.seq;
@@ -215,6 +228,7 @@ class AxisControllerDaemon : public sv::Outputs {
     state_reader_.take_each_with_info([&](const lmt_AxisState& s, const dds_sample_info_t& info) {
       if (s.mount_id == nullptr || opts_.mount_id != s.mount_id) return;
       plant_writers_.wrote(info.publication_handle);
+      if (!state_voice_.accept(info)) return;
       pending_.push_back(measured(s));
     });
     // Lockstep answers every state in order; realtime answers only the newest (older answers
@@ -224,7 +238,7 @@ class AxisControllerDaemon : public sv::Outputs {
     take_inputs();
     answer_pending();
     if (!pending_.empty()) wake_.trigger();  // the control thread answers it once it can
-    supervisor_.plant_liveliness(plant_writers_.alive());
+    supervisor_.plant_liveliness(plant_writers_.alive(), Clock::monotonic_ns());
   }
 
   /// References and operator commands that have come, before a state is answered.
@@ -295,6 +309,7 @@ class AxisControllerDaemon : public sv::Outputs {
   dds::Reader<lmt_AxisState> state_reader_;
   dds::Writer<lmt_AxisCommand> command_writer_;
   dds::Reader<lmt_TrackReference> ref_reader_;
+  service::StreamVoice state_voice_, ref_voice_;  ///< one plant, one ephemeris: a second is never believed
   dds::Writer<lmt_ControllerStatus> status_writer_;
   service::CommandPort commands_;
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris
