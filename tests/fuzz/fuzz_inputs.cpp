@@ -185,8 +185,9 @@ void track_references(const std::string& text) {
       n.seq = 0;
     }
     n.seq += dk;
-    n.t_ns = static_cast<TimeNs>(n.track_id) + static_cast<TimeNs>(n.seq % 100000) * 100'000'000 +
-             static_cast<TimeNs>(dt_ms) * 1'000'000;
+    // Any instant, also far off (track ids come from the input): wrapping, unsigned arithmetic.
+    n.t_ns = static_cast<TimeNs>(static_cast<std::uint64_t>(n.track_id) + (n.seq % 100000) * 100'000'000ULL +
+                                 static_cast<std::uint64_t>(static_cast<std::int64_t>(dt_ms) * 1'000'000));
     double v[6];
     for (double& x : v)
       if (!take(text, at, x)) return;
