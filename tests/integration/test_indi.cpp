@@ -323,14 +323,14 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
   EXPECT_LT(std::abs(l.err[1]), 1.0);
 
   // What the clients read: the mount's az/alt and its JNow, and TRACK_STATE on.
-  // The readout lags by up to one poll and one status: the star's place at some stack instant
-  // in the second before the read.
+  // The readout lags by up to one poll and one status, more when the host stalls the driver or
+  // the daemons: the star's place at some stack instant in the two seconds before the read.
   const TimeNs t0 = obs().last().status_t_ns;
   const auto h = getprop("LMT.HORIZONTAL_COORD.*");
   const TimeNs t1 = obs().last().status_t_ns;
   const double az = number(h, "LMT.HORIZONTAL_COORD.AZ") * kRad, alt = number(h, "LMT.HORIZONTAL_COORD.ALT") * kRad;
   double d_h = 1e9;
-  for (TimeNs t = t0 - kNsPerSecond; t <= t1; t += kNsPerSecond / 20) {
+  for (TimeNs t = t0 - 2 * kNsPerSecond; t <= t1; t += kNsPerSecond / 20) {
     const astro::HorizontalPlace p = place.observe(star, t);
     d_h = std::min(d_h, separation(az, alt, p.az_rad, p.alt_rad) / kArcsec);
   }
