@@ -53,6 +53,7 @@ using namespace lmt;
 namespace {
 
 constexpr std::int64_t kWatchdogNs = 50'000'000;  // 50 ms without a valid command -> brake
+constexpr double kClockPeriodS = 0.01;              // SimClock every 10 ms of sim time
 constexpr std::uint64_t kStaleSteps = 10;          // realtime: older answers are not applied
 constexpr std::int64_t kVoiceTakeoverNs = 500'000'000;  // AxisCommand's liveliness lease: a silent controller has gone
 
@@ -268,12 +269,20 @@ class PlantDaemon {
     s.latency_us_max = w.max;
     s.overruns = stats_.overruns();
     state_writer_.write(s);
-    lmt_SimClock c{};
-    c.mount_id = s.mount_id;
-    c.t_ns = s.t_ns;
-    c.step = s.seq;
-    c.step_s = scenario_.step_s;
-    clock_writer_.write(c);
+    // SimClock every kClockPeriodS of sim time, not every step: its readers (the ephemeris,
+    // lmtctl, the web console, the INDI driver) need "now" to a few ms, and a per-step clock cost
+    // each of them a wake-up per step (in lockstep the ephemeris spent 7.7 us of CPU per step on
+    // it; tests/bench/README.md). The controllers take their time from AxisState.t_ns.
+    if (!clock_published_ || s.seq < last_clock_step_ || s.seq - last_clock_step_ >= clock_every_) {
+      lmt_SimClock c{};
+      c.mount_id = s.mount_id;
+      c.t_ns = s.t_ns;
+      c.step = s.seq;
+      c.step_s = scenario_.step_s;
+      clock_writer_.write(c);
+      last_clock_step_ = s.seq;
+      clock_published_ = true;
+    }
     publish_mirror_state();
   }
 
@@ -624,6 +633,11 @@ class PlantDaemon {
   service::EventPort events_;              ///< before the listener that publishes through it
   dds::Writer<lmt_AxisState> state_writer_;
   dds::Writer<lmt_SimClock> clock_writer_;
+  /// SimClock's period in steps (kClockPeriodS / step, at least 1) and the step it last carried.
+  const std::uint64_t clock_every_ =
+      std::max<std::uint64_t>(1, static_cast<std::uint64_t>(std::llround(kClockPeriodS / scenario_.step_s)));
+  std::uint64_t last_clock_step_ = 0;
+  bool clock_published_ = false;
   service::MountWriters command_writers_;  ///< this mount's AxisCommand writers (liveliness); before the listener
   /// The loop's state is used by the step thread and the answers' listener, one at a time
   /// (loop_guard_; before the listeners, which may run as soon as their readers exist, and

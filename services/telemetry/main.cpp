@@ -8,6 +8,7 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <thread>
 
 #include "dds/dds.hpp"
 #include "dds/qos.hpp"
@@ -20,6 +21,8 @@ using namespace lmt;
 namespace fs = std::filesystem;
 
 namespace {
+
+constexpr auto kDrainPeriod = std::chrono::milliseconds(5);
 
 class TelemetryDaemon {
  public:
@@ -48,6 +51,11 @@ class TelemetryDaemon {
       drain();
       recorder_.flush_if_due();
       log_matches();
+      // At most one drain per kDrainPeriod: the readers keep everything (keep-all), so the
+      // samples wait in their caches, and acknowledged, while this thread sleeps. Woken by every
+      // sample, it cost a context switch per sample on the loop's cores (tests/bench/README.md);
+      // paced, a record lags by at most this period more.
+      std::this_thread::sleep_for(kDrainPeriod);
     }
     drain();  // what arrived before the signal
     recorder_.flush();

@@ -323,14 +323,17 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
   EXPECT_LT(std::abs(l.err[1]), 1.0);
 
   // What the clients read: the mount's az/alt and its JNow, and TRACK_STATE on.
-  // The readout lags by up to one poll and one status, more when the host stalls the driver or
-  // the daemons: the star's place at some stack instant in the two seconds before the read.
+  // The readout is the status the driver held at its last poll (every 200 ms of wall time). In
+  // lockstep the stack's time runs several times faster than the wall clock, so that lag is
+  // seconds of the stack's time: wait for two polls after noting the stack's time, and the
+  // readout's instant lies between that time (less 1 s of delivery jitter) and the read.
   const TimeNs t0 = obs().last().status_t_ns;
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
   const auto h = getprop("LMT.HORIZONTAL_COORD.*");
   const TimeNs t1 = obs().last().status_t_ns;
   const double az = number(h, "LMT.HORIZONTAL_COORD.AZ") * kRad, alt = number(h, "LMT.HORIZONTAL_COORD.ALT") * kRad;
   double d_h = 1e9;
-  for (TimeNs t = t0 - 2 * kNsPerSecond; t <= t1; t += kNsPerSecond / 20) {
+  for (TimeNs t = t0 - kNsPerSecond; t <= t1; t += kNsPerSecond / 20) {
     const astro::HorizontalPlace p = place.observe(star, t);
     d_h = std::min(d_h, separation(az, alt, p.az_rad, p.alt_rad) / kArcsec);
   }
