@@ -30,6 +30,18 @@ Qos axis_command() {
   return q;
 }
 
+Qos loop_state_reader(bool realtime) {
+  Qos q = axis_state(realtime);
+  if (realtime) dds_qset_reliability(q.get(), DDS_RELIABILITY_BEST_EFFORT, 0);
+  return q;
+}
+
+Qos loop_command_reader(bool realtime) {
+  Qos q = axis_command();
+  if (realtime) dds_qset_reliability(q.get(), DDS_RELIABILITY_BEST_EFFORT, 0);
+  return q;
+}
+
 namespace {
 Qos with_history(Qos q) {
   dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);

@@ -21,6 +21,20 @@ Qos axis_command();
 /// volatile: a restarted controller never answers old states.
 Qos axis_state_writer(bool realtime);
 Qos axis_command_writer();
+/// The realtime control loop's readers of the 1 kHz streams: the axis controller's AxisState
+/// reader (the mirror controller's MirrorState reader) and the plant's AxisCommand (MirrorCommand)
+/// reader. Realtime: best-effort, otherwise as axis_state(true) / axis_command(). Each of them
+/// uses only the newest sample (the controller answers the newest state; the plant applies the
+/// newest answer, none over 10 steps old). A reliable reader is delivered in order, so one lost
+/// packet holds back every later sample until its repair (heartbeat, NACK, retransmit, over the
+/// same link) arrives; on a lossy or shaped link that outlasts the plant's 50 ms watchdog
+/// (measured in test_netns). Best-effort, a lost sample costs one step and the next one is
+/// delivered at once. The writers stay reliable with their history, so a reliable reader (the
+/// telemetry recorder) still receives every sample they can deliver. A controller's dispose (its
+/// orderly stop) lost on the way leaves the plant to brake on its watchdog instead: the safe
+/// side. Lockstep: reliable, as there every state is answered in order.
+Qos loop_state_reader(bool realtime);
+Qos loop_command_reader(bool realtime);
 /// TrackReference: reliable, transient-local, keep-last 4096 (~7 min at 10 Hz): a restarted
 /// controller receives the track it joins.
 Qos track_reference();

@@ -80,7 +80,8 @@ class AxisControllerDaemon : public sv::Outputs {
                                 st.last_policy_id);
                 },
             .data_available = [this] { loop_guard_.notify(); }}),
-        state_reader_(bus_.participant, bus_.axis_state, dds::qos::axis_state(bus_.realtime), &state_listener_),
+        state_reader_(bus_.participant, bus_.axis_state, dds::qos::loop_state_reader(bus_.realtime),
+                      &state_listener_),
         command_writer_(bus_.participant, bus_.axis_command, dds::qos::axis_command_writer()),
         ref_reader_(bus_.participant, bus_.track_reference, dds::qos::track_reference()),
         state_voice_("AxisState", state_reader_.handle(), kVoiceTakeoverNs, events_),
