@@ -46,7 +46,7 @@ class Observer {
     TimeNs t_ns = 0;
     Eigen::Vector2d q = Eigen::Vector2d::Zero(), qd = Eigen::Vector2d::Zero();
     bool braked = false, fault = false;
-    std::uint64_t deadline_misses = 0;
+    std::uint64_t deadline_misses = 0, overruns = 0;
     double p50 = 0, p99 = 0;
     std::string mode, controller;
     bool on_target = false;
@@ -126,6 +126,7 @@ class Observer {
         last_.braked = s.braked;
         last_.fault = s.fault;
         last_.deadline_misses = s.deadline_misses;
+        last_.overruns = s.overruns;
         last_.p50 = s.latency_us_p50;
         last_.p99 = s.latency_us_p99;
         ++last_.n_states;

@@ -165,11 +165,11 @@ TEST(Netns, LockstepAcrossThreeHostsReproducesLmtSimAndTheRecordOnOpsHoldsEveryS
   EXPECT_EQ(r.max_seq, 5000);
 }
 
-// Disabled in CI: on this 2-core VM the controller in the control namespace stalls past the
-// plant's 50 ms watchdog even on the clean link, and its stall recoveries (3 in 600 s) latch a
-// FAULT before the loss, shaping and partition phases end (tests/integration/netns/README.md).
-// Run it by hand: test_netns --gtest_also_run_disabled_tests --gtest_filter='*Realtime*'.
-TEST(Netns, DISABLED_RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfTheControlHost) {
+// The realtime stack across the three hosts, with the realtime scheduling stack.sh gives it. The
+// control loop's readers are best-effort in realtime (dds::qos::loop_state_reader /
+// loop_command_reader): a reliable reader held every later sample behind one dropped by the
+// shaper until its repair, and the plant braked on its 50 ms watchdog (README.md here).
+TEST(Netns, RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfTheControlHost) {
   const std::string star = star_up_now();
   ASSERT_FALSE(star.empty()) << "no catalogue star between 35 and 70 deg now";
   Topology topo;
@@ -181,12 +181,21 @@ TEST(Netns, DISABLED_RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfT
     extra.insert(extra.begin(), rt.begin(), rt.end());
     return extra;
   };
-  const pid_t rec = st.start("lmt-telemetry", with({"--db", db.string()}), "", topo.on("ops"));
+  // The realtime scheduling deploy/stack.sh gives a realtime stack (deploy/README.md): the
+  // plant's step thread at SCHED_FIFO 80 with its memory locked, every receive thread at
+  // SCHED_FIFO 70 (--rt-recv), the two controllers under chrt -f 60. Namespaces do not change
+  // scheduling; without these the loaded 2-core machine held a controller past the 50 ms watchdog.
+  const pid_t rec = st.start("lmt-telemetry", with({"--db", db.string(), "--rt-recv"}), "", topo.on("ops"));
   ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
   auto obs = observer_on_ops(topo);
-  st.start("lmt-plant", rt, "", topo.on("drive"));
-  for (const char* d : {"lmt-ephemeris", "lmt-axis-controller", "lmt-mirror-controller"})
-    st.start(d, rt, "", topo.on("control"));
+  st.start("lmt-plant", with({"--rt-priority", "80", "--mlock", "--rt-recv"}), "", topo.on("drive"));
+  auto fifo = [](std::vector<std::string> prefix) {
+    prefix.insert(prefix.end(), {"chrt", "-f", "60"});
+    return prefix;
+  };
+  st.start("lmt-ephemeris", with({"--rt-recv"}), "", topo.on("control"));
+  for (const char* d : {"lmt-axis-controller", "lmt-mirror-controller"})
+    st.start(d, with({"--rt-recv"}), "", fifo(topo.on("control")));
   for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller", "lmt-mirror-controller"})
     ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
 
@@ -199,28 +208,39 @@ TEST(Netns, DISABLED_RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfT
   // ---- 1. loss and shaping on the drive link: each phase 10 s, the plant's 10 s latency window.
   struct Phase {
     std::string name;
-    std::uint64_t steps = 0, misses = 0;
-    double p50 = 0, p99 = 0, max_err = 0, bytes_s = 0;
+    std::uint64_t steps = 0, misses = 0, overruns = 0;
+    double p50 = 0, p99 = 0, max_err = 0, bytes_s = 0, lag_ms = 0;
     std::size_t brakes = 0;
     std::string mode_end;
     bool on_target_end = false;
   };
   std::vector<Phase> phases;
+  // The newest state on ops stamped at or after `wall` (sim time is UTC here), once it has come:
+  // on a shaped link the stream to ops lags, and a phase is judged on the plant's steps in it,
+  // not on how far ops had got. `lag_ms`: how long after `wall` it arrived.
+  const auto state_at = [&](TimeNs wall, double* lag_ms) {
+    obs->wait([&](const Observer::Last& l) { return l.t_ns >= wall; }, 10);
+    if (lag_ms) *lag_ms = static_cast<double>(Clock::wall_now() - wall) / 1e6;
+    return obs->last();
+  };
   const auto run_phase = [&](const std::string& name) {
     Phase p;
     p.name = name;
-    const auto a = obs->last();
+    const TimeNs t0 = Clock::wall_now();
     const std::size_t brakes0 = obs->brake_events().size();
     const std::uint64_t b0 = topo.bytes("drive");
+    const auto a = state_at(t0, nullptr);
     obs->take_max_err();
-    std::this_thread::sleep_for(std::chrono::seconds(10));
-    const auto b = obs->last();
+    std::this_thread::sleep_until(std::chrono::steady_clock::now() +
+                                  std::chrono::nanoseconds(t0 + 10'000'000'000 - Clock::wall_now()));
+    p.bytes_s = static_cast<double>(topo.bytes("drive") - b0) / 10.0;
+    const auto b = state_at(t0 + 10'000'000'000, &p.lag_ms);
     p.steps = b.seq - a.seq;
+    p.overruns = b.overruns - a.overruns;
     p.misses = b.deadline_misses - a.deadline_misses;
     p.p50 = b.p50;
     p.p99 = b.p99;
     p.max_err = obs->take_max_err();
-    p.bytes_s = static_cast<double>(topo.bytes("drive") - b0) / 10.0;
     p.brakes = obs->brake_events().size() - brakes0;
     p.mode_end = b.mode;
     p.on_target_end = b.on_target;
@@ -239,13 +259,13 @@ TEST(Netns, DISABLED_RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfT
   run_phase("shaped " + std::to_string(rate_bit_s / 1000) + " kbit/s");
   ASSERT_TRUE(topo.fault({"shape", "drive", "off"}));
 
-  std::printf("%-22s %7s %8s %9s %10s %10s %12s %8s %10s\n", "drive link", "steps", "misses", "miss/clean",
-              "p50 [us]", "p99 [us]", "max err [\"]", "brakes", "kB/s");
+  std::printf("%-22s %7s %8s %9s %10s %10s %12s %8s %10s %9s %12s\n", "drive link", "steps", "misses", "miss/clean",
+              "p50 [us]", "p99 [us]", "max err [\"]", "brakes", "kB/s", "overruns", "ops lag [ms]");
   for (const auto& p : phases) {
     const double ratio = clean.misses > 0 ? static_cast<double>(p.misses) / static_cast<double>(clean.misses) : NAN;
-    std::printf("%-22s %7llu %8llu %9.2fx %10.1f %10.1f %12.4f %8zu %10.1f\n", p.name.c_str(),
+    std::printf("%-22s %7llu %8llu %9.2fx %10.1f %10.1f %12.4f %8zu %10.1f %9llu %12.1f\n", p.name.c_str(),
                 static_cast<unsigned long long>(p.steps), static_cast<unsigned long long>(p.misses), ratio, p.p50,
-                p.p99, p.max_err, p.brakes, p.bytes_s / 1000);
+                p.p99, p.max_err, p.brakes, p.bytes_s / 1000, static_cast<unsigned long long>(p.overruns), p.lag_ms);
   }
   for (const auto& p : phases) {
     SCOPED_TRACE(p.name);
@@ -301,25 +321,35 @@ TEST(Netns, DISABLED_RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfT
   EXPECT_GT(events_in("lmt-axis-controller", "plant_lost"), 0) << obs->event_text();
   EXPECT_GT(events_in("lmt-axis-controller", "recovered"), 0) << obs->event_text();
 
-  // The recorder lost nothing its writers could still deliver: the plant's AxisState (drive, not
-  // cut off) has no gap; the controller's AxisCommand misses exactly the states it never saw,
-  // the ones inside the partition; the ephemeris's TrackReference (control) arrived whole after it.
+  // The recorder lost nothing its writers could still deliver. The plant's AxisState and
+  // MirrorState (drive, not cut off) have no gap from the cut on (AxisState none in the whole run);
+  // the ephemeris's TrackReference (control) arrived whole after the heal, from its writer's
+  // history. The controllers' AxisCommand and MirrorCommand miss the states they never saw: one
+  // gap from the last state answered before the cut, over the partition and the rejoin. (A
+  // realtime controller answers only the newest state, so its command streams also skip a state
+  // here and there: gaps of a few; the partition's is the one largest.)
   const StreamRecord states = axis_record(db, kMount);
   std::printf("AxisState on ops: %s\n", describe(states).c_str());
   EXPECT_TRUE(states.complete()) << describe(states);
   const std::string g = " FROM _gaps WHERE mount_id = '" + kMount + "' AND topic = ";
+  const std::string from_cut = " AND t_ns >= " + std::to_string(cut_wall - 100'000'000);
   EXPECT_EQ(query_int(db, "SELECT COUNT(*)" + g + "'TrackReference'"), 0);
-  const std::int64_t cmd_missing = query_int(db, "SELECT COALESCE(SUM(missing), 0)" + g + "'AxisCommand' AND t_ns >= " +
-                                                     std::to_string(cut_wall - 100'000'000));
-  const std::int64_t cmd_first = query_int(db, "SELECT MIN(after_seq)" + g + "'AxisCommand' AND t_ns >= " +
-                                                   std::to_string(cut_wall - 100'000'000));
-  const std::int64_t cmd_last = query_int(db, "SELECT MAX(next_seq)" + g + "'AxisCommand' AND t_ns >= " +
-                                                  std::to_string(cut_wall - 100'000'000));
+  EXPECT_EQ(query_int(db, "SELECT COUNT(*)" + g + "'MirrorState'" + from_cut), 0);
+  std::printf("MirrorState gaps on ops over the whole run: %lld (missing %lld)\n",
+              static_cast<long long>(query_int(db, "SELECT COUNT(*)" + g + "'MirrorState'")),
+              static_cast<long long>(query_int(db, "SELECT COALESCE(SUM(missing), 0)" + g + "'MirrorState'")));
   const double partition_steps = static_cast<double>(heal_wall - cut_wall) / 1e6;
-  std::printf("AxisCommand gap on ops: %lld states unanswered (steps %lld..%lld), %.2f x the partition's %.0f steps\n",
-              static_cast<long long>(cmd_missing), static_cast<long long>(cmd_first), static_cast<long long>(cmd_last),
-              static_cast<double>(cmd_missing) / partition_steps, partition_steps);
-  EXPECT_LE(std::abs(cmd_first - last_cmd_seq), 2) << "the gap starts at the last state answered before the cut";
-  EXPECT_GE(static_cast<double>(cmd_missing), 0.95 * partition_steps);
-  EXPECT_LE(static_cast<double>(cmd_missing), partition_steps + 1000.0);  // + the rejoin after the heal
+  for (const char* topic : {"AxisCommand", "MirrorCommand"}) {
+    SCOPED_TRACE(topic);
+    const std::string largest = g + "'" + topic + "'" + from_cut + " ORDER BY missing DESC LIMIT 1";
+    const std::int64_t missing = query_int(db, "SELECT COALESCE(MAX(missing), 0)" + g + "'" + topic + "'" + from_cut);
+    const std::int64_t first = query_int(db, "SELECT after_seq" + largest);
+    const std::int64_t next = query_int(db, "SELECT next_seq" + largest);
+    std::printf("%s gap on ops: %lld states unanswered (steps %lld..%lld), %.2f x the partition's %.0f steps\n", topic,
+                static_cast<long long>(missing), static_cast<long long>(first), static_cast<long long>(next),
+                static_cast<double>(missing) / partition_steps, partition_steps);
+    EXPECT_LE(std::abs(first - last_cmd_seq), 2) << "the gap starts at the last state answered before the cut";
+    EXPECT_GE(static_cast<double>(missing), 0.95 * partition_steps);
+    EXPECT_LE(static_cast<double>(missing), partition_steps + 1000.0);  // + the rejoin after the heal
+  }
 }
