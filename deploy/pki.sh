@@ -23,10 +23,10 @@ set -euo pipefail
 # Who writes what (idl/lmt.idl; the daemons' writers). Everyone may read every topic; an
 # identity not named here writes nothing (telemetry: the recorder; observer).
 declare -A PUBLISH=(
-  [plant]="AxisState MirrorState SimClock Event"
-  [axis-controller]="AxisCommand ControllerStatus CommandAck Event"
-  [ephemeris]="TrackReference CommandAck Event"
-  [mirror-controller]="MirrorCommand MirrorStatus CommandAck Event"
+  [plant]="AxisState MirrorState SimClock Event EventMark"
+  [axis-controller]="AxisCommand ControllerStatus CommandAck Event EventMark"
+  [ephemeris]="TrackReference CommandAck Event EventMark"
+  [mirror-controller]="MirrorCommand MirrorStatus CommandAck Event EventMark"
   [telemetry]=""
   # The bridges (web console, INDI driver) send operators' commands on their behalf: they must
   # authenticate their own users (the DDS side sees the bridge, not the person).
@@ -35,7 +35,7 @@ declare -A PUBLISH=(
 )
 DAEMON_IDENTITIES=(plant ephemeris axis-controller mirror-controller telemetry web indi)
 TOPICS=(AxisState AxisCommand TrackReference ControllerStatus OperatorCommand CommandAck SimClock MirrorState
-  MirrorCommand MirrorStatus Event)
+  MirrorCommand MirrorStatus Event EventMark)
 # The 1 kHz loop's topics: their data protection is --streams (default from the measurement in
 # deploy/README.md); every other topic's data is encrypted.
 STREAMS=(AxisState AxisCommand MirrorState MirrorCommand SimClock)

@@ -1,9 +1,11 @@
 #include "client/format.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
 #include <numbers>
+#include <tuple>
 #include <vector>
 
 namespace lmt::client {
@@ -247,6 +249,19 @@ OJson event_json(const EventView& e) {
   return OJson{{"t_ns", e.t_ns},   {"utc", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3) : ""},
                {"source", e.source}, {"severity", severity_name(e.severity)},
                {"code", e.code},     {"text", e.text}};
+}
+
+std::vector<EventView> event_history(std::vector<EventView> v) {
+  const auto key = [](const EventView& e) { return std::tie(e.t_ns, e.source, e.code, e.text, e.severity); };
+  std::stable_sort(v.begin(), v.end(), [&](const EventView& a, const EventView& b) { return a.t_ns < b.t_ns; });
+  std::vector<EventView> out;
+  for (auto& e : v) {
+    // The same Event as a recent one and as a mark: equal times, so at most a few apart.
+    bool seen = false;
+    for (auto it = out.rbegin(); it != out.rend() && it->t_ns == e.t_ns; ++it) seen = seen || key(*it) == key(e);
+    if (!seen) out.push_back(std::move(e));
+  }
+  return out;
 }
 
 std::string event_line(const EventView& e, bool json) {

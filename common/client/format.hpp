@@ -109,6 +109,9 @@ struct EventView {
   int severity = 0;
 };
 std::string event_line(const EventView& e, bool json);
+/// The history a late joiner has: the daemons' recent Events and their EventMarks (the first and
+/// the latest of each code), one list in time order (stable for equal times), each Event once.
+std::vector<EventView> event_history(std::vector<EventView> recent_and_marks);
 /// One Event as `events --json` prints it.
 OJson event_json(const EventView& e);
 std::string no_events_text(const Options& o);

@@ -78,6 +78,11 @@ EventView event_view(const lmt_Event& e) {
                    static_cast<int>(e.severity)};
 }
 
+EventView event_view(const lmt_EventMark& m) {
+  return EventView{m.t_ns, str_or_empty(m.source), str_or_empty(m.code), str_or_empty(m.text),
+                   static_cast<int>(m.severity)};
+}
+
 AckView ack_view(const lmt_CommandAck& a) {
   return AckView{static_cast<int>(a.state), str_or_empty(a.owner), str_or_empty(a.reason), a.expected_duration_s};
 }
@@ -88,6 +93,16 @@ std::string new_command_id(const std::string& prefix) {
   if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
   return prefix + host + "-" + std::to_string(getpid()) + "-" + std::to_string(Clock::monotonic_ns()) + "-" +
          std::to_string(++counter);
+}
+
+bool SentCommand::answered_by(const lmt_CommandAck& a) const {
+  return a.mount_id != nullptr && mount_id == a.mount_id && a.command_id != nullptr && command_id == a.command_id &&
+         a.sender != nullptr && sender == a.sender;
+}
+
+bool SentCommand::reused_by_another(const lmt_CommandAck& a) const {
+  return a.mount_id != nullptr && mount_id == a.mount_id && a.command_id != nullptr && command_id == a.command_id &&
+         !(a.sender != nullptr && sender == a.sender);
 }
 
 }  // namespace lmt::client

@@ -102,17 +102,30 @@ Participant::Participant(dds_domainid_t domain) {
 
 namespace lmt::dds {
 
-std::string writer_guid(dds_entity_t reader, dds_instance_handle_t publication) {
-  dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(reader, publication);
-  if (ep == nullptr) return "unknown " + std::to_string(publication);
+namespace {
+std::string hex_of(const dds_guid_t& g) {
   static const char* hex = "0123456789abcdef";
   std::string s;
-  for (unsigned char b : ep->key.v) {
+  for (unsigned char b : g.v) {
     s += hex[b >> 4];
     s += hex[b & 15];
   }
+  return s;
+}
+}  // namespace
+
+std::string writer_guid(dds_entity_t reader, dds_instance_handle_t publication) {
+  dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(reader, publication);
+  if (ep == nullptr) return "unknown " + std::to_string(publication);
+  std::string s = hex_of(ep->key);
   dds_builtintopic_free_endpoint(ep);
   return s;
+}
+
+std::string guid_of(dds_entity_t entity) {
+  dds_guid_t g{};
+  check(dds_get_guid(entity, &g), "dds_get_guid");
+  return hex_of(g);
 }
 
 }  // namespace lmt::dds

@@ -273,5 +273,7 @@ namespace lmt::dds {
 /// The GUID of the writer a sample came from (its sample info's publication_handle), as 32 hex
 /// digits; "unknown <handle>" when the reader no longer knows that writer.
 std::string writer_guid(dds_entity_t reader, dds_instance_handle_t publication);
+/// The GUID of one of this process's own entities (a writer), in the same form.
+std::string guid_of(dds_entity_t entity);
 
 }  // namespace lmt::dds

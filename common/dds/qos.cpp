@@ -12,6 +12,16 @@ Qos reliable_keep_last(int depth) {
   return q;
 }
 
+/// Reliable, keep-last `depth`, transient-local with the same depth for a late joiner: what it
+/// receives is the durability service's history, not the writer's (default depth 1).
+Qos durable_keep_last(int depth) {
+  Qos q = reliable_keep_last(depth);
+  dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, depth, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED,
+                              DDS_LENGTH_UNLIMITED);
+  return q;
+}
+
 }  // namespace
 
 Qos axis_state(bool realtime) {
@@ -51,15 +61,7 @@ Qos axis_command_writer() {
   return q;
 }
 
-Qos track_reference() {
-  Qos q = reliable_keep_last(4096);
-  dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
-  // What a late-joining reader receives is the durability service's history, not the writer's
-  // (default depth 1): keep the same 4096 samples for it.
-  dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, 4096, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED,
-                              DDS_LENGTH_UNLIMITED);
-  return q;
-}
+Qos track_reference() { return durable_keep_last(4096); }
 
 Qos status() {
   Qos q = reliable_keep_last(1);
@@ -81,14 +83,9 @@ Qos sim_clock() {
   return q;
 }
 
-Qos events() {
-  constexpr int kEventDepth = 100;
-  Qos q = reliable_keep_last(kEventDepth);
-  dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
-  dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, kEventDepth, DDS_LENGTH_UNLIMITED,
-                              DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
-  return q;
-}
+Qos events() { return durable_keep_last(100); }
+
+Qos event_marks() { return durable_keep_last(1); }
 
 Qos recording(std::string_view topic) {
   Qos q;

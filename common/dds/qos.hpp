@@ -32,6 +32,8 @@ Qos command();
 Qos sim_clock();
 /// Event: reliable, transient-local, keep-last 100 (a late lmtctl or recorder sees the recent ones).
 Qos events();
+/// EventMark (the first and the latest Event of each code): reliable, transient-local, keep-last 1.
+Qos event_marks();
 
 /// The telemetry recorder's reader of a topic: reliable, keep-all (nothing dropped on the
 /// reader's side); transient-local where the topic's writers offer it (every topic but

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include "dds/security.hpp"
+#include "util/log.hpp"
 
 namespace lmt::service {
 
@@ -36,7 +37,7 @@ CommandPort::CommandPort(Bus& bus, std::string owner, std::string mount_id, cons
       clock_(clock),
       reader_(bus.participant, bus.operator_command, dds::qos::command()),
       writer_(bus.participant, bus.command_ack, dds::qos::command()),
-      desk_([this](const supervisor::Ack& a) { write(a); }) {}
+      desk_([this](const supervisor::Ack& a) { write(a); }, clock) {}
 
 void CommandPort::write(const supervisor::Ack& a) {
   lmt_CommandAck m{};
@@ -47,6 +48,7 @@ void CommandPort::write(const supervisor::Ack& a) {
   m.state = static_cast<lmt_AckState>(a.state);
   m.expected_duration_s = a.expected_duration_s;
   m.reason = c_str(a.reason);
+  m.sender = c_str(a.sender);
   writer_.write(m);
 }
 
@@ -56,19 +58,25 @@ void CommandPort::ack(const std::string& id, lmt_AckState state, const std::stri
 
 std::size_t CommandPort::poll() {
   struct Pending {
-    std::string id, name, args;
+    std::string id, sender, name, args;
   };
   std::vector<Pending> pending;
   reader_.take_each_with_info([&](const lmt_OperatorCommand& c, const dds_sample_info_t& info) {
     if (c.mount_id == nullptr || mount_id_ != c.mount_id || c.name == nullptr || !desk_.owns(c.name)) return;
-    pending.push_back({c.command_id ? c.command_id : "", c.name, c.args ? c.args : ""});
-    // Who sent it: Cyclone 0.10 does not expose the sender's authenticated subject (README.md,
-    // DDS Security), so the log names its writer's participant GUID and, secured, the identity
-    // whose certificate that GUID derives from.
-    spdlog::info("command '{}' ({}) from {}", pending.back().name, pending.back().id,
-                 writer_participant(reader_.handle(), info.publication_handle));
+    // The sender is its writer's GUID, as this reader knows it from discovery, and not a name the
+    // command carries: a name is whatever the sender (or a faulty copy of it) writes, whereas a
+    // writer's GUID is unique on the domain, assigned by its own participant, and -- secured --
+    // derived from the certificate the participant authenticated with. The sender knows its
+    // own writer's GUID (dds::guid_of), so it can tell its acks from any other's.
+    pending.push_back({c.command_id ? c.command_id : "", dds::writer_guid(reader_.handle(), info.publication_handle),
+                       c.name, c.args ? c.args : ""});
+    // Cyclone 0.10 does not expose the sender's authenticated subject (README.md, DDS Security),
+    // so the log names its writer's participant GUID and, secured, the identity whose
+    // certificate that GUID derives from.
+    spdlog::info("command '{}' ({}) from {}, writer {}", pending.back().name, bounded(pending.back().id, 64),
+                 writer_participant(reader_.handle(), info.publication_handle), pending.back().sender);
   });
-  for (const auto& p : pending) desk_.handle(p.id, p.name, p.args);
+  for (const auto& p : pending) desk_.handle(p.id, p.sender, p.name, p.args);
   return pending.size();
 }
 

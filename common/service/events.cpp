@@ -35,11 +35,27 @@ std::vector<EventCoalescer::Summary> EventCoalescer::flush(std::int64_t now_ns) 
   return out;
 }
 
+EventMarks::Mark EventMarks::mark(const std::string& code) {
+  if (codes_.count(code) != 0) return Mark::last;
+  if (codes_.size() >= kMaxCodes) return Mark::none;
+  codes_.insert(code);
+  return Mark::first;
+}
+
 EventPort::EventPort(Bus& bus, std::string source, std::string mount_id, const Clock& clock)
     : source_(std::move(source)),
       mount_id_(std::move(mount_id)),
       clock_(clock),
-      writer_(bus.participant, bus.event, dds::qos::events()) {}
+      writer_(bus.participant, bus.event, dds::qos::events()) {
+  try {
+    mark_writer_.emplace(bus.participant, bus.event_mark, dds::qos::event_marks());
+  } catch (const dds::DdsError& e) {
+    if (e.code() != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
+    spdlog::warn("{}: this identity's permissions grant no write on EventMark (a keystore from before it: "
+                 "deploy/pki.sh --only permissions renews them); Events go out without their history marks",
+                 source_);
+  }
+}
 
 void EventPort::publish(lmt_EventSeverity severity, const std::string& code, const std::string& text) {
   std::lock_guard<std::mutex> l(m_);
@@ -70,6 +86,17 @@ void EventPort::write(lmt_EventSeverity severity, const std::string& code, const
   e.code = c_str(code);
   e.text = c_str(text);
   writer_.write(e);
+  const EventMarks::Mark mark = marks_.mark(code);
+  if (!mark_writer_ || mark == EventMarks::Mark::none) return;
+  lmt_EventMark m{};
+  m.mount_id = e.mount_id;
+  m.source = e.source;
+  m.code = e.code;
+  m.last = mark == EventMarks::Mark::last;
+  m.t_ns = e.t_ns;
+  m.severity = severity;
+  m.text = e.text;
+  mark_writer_->write(m);
 }
 
 }  // namespace lmt::service

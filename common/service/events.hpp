@@ -6,12 +6,16 @@
 // burst are published as they come; later ones are counted, not published, until the code has
 // been quiet for kQuiet_s (or the burst has lasted kMaxBurst_s): then one Event of the same code
 // says how many there were over how long, with the last one's text ("plant_restarted x13305 in
-// 40.0 s; the last: ..."). So the history (the last 100 Events, transient-local) keeps the first
-// and the last of each code, and a flood neither fills the log nor pushes the rest out.
+// 40.0 s; the last: ..."), so a flood fills neither the log nor the history.
+//
+// The history a late joiner reads (lmtctl events) is the last 100 Events (transient-local) and,
+// beside them, EventMark: per code, the first Event since the daemon started and the latest one,
+// one sample each, so that neither is pushed out by other codes however many Events come.
 #include <cstdint>
 #include <map>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -45,6 +49,19 @@ class EventCoalescer {
   std::map<std::string, Burst> bursts_;
 };
 
+/// Which EventMark an Event sets: the first of its code, or the latest. At most kMaxCodes codes
+/// are marked (the daemons have a few dozen); an Event of a code beyond them is published all the
+/// same, without a mark.
+class EventMarks {
+ public:
+  static constexpr std::size_t kMaxCodes = 256;
+  enum class Mark { first, last, none };
+  Mark mark(const std::string& code);
+
+ private:
+  std::set<std::string> codes_;
+};
+
 class EventPort {
  public:
   EventPort(Bus& bus, std::string source, std::string mount_id, const Clock& clock);
@@ -63,8 +80,10 @@ class EventPort {
   std::string source_, mount_id_;
   const Clock& clock_;
   dds::Writer<lmt_Event> writer_;
+  std::optional<dds::Writer<lmt_EventMark>> mark_writer_;  ///< none: DDS Security grants no EventMark
   std::mutex m_;
   EventCoalescer coalescer_;
+  EventMarks marks_;
 };
 
 }  // namespace lmt::service

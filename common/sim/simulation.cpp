@@ -143,7 +143,8 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
         for (const auto& c : scenario_.commands)
           if (c.id == a.command_id) name = c.name;
         log_.acks.push_back({log_.t_s, a.command_id, name, a.state, a.reason});
-      }),
+      },
+            clock_),
       controller_model_(env.telescope.params),
       supervisor_(
           [&] {
@@ -190,7 +191,8 @@ void ClosedLoop::feed_timeline() {
   const auto& cmds = scenario_.commands;
   while (next_command_ < cmds.size() && cmds[next_command_].t_s <= plant_.t()) {
     const auto& c = cmds[next_command_++];
-    desk_.handle(c.id, c.name, c.args.dump());
+    clock_.set_sim_time(scenario_.start + seconds_to_ns(plant_.t()));
+    desk_.handle(c.id, supervisor::CommandDesk::kTimeline, c.name, c.args.dump());
   }
 }
 

@@ -158,6 +158,7 @@ class ClosedLoop {
   const Scenario& scenario_;
   const Environment& env_;
   Log log_;
+  Clock clock_{Clock::Source::sim};  ///< the run's sim time, for the desk (set before each timeline command)
   supervisor::CommandDesk desk_;
   model::MountModel controller_model_;
   supervisor::AxisSupervisor supervisor_;

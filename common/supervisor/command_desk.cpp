@@ -26,61 +26,92 @@ bool CommandDesk::owns(const std::string& name) const {
   return handlers_.count(name) != 0 || long_handlers_.count(name) != 0;
 }
 
-void CommandDesk::ack(const std::string& id, AckState state, const std::string& reason, double expected_s) {
-  sink_(Ack{id, state, reason, expected_s});
+void CommandDesk::answer(const std::string& id, const std::string& sender, AckState state, const std::string& reason,
+                         double expected_s) {
+  sink_(Ack{id, sender, state, reason, expected_s});
 }
 
-bool CommandDesk::remember(const std::string& id) {
-  if (!seen_.insert(id).second) return false;
-  seen_order_.push_back(id);
-  if (seen_order_.size() > kRememberedIds) {
-    seen_.erase(seen_order_.front());
+void CommandDesk::ack(const std::string& id, AckState state, const std::string& reason, double expected_s) {
+  std::string sender;
+  if (auto it = open_.find(id); it != open_.end()) {
+    sender = it->second;
+    if (state != AckState::accepted && state != AckState::in_progress) open_.erase(it);
+  } else if (auto s = seen_.find(id); s != seen_.end()) {
+    sender = s->second.sender;
+  }
+  answer(id, sender, state, reason, expected_s);
+}
+
+void CommandDesk::forget_old(TimeNs now) {
+  while (!seen_order_.empty()) {
+    const auto it = seen_.find(seen_order_.front());
+    if (seen_order_.size() <= kRememberedIds && now - it->second.at <= kRememberFor_ns) break;
+    seen_.erase(it);
     seen_order_.pop_front();
   }
-  return true;
 }
 
-void CommandDesk::handle(const std::string& id, const std::string& name, const std::string& args_text) {
+void CommandDesk::handle(const std::string& id, const std::string& sender, const std::string& name,
+                         const std::string& args_text) {
   if (!owns(name)) return;
+  auto refuse = [&](const std::string& ack_id, const std::string& reason) {
+    answer(ack_id, sender, AckState::rejected, reason);
+  };
   if (id.empty()) {
-    ack(id, AckState::rejected, "command_id: empty; every command needs a unique id");
+    refuse(id, "command_id: empty; every command needs a unique id");
     return;
   }
   if (id.size() > kMaxIdBytes) {
-    ack(id.substr(0, kMaxIdBytes), AckState::rejected,
-        fmt::format("command_id: {} bytes; allowed 1 to {}", id.size(), kMaxIdBytes));
+    refuse(id.substr(0, kMaxIdBytes), fmt::format("command_id: {} bytes; allowed 1 to {}", id.size(), kMaxIdBytes));
     return;
   }
-  if (!remember(id)) {
-    ack(id, AckState::rejected, "command_id '" + id + "': duplicate; this id was already used");
-    spdlog::warn("{} {}: rejected, duplicate command id", name, id);
+  const TimeNs now = clock_.now();
+  forget_old(now);
+  if (auto it = seen_.find(id); it != seen_.end() || open_.count(id) != 0) {
+    const std::string& first = it != seen_.end() ? it->second.sender : open_.at(id);
+    const char* by = first == sender ? "this sender" : "another sender";
+    refuse(id, fmt::format("command_id '{}' already used (by {}); send each command under a new id", id, by));
+    spdlog::warn("{} {}: rejected, command id already used by {}; sent again by {}", name, id, bounded(first, 64),
+                 bounded(sender, 64));
     return;
   }
+  seen_.emplace(id, Seen{sender, now});
+  seen_order_.push_back(id);
+  forget_old(now);
   if (args_text.size() > kMaxArgsBytes) {
-    ack(id, AckState::rejected, fmt::format("{} arguments: {} bytes; allowed at most {}", name, args_text.size(),
-                                            kMaxArgsBytes));
+    refuse(id, fmt::format("{} arguments: {} bytes; allowed at most {}", name, args_text.size(), kMaxArgsBytes));
     spdlog::warn("{} {}: rejected, {} bytes of arguments", name, id, args_text.size());
     return;
   }
+  auto ack = [&](AckState state, const std::string& reason, double expected_s = 0) {
+    answer(id, sender, state, reason, expected_s);
+  };
   try {
     const Json args = args_text.empty() ? Json::object() : parse_json_text(args_text, name + " arguments");
     if (!args.is_object()) throw ConfigError(name + " arguments: expected a JSON object");
     if (auto it = long_handlers_.find(name); it != long_handlers_.end()) {
-      const double expected_s = it->second(id, args);
-      ack(id, AckState::accepted, "", expected_s);
-      ack(id, AckState::in_progress, "", expected_s);
+      open_.emplace(id, sender);  // its later answers go to its sender, however long it lasts
+      double expected_s = 0;
+      try {
+        expected_s = it->second(id, args);
+      } catch (...) {
+        open_.erase(id);
+        throw;
+      }
+      ack(AckState::accepted, "", expected_s);
+      ack(AckState::in_progress, "", expected_s);
       spdlog::info("{} {} {}: in progress, expected {:.1f} s", name, id, bounded(args_text), expected_s);
       return;
     }
     handlers_.at(name)(args);
-    ack(id, AckState::accepted, "");
-    ack(id, AckState::complete, "");
+    ack(AckState::accepted, "");
+    ack(AckState::complete, "");
     spdlog::info("{} {} {}: complete", name, id, bounded(args_text));
   } catch (const ConfigError& e) {
-    ack(id, AckState::rejected, e.what());
+    ack(AckState::rejected, e.what());
     spdlog::warn("{} {} {}: rejected: {}", name, id, bounded(args_text), bounded(e.what(), 1000));
   } catch (const std::exception& e) {
-    ack(id, AckState::failed, e.what());
+    ack(AckState::failed, e.what());
     spdlog::error("{} {} {}: failed: {}", name, id, bounded(args_text), bounded(e.what(), 1000));
   }
 }

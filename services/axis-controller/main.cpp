@@ -216,7 +216,8 @@ class AxisControllerDaemon : public sv::Outputs {
     const auto& cmds = scenario_->commands;
     while (next_command_ < cmds.size() && cmds[next_command_].t_s <= static_cast<double>(s.seq) * scenario_->step_s) {
       const auto& c = cmds[next_command_++];
-      if (commands_.desk().owns(c.name)) commands_.desk().handle(c.id, c.name, c.args.dump());
+      if (commands_.desk().owns(c.name))
+        commands_.desk().handle(c.id, sv::CommandDesk::kTimeline, c.name, c.args.dump());
       else if (c.name == "track" && lockstep_) awaited_track_ = AwaitedTrack{c.id, s.t_ns};
     }
   }
@@ -260,7 +261,8 @@ class AxisControllerDaemon : public sv::Outputs {
 
   void take_acks() {
     ack_reader_->take_each([this](const lmt_CommandAck& a) {
-      if (awaited_track_ && a.command_id && awaited_track_->command_id == a.command_id &&
+      if (awaited_track_ && a.command_id && awaited_track_->command_id == a.command_id && a.sender &&
+          std::string_view(a.sender) == sv::CommandDesk::kTimeline &&
           (a.state == lmt_ACK_REJECTED || a.state == lmt_ACK_FAILED))
         awaited_track_.reset();
     });

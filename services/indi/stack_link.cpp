@@ -17,7 +17,8 @@ StackLink::StackLink(int domain, std::string mount_id)
       mirror_reader_(bus_.participant, bus_.mirror_status, dds::qos::status()),
       event_reader_(bus_.participant, bus_.event, dds::qos::events()),
       ack_reader_(bus_.participant, bus_.command_ack, dds::qos::command()),
-      command_writer_(bus_.participant, bus_.operator_command, dds::qos::command()) {}
+      command_writer_(bus_.participant, bus_.operator_command, dds::qos::command()),
+      sender_(dds::guid_of(command_writer_.handle())) {}
 
 StackLink::Arrivals StackLink::poll() {
   Arrivals a;
@@ -43,9 +44,8 @@ StackLink::Arrivals StackLink::poll() {
     if (mine(e.mount_id)) a.events.push_back(client::event_view(e));
   });
   ack_reader_.take_each([&](const lmt_CommandAck& k) {
-    if (!mine(k.mount_id) || k.command_id == nullptr) return;
-    const auto it = std::find(sent_.begin(), sent_.end(), k.command_id);
-    if (it == sent_.end()) return;  // another client's command
+    const auto it = std::find_if(sent_.begin(), sent_.end(), [&](const auto& c) { return c.answered_by(k); });
+    if (it == sent_.end()) return;  // another client's command (or another sender's reuse of an id)
     a.acks.push_back({k.command_id, client::ack_view(k)});
     const int st = static_cast<int>(k.state);
     if (st != client::kAckAccepted && st != client::kAckInProgress) sent_.erase(it);
@@ -63,11 +63,13 @@ std::optional<std::string> StackLink::send(const client::Plan& plan) {
   cmd.name = service::c_str(plan.command);
   cmd.args = service::c_str(args);
   command_writer_.write(cmd);
-  sent_.push_back(id);
+  sent_.push_back({mount_id_, id, sender_});
   return id;
 }
 
-void StackLink::forget(const std::string& command_id) { std::erase(sent_, command_id); }
+void StackLink::forget(const std::string& command_id) {
+  std::erase_if(sent_, [&](const auto& c) { return c.command_id == command_id; });
+}
 
 TimeNs StackLink::now() const {
   if (!clock) return Clock::wall_now();

@@ -11,6 +11,7 @@
 
 #include "client/command.hpp"
 #include "client/format.hpp"
+#include "client/samples.hpp"
 #include "service/bus.hpp"
 #include "util/time.hpp"
 
@@ -63,7 +64,8 @@ class StackLink {
   dds::Reader<lmt_Event> event_reader_;
   dds::Reader<lmt_CommandAck> ack_reader_;  // before the writer: discovered first, as in lmtctl
   dds::Writer<lmt_OperatorCommand> command_writer_;
-  std::vector<std::string> sent_;  ///< ids of the commands still waiting for a final ack
+  std::string sender_;                   ///< command_writer_'s GUID, which the owners' acks name
+  std::vector<client::SentCommand> sent_;  ///< the commands still waiting for a final ack
   std::int64_t clock_rx_ns_ = 0;
 };
 

@@ -17,6 +17,7 @@
 #include "dds/security.hpp"
 #include "service/bus.hpp"
 #include "util/clock.hpp"
+#include "util/log.hpp"
 #include "util/time.hpp"
 
 namespace lmt::lmtctl {
@@ -272,23 +273,45 @@ int run_wait_on_target(Context& ctx) {
 /// Prints the mount's events: the recent ones every daemon keeps (transient-local, 100 each),
 /// received within 1 s (they arrive with discovery; --timeout if shorter); --watch: then every
 /// new one until stopped.
+/// The history first (for a window: the daemons' last 100 Events and their EventMarks, the first
+/// and the latest of each code, in time order), then with --watch each new Event as it comes.
 int run_events(Context& ctx, bool watch) {
   dds::Reader<lmt_Event> reader(ctx.bus.participant, ctx.bus.event, dds::qos::events());
+  dds::Reader<lmt_EventMark> marks(ctx.bus.participant, ctx.bus.event_mark, dds::qos::event_marks());
   dds::ReadCondition ready(reader);
   Waiter w(ctx);
   w.attach(ready, 1);
   const double window_s = std::min(1.0, ctx.opts.timeout_s);
   const std::int64_t until = Clock::monotonic_ns() + seconds_to_ns(window_s);
+  const auto mine = [&](const char* mount) { return mount != nullptr && ctx.opts.mount_id == mount; };
+  std::vector<client::EventView> history;
+  bool in_window = true;
   std::size_t n = 0;
   for (;;) {
     reader.take_each([&](const lmt_Event& e) {
-      if (e.mount_id == nullptr || ctx.opts.mount_id != e.mount_id) return;
+      if (!mine(e.mount_id)) return;
+      if (in_window) {
+        history.push_back(client::event_view(e));
+        return;
+      }
       ++n;
       out(client::event_line(client::event_view(e), ctx.opts.json));
     });
+    if (in_window) {
+      marks.take_each([&](const lmt_EventMark& m) {
+        if (mine(m.mount_id)) history.push_back(client::event_view(m));
+      });
+      if (Clock::monotonic_ns() >= until) {
+        in_window = false;
+        for (const auto& e : client::event_history(std::move(history))) {
+          ++n;
+          out(client::event_line(e, ctx.opts.json));
+        }
+        if (!watch) break;
+      }
+    }
     if (ctx.stopped()) return watch ? kExitOk : kExitInterrupted;
-    if (!watch && Clock::monotonic_ns() >= until) break;
-    w.wait(watch ? Clock::monotonic_ns() + seconds_to_ns(1) : until, std::chrono::milliseconds(200));
+    w.wait(in_window ? until : Clock::monotonic_ns() + seconds_to_ns(1), std::chrono::milliseconds(200));
   }
   if (n == 0 && !ctx.opts.json) out(client::no_events_text(ctx.opts));
   return kExitOk;
@@ -405,18 +428,25 @@ int run_command(Context& ctx, const Plan& plan) {
   cmd.t_ns = Clock::wall_now();
   cmd.name = service::c_str(name);
   cmd.args = service::c_str(args);
+  const client::SentCommand sent{o.mount_id, id, dds::guid_of(writer.handle())};
   writer.write(cmd);
-  spdlog::info("sent {} {} {} to mount '{}' on domain {}", name, id, args, o.mount_id, o.domain);
+  spdlog::info("sent {} {} {} to mount '{}' on domain {} (writer {})", name, id, args, o.mount_id, o.domain,
+               sent.sender);
 
-  // 4. The acks of this command id. An expected duration extends the wait by that much.
+  // 4. The acks of this command: its id, to this writer. An expected duration extends the wait
+  // by that much.
   std::int64_t deadline = Clock::monotonic_ns() + ctx.timeout_ns();
+  bool told_reuse = false;
   for (;;) {
     std::optional<int> final_state;
     std::string owner, reason;
     ack_reader.take_each([&](const lmt_CommandAck& a) {
-      if (final_state || a.mount_id == nullptr || o.mount_id != a.mount_id || a.command_id == nullptr ||
-          id != a.command_id)
-        return;
+      if (!told_reuse && sent.reused_by_another(a)) {
+        told_reuse = true;
+        spdlog::warn("another sender ({}) sent a command under this command's id {}; its answers are not this one's",
+                     bounded(str_or_empty(a.sender), 64), id);
+      }
+      if (final_state || !sent.answered_by(a)) return;
       const int st = static_cast<int>(a.state);
       if (st == lmt_ACK_ACCEPTED || st == lmt_ACK_IN_PROGRESS) {
         if (a.expected_duration_s > 0 && std::isfinite(a.expected_duration_s))

@@ -42,6 +42,7 @@ Monitor::Monitor(int domain, Hub& hub)
       event_reader_(bus_.participant, bus_.event, dds::qos::events()),
       ack_reader_(bus_.participant, bus_.command_ack, dds::qos::command()),  // before the writer (lmtctl)
       command_writer_(bus_.participant, bus_.operator_command, dds::qos::command()),
+      sender_(dds::guid_of(command_writer_.handle())),
       stop_(bus_.participant),
       event_ready_(event_reader_),
       ack_ready_(ack_reader_),
@@ -102,9 +103,10 @@ void Monitor::take_all() {
       if (a.command_id == nullptr) return;
       const AckRecord r{client::ack_view(a), a.t_ns};
       const std::string id = key(a.command_id);
-      if (auto p = pending_.find(id); p != pending_.end()) {
-        p->second.acks.push_back(r);
-        if (final_ack(r.ack.state) && !p->second.final_state) p->second.final_state = r.ack.state;
+      if (auto p = pending_.find(id); p != pending_.end() && p->second.sent.answered_by(a)) {
+        CommandResult& c = p->second.result;
+        c.acks.push_back(r);
+        if (final_ack(r.ack.state) && !c.final_state) c.final_state = r.ack.state;
         any_ack = true;
       }
       OJson j = ack_json(r);
@@ -188,7 +190,7 @@ CommandResult Monitor::send(const CommandRequest& r, double timeout_s, double ma
   const std::string id = client::new_command_id("web-");
   {
     std::lock_guard l(mutex_);
-    pending_[id].command_id = id;
+    pending_[id] = Pending{client::SentCommand{r.mount, id, sender_}, CommandResult{id, {}, std::nullopt}};
   }
   const std::string args = r.args.dump();
   lmt_OperatorCommand cmd{};
@@ -211,7 +213,7 @@ CommandResult Monitor::send(const CommandRequest& r, double timeout_s, double ma
   const std::int64_t cap = start + seconds_to_ns(max_wait_s);
   std::int64_t deadline = std::min(cap, start + seconds_to_ns(timeout_s));
   std::unique_lock l(mutex_);
-  auto& p = pending_[id];
+  auto& p = pending_[id].result;
   std::size_t seen = 0;
   while (!p.final_state) {
     for (; seen < p.acks.size(); ++seen) {

@@ -13,6 +13,7 @@
 
 #include "web/api.hpp"
 #include "client/format.hpp"
+#include "client/samples.hpp"
 #include "web/hub.hpp"
 #include "service/bus.hpp"
 
@@ -83,6 +84,7 @@ class Monitor {
   dds::Reader<lmt_Event> event_reader_;
   dds::Reader<lmt_CommandAck> ack_reader_;
   dds::Writer<lmt_OperatorCommand> command_writer_;
+  const std::string sender_;  ///< command_writer_'s GUID: its owners' acks name it (CommandAck.sender)
   dds::GuardCondition stop_;
   dds::ReadCondition event_ready_, ack_ready_, mirror_ready_;
   dds::WaitSet waitset_;
@@ -90,7 +92,11 @@ class Monitor {
   mutable std::mutex mutex_;  ///< guards everything below (the DDS thread against the HTTP threads)
   std::map<std::string, Mount> mounts_;
   std::deque<std::pair<std::string, OJson>> events_;  ///< (mount, event), the last kEventsKept
-  std::map<std::string, CommandResult> pending_;      ///< command id -> acks so far
+  struct Pending {
+    client::SentCommand sent;
+    CommandResult result;
+  };
+  std::map<std::string, Pending> pending_;  ///< command id -> acks so far
   std::condition_variable ack_cv_;
   std::mutex write_mutex_;
 };

@@ -214,10 +214,12 @@ void track_references(const std::string& text) {
 
 /// Operator commands as the desk receives them: id, name and args split at the first two NULs.
 /// What must hold: too long an id or args is refused before its handler (or the JSON parser)
-/// sees it; every owned command gets exactly one final answer.
+/// sees it; every owned command gets exactly one final answer, and each answer goes to the sender
+/// of that command (the same id from a second sender is never answered to the first).
 void command_desk(const std::string& text) {
   std::vector<supervisor::Ack> acks;
-  supervisor::CommandDesk desk([&](const supervisor::Ack& a) { acks.push_back(a); });
+  const Clock clock;
+  supervisor::CommandDesk desk([&](const supervisor::Ack& a) { acks.push_back(a); }, clock);
   std::size_t handled = 0;
   desk.own("stop", [&](const Json&) { ++handled; });
   const std::size_t a = text.find('\0'), b = a == std::string::npos ? a : text.find('\0', a + 1);
@@ -227,8 +229,12 @@ void command_desk(const std::string& text) {
   // Sizes past the bounds without a huge input: a byte of the id repeats it.
   if (!id.empty() && static_cast<unsigned char>(id[0]) % 4 == 0) id = std::string(300, id[0]);
   if (!args.empty() && static_cast<unsigned char>(args[0]) % 4 == 0) args += std::string(70 * 1024, ' ');
-  desk.handle(id, name, args);
-  desk.handle(id, name, args);  // the same id again: a duplicate
+  desk.handle(id, "first", name, args);
+  const std::size_t first_acks = acks.size();
+  desk.handle(id, "second", name, args);  // the same id again, from another sender: refused to it
+  for (std::size_t i = 0; i < acks.size(); ++i)
+    if (acks[i].sender != (i < first_acks ? "first" : "second"))
+      finding("command desk", "an answer went to the other sender");
   if (!desk.owns(name)) {
     if (!acks.empty()) finding("command desk", "a command it does not own was answered");
     return;

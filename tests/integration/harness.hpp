@@ -127,8 +127,14 @@ class Stack {
   /// SIGTERM, wait up to 5 s, then SIGKILL; returns the exit status (or -1 if it had to be killed).
   int stop(pid_t pid) {
     ::kill(pid, SIGTERM);
+    return wait_exit(pid, 5);
+  }
+  /// Waits up to `timeout_s` for `pid` to exit by itself, and reaps it; its exit status, or -1 when
+  /// it was killed (by a signal, or by this at the timeout).
+  int wait_exit(pid_t pid, double timeout_s) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
     int status = 0;
-    for (int i = 0; i < 100; ++i) {
+    while (std::chrono::steady_clock::now() < end) {
       if (::waitpid(pid, &status, WNOHANG) == pid) {
         procs_.erase(pid);
         return WIFEXITED(status) ? WEXITSTATUS(status) : -1;

@@ -3,7 +3,8 @@
 // tracking stack (lmt-plant, lmt-ephemeris, lmt-axis-controller, lmt-telemetry). One stack serves
 // the cases in turn; after each the mount tracks again (or is stopped with a clear Event), and
 // each refusal is one Event. At the end: no axis exceeded v_max in the telemetry record, and no
-// daemon grew without bound. Domains 1-2.
+// daemon grew without bound. A reused command id (domain 2) and the Event history (domain 3)
+// have tests of their own. Domains 1-3.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sqlite3.h>
@@ -11,7 +12,11 @@
 #include <fstream>
 #include <limits>
 #include <regex>
+#include <set>
+#include <sstream>
+#include <tuple>
 
+#include "service/events.hpp"
 #include "stack_support.hpp"
 #include "telemetry/database.hpp"
 
@@ -317,4 +322,104 @@ TEST(Defence, RoguePeersAndImplausibleInputsAreRefusedWithOneEventAndTheMountTra
   std::printf("largest axis speed in the record: %.4f deg/s (v_max %.1f)\n", v / kRad, v_max / kRad);
   EXPECT_GT(v, 0);
   EXPECT_LE(v, v_max * 1.01);  // a slew plans v_max itself; a law may pass it by a hair, never by the rogue's 6x
+}
+
+// Case 7: a rogue reuses the command id of a slew in progress. The owner refuses it, to the rogue
+// (CommandAck.sender names the rogue's writer); lmtctl, which sent the slew, takes only its own
+// ACCEPTED, IN_PROGRESS and COMPLETE, and the slew completes where lmtctl sent it.
+TEST(Defence, AReusedCommandIdIsRefusedToItsSenderAndTheSlewCompletesWithoutCrossTalk) {
+  const int domain = 2;
+  Stack st(domain, "defence-ids");
+  Observer obs(domain);
+  st.start("lmt-plant", {"--mode", "realtime"});
+  st.start("lmt-axis-controller", {"--mode", "realtime"});
+  for (const char* d : {"lmt-plant", "lmt-axis-controller"}) ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.status_t_ns > 0; }, 20));
+  service::Bus bus(domain, false);
+  dds::Reader<lmt_CommandAck> acks(bus.participant, bus.command_ack, dds::qos::command());
+  dds::Writer<lmt_OperatorCommand> rogue(bus.participant, bus.operator_command, dds::qos::command());
+  const std::string rogue_guid = dds::guid_of(rogue.handle());
+  const std::string id = "slew-" + std::to_string(::getpid());
+  const double az = std::fmod(obs.last().q[0] / kRad + 40 + 360, 360), alt = 50;
+  const pid_t ctl = st.start("lmtctl", {"--timeout", "60", "--command-id", id, "slew", "--az", std::to_string(az),
+                                        "--alt", std::to_string(alt)},
+                             "lmtctl-slew");
+  ASSERT_TRUE(st.wait_log("lmtctl-slew", "IN_PROGRESS", 20)) << st.log("lmtctl-slew");
+  ASSERT_GT(rogue.matched(), 0u);
+  const std::string name = "slew", args = R"({"az_deg": 200, "alt_deg": 30})";
+  lmt_OperatorCommand c{};
+  c.mount_id = service::c_str(kMount);
+  c.command_id = service::c_str(id);
+  c.t_ns = Clock::wall_now();
+  c.name = service::c_str(name);
+  c.args = service::c_str(args);
+  rogue.write(c);
+
+  const int status = st.wait_exit(ctl, 90);
+  const std::string out = st.log("lmtctl-slew");
+  EXPECT_EQ(status, 0) << out;
+  EXPECT_NE(out.find("COMPLETE"), std::string::npos) << out;
+  EXPECT_EQ(out.find("REJECTED"), std::string::npos) << out;  // the rogue's answer never taken for lmtctl's
+  // Every ack of this id, as anyone on the bus sees it: the rogue's one refusal, lmtctl's three.
+  std::vector<std::tuple<std::string, int, std::string>> seen;  // sender, state, reason
+  const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (seen.size() < 4 && std::chrono::steady_clock::now() < end) {
+    acks.take_each([&](const lmt_CommandAck& a) {
+      if (a.command_id != nullptr && id == a.command_id)
+        seen.emplace_back(a.sender ? a.sender : "", static_cast<int>(a.state), a.reason ? a.reason : "");
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::vector<int> to_rogue, to_lmtctl;
+  std::set<std::string> lmtctl_senders;
+  for (const auto& [sender, state, reason] : seen) {
+    if (sender == rogue_guid) {
+      to_rogue.push_back(state);
+      EXPECT_NE(reason.find("command_id '" + id + "' already used (by another sender)"), std::string::npos) << reason;
+    } else {
+      to_lmtctl.push_back(state);
+      lmtctl_senders.insert(sender);
+    }
+  }
+  EXPECT_EQ(to_rogue, std::vector<int>{lmt_ACK_REJECTED});
+  EXPECT_EQ(to_lmtctl, (std::vector<int>{lmt_ACK_ACCEPTED, lmt_ACK_IN_PROGRESS, lmt_ACK_COMPLETE}));
+  ASSERT_EQ(lmtctl_senders.size(), 1u);
+  EXPECT_EQ(guids_in(*lmtctl_senders.begin()), 1u);  // a writer's GUID
+  // The slew went where lmtctl sent it, not where the rogue asked.
+  const auto l = obs.last();
+  EXPECT_NEAR(std::remainder(l.q[0] / kRad - az, 360.0), 0.0, 0.05);
+  EXPECT_NEAR(l.q[1] / kRad, alt, 0.05);
+  std::printf("reused id: the rogue REJECTED, lmtctl COMPLETE at az %.3f alt %.3f\n", l.q[0] / kRad, l.q[1] / kRad);
+}
+
+// The Event history keeps the first and the last of each code: a daemon's EventPort (this test)
+// publishes three Events of one code, then 120 of others. A late lmtctl events shows the first
+// and the last of that code, which the last 100 Events alone no longer hold, and every other
+// code, in time order.
+TEST(Defence, TheEventHistoryKeepsTheFirstAndTheLastOfEachCode) {
+  const int domain = 3;
+  Stack st(domain, "defence-events");
+  service::Bus bus(domain, false);
+  const Clock clock;
+  service::EventPort events(bus, "lmt-test", kMount, clock);
+  for (int k = 1; k <= 3; ++k) events.warning("early", "early " + std::to_string(k));
+  constexpr int kOthers = 120;
+  for (int k = 0; k < kOthers; ++k) events.info("code_" + std::to_string(k), "other " + std::to_string(k));
+  std::vector<nlohmann::json> got;
+  for (int attempt = 0; attempt < 3 && got.size() < kOthers + 2; ++attempt) {  // a late join, on a loaded host
+    const auto r = st.lmtctl({"--json", "events"});
+    ASSERT_EQ(r.status, 0) << r.err;
+    got.clear();
+    std::istringstream in(r.out);
+    for (std::string line; std::getline(in, line);)
+      if (!line.empty()) got.push_back(nlohmann::json::parse(line));
+  }
+  std::set<std::string> texts;
+  for (const auto& e : got) texts.insert(e.at("text").get<std::string>());
+  EXPECT_TRUE(texts.count("early 1")) << "the first of its code";
+  EXPECT_TRUE(texts.count("early 3")) << "the last of its code";
+  EXPECT_FALSE(texts.count("early 2")) << "neither first nor last, and not among the last 100";
+  for (int k = 0; k < kOthers; ++k) EXPECT_TRUE(texts.count("other " + std::to_string(k))) << k;
+  EXPECT_EQ(got.size(), kOthers + 2u);  // each once
+  for (std::size_t i = 1; i < got.size(); ++i) EXPECT_LE(got[i - 1].at("t_ns"), got[i].at("t_ns")) << i;
 }

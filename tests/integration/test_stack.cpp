@@ -133,7 +133,7 @@ TEST(Operator, BadCommandsAreRejectedWithAReasonAndChangeNothing) {
   EXPECT_EQ(st.lmtctl({"--command-id", "dup-1", "controller", "tida-pbc"}).status, 0);
   const auto dup = st.lmtctl({"--command-id", "dup-1", "controller", "idc"});
   EXPECT_EQ(dup.status, 2);
-  EXPECT_NE(dup.err.find("duplicate"), std::string::npos) << dup.err;
+  EXPECT_NE(dup.err.find("command_id 'dup-1' already used"), std::string::npos) << dup.err;
 
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const auto after = obs.last();

@@ -19,6 +19,21 @@ constexpr double kRad = std::numbers::pi / 180.0;
 constexpr std::int64_t kMs = 1'000'000;
 }  // namespace
 
+// ---- the Event history's marks --------------------------------------------------------------------
+
+TEST(EventMarks, TheFirstOfACodeIsItsFirstMarkEveryLaterOneItsLastAndTheCodesAreBounded) {
+  service::EventMarks m;
+  using Mark = service::EventMarks::Mark;
+  EXPECT_EQ(m.mark("a"), Mark::first);
+  EXPECT_EQ(m.mark("a"), Mark::last);
+  EXPECT_EQ(m.mark("a"), Mark::last);
+  EXPECT_EQ(m.mark("b"), Mark::first);
+  for (std::size_t k = 2; k < service::EventMarks::kMaxCodes; ++k) EXPECT_EQ(m.mark(std::to_string(k)), Mark::first);
+  EXPECT_EQ(m.mark("one too many"), Mark::none);  // published all the same, unmarked
+  EXPECT_EQ(m.mark("one too many"), Mark::none);
+  EXPECT_EQ(m.mark("b"), Mark::last);  // the codes already marked go on
+}
+
 // ---- one voice ---------------------------------------------------------------------------------
 
 TEST(OneVoice, TheFirstWriterIsFollowedASecondIsRefusedAndReportedOnce) {

@@ -6,11 +6,13 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "client/command.hpp"
 #include "client/format.hpp"
+#include "client/samples.hpp"
 
 namespace {
 
@@ -388,6 +390,61 @@ TEST(LmtctlFormat, NamesOfEveryEnumValueAndAzimuthsInOneTurn) {
     EXPECT_NEAR(std::remainder(w - a, 360.0), 0.0, 1e-9);
   }
   EXPECT_EQ(wrap360(-1e-18), 0.0);
+}
+
+// Acks match on (command id, sender) on the mount: another client's command under the same id
+// (refused by the owner, to that client) never answers this one.
+TEST(AckMatching, OnlyTheAcksOfThisIdToThisSenderOnThisMountAreThisCommands) {
+  const SentCommand sent{"lmt1", "id-7", "0123456789abcdef0123456789abcdef"};
+  std::string mount = "lmt1", id = "id-7", sender = sent.sender, other = "fedcba9876543210fedcba9876543210";
+  lmt_CommandAck a{};
+  a.mount_id = mount.data();
+  a.command_id = id.data();
+  a.sender = sender.data();
+  a.state = lmt_ACK_COMPLETE;
+  EXPECT_TRUE(sent.answered_by(a));
+  EXPECT_FALSE(sent.reused_by_another(a));
+  a.sender = other.data();
+  a.state = lmt_ACK_REJECTED;
+  EXPECT_FALSE(sent.answered_by(a));  // the reuser's REJECTED
+  EXPECT_TRUE(sent.reused_by_another(a));
+  a.sender = nullptr;  // an owner that names no sender: not an answer to anyone
+  EXPECT_FALSE(sent.answered_by(a));
+  a.sender = sender.data();
+  std::string other_id = "id-8", other_mount = "lmt2";
+  a.command_id = other_id.data();
+  EXPECT_FALSE(sent.answered_by(a));
+  EXPECT_FALSE(sent.reused_by_another(a));
+  a.command_id = id.data();
+  a.mount_id = other_mount.data();
+  EXPECT_FALSE(sent.answered_by(a));
+  EXPECT_FALSE(sent.reused_by_another(a));
+  a.mount_id = nullptr;
+  EXPECT_FALSE(sent.answered_by(a));
+}
+
+// new_command_id: unique per sender, so an honest client never reuses one.
+TEST(AckMatching, NewCommandIdsDoNotRepeat) {
+  std::set<std::string> ids;
+  for (int k = 0; k < 1000; ++k) ids.insert(new_command_id("t-"));
+  EXPECT_EQ(ids.size(), 1000u);
+}
+
+// What lmtctl events prints first: the recent Events and the marks (first and latest of each
+// code) as one list in time order, an Event that is both recent and a mark once.
+TEST(EventHistory, RecentEventsAndMarksMergeInTimeOrderEachOnce) {
+  const EventView first{100, "lmt-plant", "plant_restarted", "first", 1}, mid{200, "lmt-plant", "x", "mid", 0},
+      last{300, "lmt-plant", "plant_restarted", "latest", 1}, same_time{300, "lmt-axis-controller", "y", "other", 0};
+  // The recent Events (one writer's order), then the marks (instance order).
+  const auto h = event_history({mid, last, same_time, last, first, mid});
+  ASSERT_EQ(h.size(), 4u);
+  EXPECT_EQ(h[0].text, "first");
+  EXPECT_EQ(h[1].text, "mid");
+  EXPECT_EQ(h[2].text, "latest");  // equal times keep their order
+  EXPECT_EQ(h[3].text, "other");
+  EXPECT_TRUE(event_history({}).empty());
+  // Two Events alike but for their text are two.
+  EXPECT_EQ(event_history({first, EventView{100, "lmt-plant", "plant_restarted", "again", 1}}).size(), 2u);
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 // sequences: the mount never leaves the soft limits, |tau| never exceeds u_max, an estop brakes
 // within one step, every command gets exactly one final acknowledgement.
 #include <gtest/gtest.h>
+#include <spdlog/spdlog.h>
 
 #include <map>
 #include <numbers>
@@ -37,7 +38,8 @@ struct Rig : Outputs {
     Severity severity;
     std::string code, text;
   };
-  CommandDesk desk{[this](const Ack& a) { acks.push_back(a); }};
+  Clock clock{Clock::Source::sim};
+  CommandDesk desk{[this](const Ack& a) { acks.push_back(a); }, clock};
   model::MountModel model{env().telescope.params};
   AxisSupervisor sup;
   plant::MountPlant plant;
@@ -90,7 +92,7 @@ struct Rig : Outputs {
   std::vector<Ack> command(const std::string& name, const Json& args = Json::object()) {
     const std::string id = "c" + std::to_string(++n_commands);
     const std::size_t before = acks.size();
-    desk.handle(id, name, args.dump());
+    desk.handle(id, "operator", name, args.dump());
     return {acks.begin() + static_cast<long>(before), acks.end()};
   }
   std::vector<AckState> acks_of(const std::string& id) const {
@@ -438,27 +440,112 @@ TEST(Supervisor, WithoutAReferenceTheLockstepAnswerWaitsAndChangesNothing) {
 
 TEST(CommandDesk, RefusesEmptyDuplicateOversizedAndMalformed) {
   std::vector<Ack> acks;
-  CommandDesk desk([&](const Ack& a) { acks.push_back(a); });
+  const Clock clock;
+  CommandDesk desk([&](const Ack& a) { acks.push_back(a); }, clock);
   int calls = 0;
   desk.own("stop", [&](const Json&) { ++calls; });
-  desk.handle("", "stop", "{}");
-  desk.handle("a", "stop", "{}");
-  desk.handle("a", "stop", "{}");
-  desk.handle(std::string(CommandDesk::kMaxIdBytes + 1, 'x'), "stop", "{}");
-  desk.handle("b", "stop", std::string(CommandDesk::kMaxArgsBytes + 1, ' '));
-  desk.handle("c", "stop", "{not json");
-  desk.handle("d", "stop", "[1]");
-  desk.handle("e", "track", "{}");  // not this desk's
+  desk.handle("", "op", "stop", "{}");
+  desk.handle("a", "op", "stop", "{}");
+  desk.handle("a", "op", "stop", "{}");
+  desk.handle(std::string(CommandDesk::kMaxIdBytes + 1, 'x'), "op", "stop", "{}");
+  desk.handle("b", "op", "stop", std::string(CommandDesk::kMaxArgsBytes + 1, ' '));
+  desk.handle("c", "op", "stop", "{not json");
+  desk.handle("d", "op", "stop", "[1]");
+  desk.handle("e", "op", "track", "{}");  // not this desk's
   EXPECT_EQ(calls, 1);
   std::vector<std::string> reasons;
   for (const auto& a : acks)
     if (a.state == AckState::rejected) reasons.push_back(a.reason);
   ASSERT_EQ(reasons.size(), 6u);
   EXPECT_NE(reasons[0].find("empty"), std::string::npos);
-  EXPECT_NE(reasons[1].find("duplicate"), std::string::npos);
+  EXPECT_NE(reasons[1].find("command_id 'a' already used (by this sender)"), std::string::npos) << reasons[1];
   EXPECT_NE(reasons[2].find("allowed 1 to 256"), std::string::npos);
   EXPECT_NE(reasons[3].find("allowed at most"), std::string::npos);
   EXPECT_NE(reasons[5].find("expected a JSON object"), std::string::npos);
+}
+
+/// A desk owning one long command ("slew", answered later by the test) and one short ("stop").
+struct DeskRig {
+  Clock clock{Clock::Source::sim};
+  std::vector<Ack> acks;
+  std::vector<std::string> started;
+  int stops = 0;
+  CommandDesk desk{[this](const Ack& a) { acks.push_back(a); }, clock};
+  DeskRig() {
+    clock.set_sim_time(1'700'000'000 * kNsPerSecond);
+    desk.own_long("slew", [this](const std::string& id, const Json&) {
+      started.push_back(id);
+      return 5.0;
+    });
+    desk.own("stop", [this](const Json&) { ++stops; });
+  }
+  void advance(std::int64_t ns) { clock.set_sim_time(clock.now() + ns); }
+  /// The states answered to `sender` for `id`, in order.
+  std::vector<AckState> to(const std::string& sender, const std::string& id) const {
+    std::vector<AckState> v;
+    for (const auto& a : acks)
+      if (a.sender == sender && a.command_id == id) v.push_back(a.state);
+    return v;
+  }
+};
+
+// Issue 13, case 7: a second sender reuses the id of a slew in progress. It is refused, to it;
+// the first sender hears ACCEPTED, IN_PROGRESS and then COMPLETE, and nothing else.
+TEST(CommandDesk, AReusedIdIsRefusedToItsSenderAndTheFirstCommandGoesOn) {
+  DeskRig r;
+  r.desk.handle("x", "A", "slew", "{}");
+  r.desk.handle("x", "B", "slew", R"({"az_deg": 90})");
+  r.desk.handle("x", "B", "stop", "{}");  // another command under the same id: refused too
+  EXPECT_EQ(r.started, std::vector<std::string>{"x"});
+  EXPECT_EQ(r.stops, 0);
+  r.desk.ack("x", AckState::complete, "");
+  EXPECT_EQ(r.to("A", "x"), (std::vector<AckState>{AckState::accepted, AckState::in_progress, AckState::complete}));
+  EXPECT_EQ(r.to("B", "x"), (std::vector<AckState>{AckState::rejected, AckState::rejected}));
+  for (const auto& a : r.acks)
+    if (a.sender == "B") {
+      EXPECT_NE(a.reason.find("command_id 'x' already used (by another sender)"), std::string::npos) << a.reason;
+    }
+  EXPECT_EQ(r.acks.size(), 5u);
+}
+
+// The ids seen are forgotten after kRememberFor_ns (the desk's Clock); a long command is not
+// forgotten before its final answer, which still goes to its sender.
+TEST(CommandDesk, SeenIdsAreForgottenAfterTheTimeBoundButNotWhileTheirCommandIsOpen) {
+  DeskRig r;
+  r.desk.handle("a", "A", "stop", "{}");
+  r.desk.handle("m", "A", "slew", "{}");
+  r.advance(CommandDesk::kRememberFor_ns);
+  r.desk.handle("a", "B", "stop", "{}");  // exactly at the bound: still remembered
+  EXPECT_EQ(r.stops, 1);
+  EXPECT_EQ(r.to("B", "a"), std::vector<AckState>{AckState::rejected});
+  r.advance(1);
+  EXPECT_TRUE(r.desk.remembers("a"));  // forgotten when the desk next looks, not by a timer
+  r.desk.handle("a", "B", "stop", "{}");  // past it: a new command
+  EXPECT_EQ(r.stops, 2);
+  EXPECT_EQ(r.to("B", "a"), (std::vector<AckState>{AckState::rejected, AckState::accepted, AckState::complete}));
+  // "m", 10 min on, is still in progress: its id stays taken, and its answer goes to A.
+  EXPECT_TRUE(r.desk.remembers("m"));
+  r.desk.handle("m", "B", "slew", "{}");
+  EXPECT_EQ(r.started.size(), 1u);
+  r.desk.ack("m", AckState::complete, "");
+  EXPECT_EQ(r.to("A", "m"), (std::vector<AckState>{AckState::accepted, AckState::in_progress, AckState::complete}));
+  EXPECT_EQ(r.to("B", "m"), std::vector<AckState>{AckState::rejected});
+  // Answered, and older than the bound: forgotten.
+  r.desk.handle("n", "C", "stop", "{}");
+  EXPECT_FALSE(r.desk.remembers("m"));
+  EXPECT_EQ(r.desk.remembered(), 2u);  // "a" (again) and "n"
+}
+
+TEST(CommandDesk, SeenIdsAreBoundedByCount) {
+  DeskRig r;
+  const auto level = spdlog::get_level();
+  spdlog::set_level(spdlog::level::warn);  // ten thousand "complete" lines are not the point
+  for (std::size_t k = 0; k <= CommandDesk::kRememberedIds; ++k) r.desk.handle(std::to_string(k), "A", "stop", "{}");
+  spdlog::set_level(level);
+  EXPECT_EQ(r.desk.remembered(), CommandDesk::kRememberedIds);
+  EXPECT_FALSE(r.desk.remembers("0"));  // the oldest went
+  EXPECT_TRUE(r.desk.remembers("1"));
+  EXPECT_TRUE(r.desk.remembers(std::to_string(CommandDesk::kRememberedIds)));
 }
 
 // Random operator command sequences, with tracks coming and going: the mount never leaves the
