@@ -81,7 +81,7 @@ foreach(_s IN LISTS _idl_structs)
   string(APPEND LMT_IDL_TOPICS "    {\"${_n}\", &lmt_${_n}_desc},\n")
 endforeach()
 configure_file(telemetry/topics.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp @ONLY)
-add_library(lmt_telemetry telemetry/schema.cpp telemetry/database.cpp telemetry/export.cpp ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp)
+add_library(lmt_telemetry telemetry/schema.cpp telemetry/database.cpp telemetry/export.cpp telemetry/retention.cpp telemetry/health.cpp ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp)
 target_link_libraries(lmt_telemetry PUBLIC lmt_util lmt_idl CycloneDDS::ddsc SQLite::SQLite3)
 
 # study: laws x conditions over the batch closed loop (lmt-study), reproducible by seed.

@@ -150,6 +150,9 @@ class Writer : public Entity {
   /// Disposes the instance of `key` (only its key fields are read): readers see it
   /// NOT_ALIVE_DISPOSED. A daemon that stops cleanly says so this way; a crash does not.
   void dispose(const T& key) { check(dds_dispose(h_, &key), "dds_dispose"); }
+  /// Waits until every matched reliable reader has acknowledged what was written, at most
+  /// `timeout`; false when it ran out (e.g. before a process exits with news to tell).
+  bool wait_for_acks(std::chrono::nanoseconds timeout) { return dds_wait_for_acks(h_, timeout.count()) == DDS_RETCODE_OK; }
   std::uint32_t matched() const {
     dds_publication_matched_status_t st{};
     check(dds_get_publication_matched_status(h_, &st), "publication matched status");

@@ -67,6 +67,8 @@ Qos status() {
   return q;
 }
 
+Qos recorder_health() { return status(); }
+
 Qos command() {
   Qos q;
   dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(1));

@@ -26,6 +26,10 @@ Qos axis_command_writer();
 Qos track_reference();
 /// ControllerStatus / MirrorStatus: reliable, transient-local, keep-last 1.
 Qos status();
+/// RecorderHealth: as status() (reliable, transient-local, keep-last 1 per recorder): a late
+/// lmtctl or lmt-web sees the recorder's latest health at once. The recorder publishes it about
+/// 1 Hz, so a reader tells a silent recorder by the sample's age.
+Qos recorder_health();
 /// OperatorCommand / CommandAck: reliable, keep-all bounded to 1000 samples.
 Qos command();
 /// SimClock: reliable, transient-local, keep-last 1.

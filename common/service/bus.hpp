@@ -25,7 +25,8 @@ struct Bus {
         mirror_state(participant, lmt_MirrorState_desc, "MirrorState", dds::qos::axis_state(realtime)),
         mirror_command(participant, lmt_MirrorCommand_desc, "MirrorCommand", dds::qos::axis_command()),
         mirror_status(participant, lmt_MirrorStatus_desc, "MirrorStatus", dds::qos::status()),
-        event(participant, lmt_Event_desc, "Event", dds::qos::events()) {}
+        event(participant, lmt_Event_desc, "Event", dds::qos::events()),
+        recorder_health(participant, lmt_RecorderHealth_desc, "RecorderHealth", dds::qos::recorder_health()) {}
 
   dds::Participant participant;
   bool realtime;
@@ -40,6 +41,7 @@ struct Bus {
   dds::Topic<lmt_MirrorCommand> mirror_command;  ///< QoS as AxisCommand
   dds::Topic<lmt_MirrorStatus> mirror_status;    ///< QoS as ControllerStatus
   dds::Topic<lmt_Event> event;
+  dds::Topic<lmt_RecorderHealth> recorder_health;  ///< lmt-telemetry's own health
 };
 
 }  // namespace lmt::service

@@ -55,6 +55,11 @@ class EventPort {
   void publish(lmt_EventSeverity severity, const std::string& code, const std::string& text);
   /// Publishes the summaries of bursts that have ended; call it now and then (publish does too).
   void flush();
+  /// Waits until the Events written so far are acknowledged by every matched reader, at most
+  /// `timeout` (a daemon about to exit with an Event to tell).
+  bool wait_for_acks(std::chrono::nanoseconds timeout) { return writer_.wait_for_acks(timeout); }
+  /// Readers of Events matched now.
+  std::uint32_t matched() const { return writer_.matched(); }
 
  private:
   void write(lmt_EventSeverity severity, const std::string& code, const std::string& text);

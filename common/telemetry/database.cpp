@@ -177,10 +177,13 @@ Recorder::Recorder(RecorderConfig config, const Json& meta) : config_(std::move(
   std::string stamp = format_utc_iso8601(Clock::wall_now(), 0);  // 2026-12-13T01:02:03Z
   for (char c : stamp)
     if (c != '-' && c != ':') run_stamp_ += c;
-  // One file carried on in across restarts: if it rotated, carry on in its newest part.
+  // One file carried on in across restarts: if it rotated, carry on in its newest part (the
+  // largest index on disk: retention may have deleted the older ones, FILE itself included).
   if (!config_.file.empty())
-    while (fs::exists(path_for(file_index_ + 1))) ++file_index_;
+    for (const auto& f : record_files(config_.file, {}))
+      file_index_ = std::max(file_index_, part_index(config_.file, f.path).value_or(0));
   open_next();
+  retain();  // an earlier run's rotated files count too
 }
 
 Recorder::~Recorder() {
@@ -192,14 +195,36 @@ Recorder::~Recorder() {
 }
 
 fs::path Recorder::path_for(int index) const {
-  if (!config_.file.empty()) {
-    if (index == 0) return config_.file;
-    const fs::path f = config_.file;
-    return f.parent_path() / (f.stem().string() + "-" + std::to_string(index) + f.extension().string());
+  if (!config_.file.empty()) return part_path(config_.file, index);
+  return run_path(config_.dir, run_stamp_, static_cast<long>(::getpid()), index);
+}
+
+void Recorder::retain() {
+  const auto files = record_files(config_.file, config_.dir);
+  std::uint64_t left = telemetry::retained_bytes(files, db_->path());
+  for (const auto& victim : retention_victims(files, db_->path(), config_.keep_bytes)) {
+    std::uint64_t bytes = 0;
+    for (const auto& f : files)
+      if (f.path == victim) bytes = f.bytes;
+    std::string why;
+    if (!remove_record_file(victim, why)) {
+      spdlog::error("telemetry: retention could not delete {}: {}", victim.string(), why);
+      continue;
+    }
+    left -= bytes;
+    ++files_deleted_;
+    spdlog::info("telemetry: retention (at most {} bytes of rotated files): deleted {} ({} bytes)",
+                 config_.keep_bytes, victim.string(), bytes);
   }
-  char n[16];
-  std::snprintf(n, sizeof n, "%03d", index);
-  return config_.dir / ("lmt-" + run_stamp_ + "-" + std::to_string(::getpid()) + "-" + n + ".db");
+  retained_bytes_ = left;
+}
+
+std::uint64_t Recorder::file_bytes() const {
+  std::error_code ec;
+  std::uint64_t size = fs::file_size(db_->path(), ec);
+  if (ec) size = 0;
+  const auto wal = fs::file_size(db_->path().string() + "-wal", ec);
+  return ec ? size : size + wal;
 }
 
 void Recorder::open_next() {
@@ -389,14 +414,13 @@ void Recorder::flush() {
   if (!in_txn_) return;
   in_txn_ = false;
   db_->exec("COMMIT");
+  rows_committed_ = rows_total_;
   if (config_.rotate_bytes > 0) {
-    std::error_code ec;
-    std::uint64_t size = fs::file_size(db_->path(), ec);
-    const auto wal = fs::file_size(db_->path().string() + "-wal", ec);
-    if (!ec) size += wal;
+    const std::uint64_t size = file_bytes();
     if (size >= config_.rotate_bytes) {
       spdlog::info("telemetry: {} reached {} bytes, rotating", db_->path().string(), size);
-      open_next();
+      open_next();  // the old file is closed (its WAL checkpointed and removed) once the new one is open
+      retain();
     }
   }
 }

@@ -22,6 +22,7 @@
 #include <tuple>
 #include <vector>
 
+#include "telemetry/retention.hpp"
 #include "telemetry/schema.hpp"
 #include "util/config.hpp"
 
@@ -77,6 +78,7 @@ struct RecorderConfig {
   std::filesystem::path file;           ///< this file, appended to across restarts
   std::filesystem::path dir;            ///< a new file per run in this directory: lmt-<UTC>-<pid>-<NNN>.db
   std::uint64_t rotate_bytes = 0;       ///< > 0: the next file once the current one is this large
+  std::uint64_t keep_bytes = 0;         ///< > 0: rotated files kept at most (retention.hpp), the oldest deleted
   std::size_t batch_rows = 5000;        ///< commit after this many rows ...
   double batch_s = 0.25;                ///< ... or this long after the transaction began
   /// The defaults, recording into one file.
@@ -102,7 +104,8 @@ class Recorder {
   /// restart on the same file, a sample the file already holds (the writers' history received
   /// again) is skipped, counted in duplicates() and false returned.
   bool write(const TopicSchema& topic, const void* sample);
-  /// Commits the open transaction (if any).
+  /// Commits the open transaction (if any); after a commit that left the file at or over
+  /// rotate_bytes, closes it, opens the next one and applies retention.
   void flush();
   /// Commits if the batch is older than batch_s (call it when idle).
   void flush_if_due();
@@ -111,6 +114,14 @@ class Recorder {
   std::vector<std::filesystem::path> files() const { return files_; }
   std::uint64_t rows(const std::string& topic) const;
   std::uint64_t rows_total() const { return rows_total_; }
+  /// Rows in committed transactions (rows_total() - rows_committed(): the open transaction's).
+  std::uint64_t rows_committed() const { return rows_committed_; }
+  /// Bytes of the file being written, with its WAL.
+  std::uint64_t file_bytes() const;
+  /// Retention (keep_bytes): rotated files deleted since the start, and what the rotated files
+  /// left on disk hold now (as of the last rotation or start).
+  std::uint64_t files_deleted() const { return files_deleted_; }
+  std::uint64_t retained_bytes() const { return retained_bytes_; }
   /// seq jumps seen (each is a row of _gaps; a long run keeps only the count in memory).
   std::uint64_t gap_count() const { return gap_count_; }
   std::uint64_t missing() const { return missing_; }
@@ -119,6 +130,7 @@ class Recorder {
 
  private:
   void open_next();
+  void retain();
   void begin_if_needed();
   std::filesystem::path path_for(int index) const;
   bool check_seq(const TopicSchema& topic, const void* sample);
@@ -139,6 +151,9 @@ class Recorder {
   int file_index_ = 0;
   std::map<std::string, std::uint64_t> rows_;
   std::uint64_t rows_total_ = 0;
+  std::uint64_t rows_committed_ = 0;
+  std::uint64_t files_deleted_ = 0;
+  std::uint64_t retained_bytes_ = 0;
   struct StreamState {
     std::uint64_t last = 0;    ///< the newest seq recorded
     std::int64_t last_t_ns = 0;  ///< and its t_ns

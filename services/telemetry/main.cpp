@@ -9,11 +9,22 @@
 #include <iostream>
 #include <memory>
 
+#include <unistd.h>
+
+#include <optional>
+#include <thread>
+
 #include "dds/dds.hpp"
 #include "dds/qos.hpp"
-#include "telemetry/export.hpp"
+#include "lmt.h"
+#include "service/bus.hpp"
 #include "service/daemon.hpp"
+#include "service/events.hpp"
 #include "telemetry/database.hpp"
+#include "telemetry/export.hpp"
+#include "telemetry/health.hpp"
+#include "telemetry/retention.hpp"
+#include "util/clock.hpp"
 #include "util/time.hpp"
 
 using namespace lmt;
@@ -21,15 +32,38 @@ namespace fs = std::filesystem;
 
 namespace {
 
+/// The recorder's name on the bus (RecorderHealth's key): lmt-telemetry@<host>.
+std::string recorder_name() {
+  char host[256] = {0};
+  if (::gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "host");
+  return std::string("lmt-telemetry@") + host;
+}
+
+/// Bytes available to an unprivileged writer on the file system of `p` (0 if unknown).
+std::uint64_t disk_free(const fs::path& p) {
+  std::error_code ec;
+  const auto sp = fs::space(p.parent_path().empty() ? fs::path(".") : p.parent_path(), ec);
+  return ec ? 0 : sp.available;
+}
+
+// Records every topic; publishes its own health (RecorderHealth, 1 Hz and on each change) and an
+// Event on each change of state; a recording that cannot go on is said (Event, health) before
+// the daemon exits with status 1.
 class TelemetryDaemon {
  public:
-  TelemetryDaemon(const service::DaemonOptions& o, telemetry::RecorderConfig rc, service::ShutdownSignal& shutdown)
+  TelemetryDaemon(const service::DaemonOptions& o, const telemetry::RecorderConfig& rc,
+                  const telemetry::RecordingLimits& limits, service::ShutdownSignal& shutdown)
       : opts_(o),
         shutdown_(shutdown),
+        bus_(o.domain, false),
+        clock_(Clock::Source::sim),
+        events_(bus_, "lmt-telemetry", o.mount_id, clock_),
+        health_writer_(bus_.participant, bus_.recorder_health, dds::qos::recorder_health()),
+        name_(recorder_name()),
+        monitor_(limits.min_free_bytes),
         participant_(o.domain),
         guard_(participant_),
-        waitset_(participant_),
-        recorder_(std::move(rc), meta(o)) {
+        waitset_(participant_) {
     waitset_.attach(guard_, 0);
     for (const auto& t : telemetry::topics()) {
       auto s = std::make_unique<Subscription>(participant_, t);
@@ -37,30 +71,112 @@ class TelemetryDaemon {
       subs_.push_back(std::move(s));
     }
     shutdown_.on_signal([this] { guard_.trigger(); });
+    try {
+      recorder_.emplace(rc, meta(o));
+    } catch (const telemetry::TelemetryError& e) {
+      open_error_ = e.what();  // said on the bus by run(), then exit 1
+    }
   }
   ~TelemetryDaemon() { shutdown_.on_signal(nullptr); }
 
   int run() {
-    spdlog::info("lmt-telemetry ready: domain {}, {} topics, recording into {}", opts_.domain, subs_.size(),
-                 recorder_.file().string());
-    while (!shutdown_.stop_requested()) {
-      waitset_.wait(std::chrono::milliseconds(100));
-      drain();
-      recorder_.flush_if_due();
-      log_matches();
+    if (!recorder_) return stop_recording(open_error_);
+    spdlog::info("lmt-telemetry ready: domain {}, {} topics, recording into {} (health as {})", opts_.domain,
+                 subs_.size(), recorder_->file().string(), name_);
+    std::int64_t next_health = 0;
+    try {
+      while (!shutdown_.stop_requested()) {
+        waitset_.wait(std::chrono::milliseconds(100));
+        drain();
+        recorder_->flush_if_due();
+        log_matches();
+        if (Clock::monotonic_ns() >= next_health) {
+          check_health();
+          next_health = Clock::monotonic_ns() + kHealthPeriodNs;
+        }
+        events_.flush();
+      }
+      drain();  // what arrived before the signal
+      recorder_->flush();
+    } catch (const telemetry::TelemetryError& e) {
+      return stop_recording(e.what());
     }
-    drain();  // what arrived before the signal
-    recorder_.flush();
     std::string rows, files;
-    for (const auto& f : recorder_.files()) files += (files.empty() ? "" : ", ") + f.string();
-    for (const auto& s : subs_) rows += fmt::format("{}{} {}", rows.empty() ? "" : ", ", s->schema.name, recorder_.rows(s->schema.name));
+    for (const auto& f : recorder_->files()) files += (files.empty() ? "" : ", ") + f.string();
+    for (const auto& s : subs_) rows += fmt::format("{}{} {}", rows.empty() ? "" : ", ", s->schema.name, recorder_->rows(s->schema.name));
     spdlog::info("lmt-telemetry stopped: {} rows ({}); {} seq gaps, {} seq numbers skipped (for a command topic: "
-                 "states not answered); {} samples already in the file not recorded again; files: {}",
-                 recorder_.rows_total(), rows, recorder_.gap_count(), recorder_.missing(), recorder_.duplicates(), files);
+                 "states not answered); {} samples already in the file not recorded again; {} rotated files "
+                 "deleted by retention; files: {}",
+                 recorder_->rows_total(), rows, recorder_->gap_count(), recorder_->missing(), recorder_->duplicates(),
+                 recorder_->files_deleted(), files);
+    monitor_.shutdown();
+    publish_health();
+    health_writer_.wait_for_acks(std::chrono::seconds(1));
     return 0;
   }
 
  private:
+  static constexpr std::int64_t kHealthPeriodNs = 1'000'000'000;
+
+  void raise(const telemetry::Alarm& a) {
+    events_.publish(static_cast<lmt_EventSeverity>(a.severity), a.code, a.text);
+  }
+
+  void check_health() {
+    const auto alarm = monitor_.update(*recorder_, disk_free(recorder_->file()), Clock::monotonic_ns(),
+                                       Clock::wall_now(), newest_written_ns_);
+    if (alarm) raise(*alarm);
+    publish_health();
+  }
+
+  /// Recording cannot go on: commits what it holds if it can, says so (Event, health), and waits
+  /// (at most a few seconds) for the readers to have it before the daemon exits with status 1.
+  int stop_recording(const std::string& why) {
+    spdlog::critical("{}: recording stopped", why);
+    if (recorder_) {
+      try {
+        recorder_->flush();
+      } catch (const std::exception& e) {
+        spdlog::error("telemetry: the open transaction could not be committed either: {}", e.what());
+      }
+    }
+    // At start-up nobody may be matched yet: give discovery a moment, so the news reaches the
+    // readers already on the domain.
+    const std::int64_t until = Clock::monotonic_ns() + 2'000'000'000;
+    while (events_.matched() == 0 && Clock::monotonic_ns() < until && !shutdown_.stop_requested())
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (const auto alarm = monitor_.stopped(why, recorder_ ? &*recorder_ : nullptr)) raise(*alarm);
+    publish_health();
+    events_.wait_for_acks(std::chrono::seconds(2));
+    health_writer_.wait_for_acks(std::chrono::seconds(2));
+    recorder_.reset();  // before the exit status: its own last commit attempt is logged, not thrown
+    return 1;
+  }
+
+  void publish_health() {
+    const telemetry::Health& h = monitor_.health();
+    lmt_RecorderHealth s{};
+    s.recorder = service::c_str(name_);
+    s.t_ns = clock_.started() ? clock_.now() : Clock::wall_now();
+    s.state = static_cast<lmt_RecorderState>(h.state);
+    s.reason = service::c_str(h.reason);
+    s.text = service::c_str(h.text);
+    s.rows_per_s = h.rows_per_s;
+    s.rows_total = h.rows_total;
+    s.rows_pending = h.rows_pending;
+    s.lag_s = h.lag_s;
+    s.gaps = h.gaps;
+    s.rows_missing = h.rows_missing;
+    s.disk_free_bytes = h.disk_free_bytes;
+    s.min_free_bytes = h.min_free_bytes;
+    s.file = service::c_str(h.file);
+    s.file_bytes = h.file_bytes;
+    s.files = h.files;
+    s.retained_bytes = h.retained_bytes;
+    s.files_deleted = h.files_deleted;
+    health_writer_.write(s);
+  }
+
   static dds::Listeners incompatible_qos_logger(const std::string& topic) {
     dds::Listeners l;
     l.requested_incompatible_qos = [topic](const dds_requested_incompatible_qos_status_t& st) {
@@ -107,16 +223,31 @@ class TelemetryDaemon {
   }
 
   void drain() {
-    for (auto& s : subs_) s->reader.take_each([&](const void* sample) { recorder_.write(s->schema, sample); });
+    for (auto& s : subs_) {
+      const bool sim_clock = s->schema.name == "SimClock";
+      s->reader.take_each_with_info([&](const void* sample, const dds_sample_info_t& info) {
+        if (sim_clock) clock_.set_sim_time(static_cast<const lmt_SimClock*>(sample)->t_ns);  // the Events' time
+        newest_written_ns_ = std::max<std::int64_t>(newest_written_ns_, info.source_timestamp);
+        recorder_->write(s->schema, sample);
+      });
+    }
   }
 
   service::DaemonOptions opts_;
   service::ShutdownSignal& shutdown_;
-  dds::Participant participant_;
+  service::Bus bus_;  ///< the recorder's voice: its Events and RecorderHealth (a participant of its own)
+  Clock clock_;
+  service::EventPort events_;
+  dds::Writer<lmt_RecorderHealth> health_writer_;
+  std::string name_;
+  telemetry::HealthMonitor monitor_;
+  dds::Participant participant_;  ///< the recorder's ears: a reader per topic
   dds::GuardCondition guard_;
   dds::WaitSet waitset_;
-  telemetry::Recorder recorder_;
   std::vector<std::unique_ptr<Subscription>> subs_;
+  std::optional<telemetry::Recorder> recorder_;
+  std::string open_error_;
+  std::int64_t newest_written_ns_ = 0;  ///< wall time the newest recorded sample was written (source timestamp)
 };
 
 // ---- export / info ----------------------------------------------------------------------------
@@ -199,7 +330,11 @@ int main(int argc, char** argv) {
       "  lmt-telemetry info --db F",
       {{"db", "FILE", "record into this file, carrying on in it across restarts"},
        {"dir", "DIR", "record into a new file per run in this directory (lmt-<UTC>-<pid>-NNN.db)"},
-       {"rotate-mb", "N", "start the next file once the current one reaches N MiB (default 0: never)"}},
+       {"rotate-mb", "N", "close the file once it reaches N MiB (fractions allowed) and start the next (default 0: never)"},
+       {"keep-gib", "G", "retention: keep at most G GiB of rotated files, deleting the oldest (default 0: keep all; "
+                         "needs --rotate-mb, and G >= one file)"},
+       {"min-free-mb", "M", "below M MiB free on the record's file system: DEGRADED and an ERROR Event disk_low "
+                            "(default 1024; 0: not checked)"}},
       argc, argv, [&](const CommandLine& cli, const service::DaemonOptions& o) {
         telemetry::RecorderConfig rc;
         const auto db = cli.str("db"), dir = cli.str("dir");
@@ -209,13 +344,13 @@ int main(int argc, char** argv) {
           if (!fs::is_directory(*dir)) throw ConfigError("--dir: " + *dir + " is not a directory");
           rc.dir = *dir;
         }
-        rc.rotate_bytes = static_cast<std::uint64_t>(cli.number("rotate-mb", Range::closed(0, 1e6), 0) * 1024 * 1024);
-        try {
-          TelemetryDaemon d(o, rc, shutdown);
-          return d.run();
-        } catch (const telemetry::TelemetryError& e) {
-          spdlog::critical("{}: recording stopped", e.what());
-          return 1;
-        }
+        const auto limits = telemetry::recording_limits(
+            cli.number("rotate-mb", Range::closed(0, telemetry::kMaxRotateMb), 0),
+            cli.number("keep-gib", Range::closed(0, telemetry::kMaxKeepGib), 0),
+            cli.number("min-free-mb", Range::closed(0, telemetry::kMaxMinFreeMb), telemetry::kDefaultMinFreeMb));
+        rc.rotate_bytes = limits.rotate_bytes;
+        rc.keep_bytes = limits.keep_bytes;
+        TelemetryDaemon d(o, rc, limits, shutdown);
+        return d.run();
       });
 }

@@ -1,0 +1,64 @@
+#pragma once
+// What lmt-telemetry says of itself (idl/lmt.idl RecorderHealth): RECORDING, DEGRADED (the disk
+// below --min-free-mb: disk_low) or STOPPED (recording_stopped: a write error, a full disk, a file
+// that cannot be opened; or shutdown), with its counters; and the alarm (an Event) each change of
+// state raises. Plain values, no DDS: the daemon publishes what this decides.
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "telemetry/retention.hpp"
+
+namespace lmt::telemetry {
+
+class Recorder;
+
+/// idl/lmt.idl RecorderState, by value.
+enum class RecorderState { recording = 0, degraded = 1, stopped = 2 };
+const char* recorder_state_name(RecorderState s);
+
+struct Health {
+  RecorderState state = RecorderState::recording;
+  std::string reason;  ///< "" | disk_low | recording_stopped | shutdown
+  std::string text;    ///< for a person
+  double rows_per_s = 0;
+  std::uint64_t rows_total = 0, rows_pending = 0;
+  double lag_s = -1;  ///< wall now - when the newest recorded sample was written (-1: none yet)
+  std::uint64_t gaps = 0, rows_missing = 0;
+  std::uint64_t disk_free_bytes = 0, min_free_bytes = 0;
+  std::string file;
+  std::uint64_t file_bytes = 0;
+  std::uint32_t files = 0;
+  std::uint64_t retained_bytes = 0, files_deleted = 0;
+};
+
+/// An Event to raise: severity as idl EventSeverity (0 INFO, 1 WARNING, 2 ERROR).
+struct Alarm {
+  int severity = 0;
+  std::string code, text;
+};
+
+class HealthMonitor {
+ public:
+  explicit HealthMonitor(std::uint64_t min_free_bytes) : disk_(min_free_bytes) {}
+  /// A periodic look (about 1 Hz): the recorder's counters, the free bytes of its file system, the
+  /// monotonic and wall clocks now and the wall time the newest recorded sample was written (0:
+  /// none yet). Returns the alarm of a change of state: disk_low (ERROR) or disk_ok (INFO).
+  std::optional<Alarm> update(const Recorder& r, std::uint64_t disk_free_bytes, std::int64_t monotonic_ns,
+                              std::int64_t wall_ns, std::int64_t newest_written_wall_ns);
+  /// Recording stopped for `why` (the recorder, if it was opened, for its counters): STOPPED, and
+  /// the ERROR alarm recording_stopped (once: a second call returns nullopt).
+  std::optional<Alarm> stopped(const std::string& why, const Recorder* r);
+  /// A clean stop (a signal): STOPPED with reason shutdown; no alarm.
+  void shutdown();
+  const Health& health() const { return h_; }
+
+ private:
+  void counters(const Recorder& r);
+  DiskThreshold disk_;
+  Health h_;
+  std::int64_t last_ns_ = 0;
+  std::uint64_t last_rows_ = 0;
+};
+
+}  // namespace lmt::telemetry
