@@ -1,5 +1,6 @@
 #include "client/format.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
@@ -117,6 +118,9 @@ OJson status_json(const Snapshot& m, const std::string& mount_id) {
   j["switches"] = s.switches;
   j["status_utc"] = format_utc_iso8601(s.t_ns, 3);
   j["status_age_s"] = std::round(m.status_age_s * 1000) / 1000;
+  j["recording"] = recording_summary(m.recorders);
+  j["recorders"] = OJson::array();
+  for (const auto& r : m.recorders) j["recorders"].push_back(recorder_json(r));
   if (m.mirror) {
     const MirrorView& v = *m.mirror;
     j["mirror"] = {{"state", mirror_state_name(v.state)},
@@ -133,6 +137,66 @@ OJson status_json(const Snapshot& m, const std::string& mount_id) {
     j["mirror"] = nullptr;
   }
   return j;
+}
+
+const char* recorder_state_name(const RecorderView& r) {
+  if (r.age_s > kRecorderSilentAfter_s) return "SILENT";
+  switch (r.state) {
+    case 0: return "RECORDING";
+    case 1: return "DEGRADED";
+    case 2: return "STOPPED";
+    default: return "?";
+  }
+}
+
+std::string recording_summary(const std::vector<RecorderView>& rs) {
+  if (rs.empty()) return "NONE";
+  static const std::vector<std::string> order = {"RECORDING", "DEGRADED", "SILENT", "STOPPED"};
+  std::size_t worst = 0;
+  for (const auto& r : rs) {
+    const auto it = std::find(order.begin(), order.end(), recorder_state_name(r));
+    worst = std::max(worst, it == order.end() ? order.size() - 1 : static_cast<std::size_t>(it - order.begin()));
+  }
+  return order[worst];
+}
+
+OJson recorder_json(const RecorderView& r) {
+  return OJson{{"name", r.name},
+               {"state", recorder_state_name(r)},
+               {"reason", r.reason},
+               {"text", r.text},
+               {"rows_per_s", std::round(r.rows_per_s * 10) / 10},
+               {"rows_total", r.rows_total},
+               {"rows_pending", r.rows_pending},
+               {"lag_s", std::round(r.lag_s * 1000) / 1000},
+               {"gaps", r.gaps},
+               {"rows_missing", r.rows_missing},
+               {"disk_free_bytes", r.disk_free_bytes},
+               {"min_free_bytes", r.min_free_bytes},
+               {"file", r.file},
+               {"file_bytes", r.file_bytes},
+               {"files", r.files},
+               {"retained_bytes", r.retained_bytes},
+               {"files_deleted", r.files_deleted},
+               {"age_s", std::round(r.age_s * 1000) / 1000}};
+}
+
+std::string recorders_text(const std::vector<RecorderView>& rs) {
+  std::string o;
+  if (rs.empty()) appendf(o, "  recorder: NONE heard on the domain: nothing is being recorded\n");
+  constexpr double kGiB = 1024.0 * 1024.0 * 1024.0;
+  for (const auto& r : rs) {
+    const std::string state = recorder_state_name(r);
+    appendf(o, "  recorder: %s %s", state.c_str(), r.name.c_str());
+    if (state == "SILENT") appendf(o, " (no health for %.0f s: dead or stalled; the last said %s)", r.age_s,
+                                   r.state == 2 ? "STOPPED" : r.state == 1 ? "DEGRADED" : "RECORDING");
+    appendf(o, "  %.0f rows/s, lag %.2f s, %llu gaps, disk free %.2f GiB, %s (%.2f GiB, %u file%s)", r.rows_per_s,
+            r.lag_s, static_cast<unsigned long long>(r.gaps), static_cast<double>(r.disk_free_bytes) / kGiB,
+            r.file.c_str(), static_cast<double>(r.file_bytes) / kGiB, r.files, r.files == 1 ? "" : "s");
+    if (!r.reason.empty()) appendf(o, "\n    %s: %s", r.reason.c_str(), r.text.c_str());
+    appendf(o, "\n");
+  }
+  return o;
 }
 
 std::string status_text(const Snapshot& m, const std::string& mount_id) {
@@ -176,6 +240,7 @@ std::string status_text(const Snapshot& m, const std::string& mount_id) {
             mirror_state_name(v.state), v.omega, v.omega_ref, v.focal_length, v.focal_target, v.focal_error_um,
             v.dof_um, v.fault ? ("  FAULT: " + v.fault_reason).c_str() : "");
   }
+  o += recorders_text(m.recorders);
   if (m.status_age_s > 2.0) appendf(o, "  (stale: last ControllerStatus %.1f s ago)\n", m.status_age_s);
   return o;
 }

@@ -68,6 +68,29 @@ struct ClockView {
   double step_s = 0;
 };
 
+/// RecorderHealth of one recorder (lmt-telemetry), with how long ago it arrived.
+struct RecorderView {
+  std::string name;
+  int state = 0;  ///< idl RecorderState: 0 RECORDING, 1 DEGRADED, 2 STOPPED
+  std::string reason, text;
+  double rows_per_s = 0, lag_s = -1;
+  std::uint64_t rows_total = 0, rows_pending = 0, gaps = 0, rows_missing = 0;
+  std::uint64_t disk_free_bytes = 0, min_free_bytes = 0, file_bytes = 0, retained_bytes = 0, files_deleted = 0;
+  std::string file;
+  std::uint32_t files = 0;
+  double age_s = 0;  ///< since it arrived
+};
+/// A recorder publishes its health about 1 Hz: older than this, it is SILENT (dead or stalled).
+constexpr double kRecorderSilentAfter_s = 3.0;
+/// RECORDING, DEGRADED, STOPPED, or SILENT when its health is older than kRecorderSilentAfter_s.
+const char* recorder_state_name(const RecorderView& r);
+/// The domain's recording as one word: NONE (no recorder heard), else the worst of the recorders
+/// (RECORDING < DEGRADED < SILENT < STOPPED).
+std::string recording_summary(const std::vector<RecorderView>& rs);
+OJson recorder_json(const RecorderView& r);
+/// One line for a person ("  recorder: ...\n"); with no recorder, says that nothing is recorded.
+std::string recorders_text(const std::vector<RecorderView>& rs);
+
 /// What one status print shows.
 struct Snapshot {
   std::optional<StatusView> status;  ///< required by the status functions below
@@ -75,11 +98,13 @@ struct Snapshot {
   std::optional<ClockView> clock;
   std::optional<MirrorView> mirror;
   double status_age_s = 0;  ///< since the last ControllerStatus arrived
+  std::vector<RecorderView> recorders;  ///< every recorder heard on the domain (not per mount)
 };
 
 /// One status print as JSON. q and qd come from the latest AxisState (the instant of t_s and utc)
 /// when the plant's state arrived, else from ControllerStatus; ref and err from ControllerStatus.
-/// fault is the controller's or the plant's (fault_reason says whose).
+/// fault is the controller's or the plant's (fault_reason says whose). "recording" is
+/// recording_summary() and "recorders" each recorder's recorder_json().
 OJson status_json(const Snapshot& m, const std::string& mount_id);
 /// The same for a person (several lines, each ending in a newline).
 std::string status_text(const Snapshot& m, const std::string& mount_id);

@@ -82,6 +82,44 @@ AckView ack_view(const lmt_CommandAck& a) {
   return AckView{static_cast<int>(a.state), str_or_empty(a.owner), str_or_empty(a.reason), a.expected_duration_s};
 }
 
+static_assert(lmt_RECORDER_RECORDING == 0 && lmt_RECORDER_DEGRADED == 1 && lmt_RECORDER_STOPPED == 2);
+
+RecorderView recorder_view(const lmt_RecorderHealth& h) {
+  RecorderView v;
+  v.name = str_or_empty(h.recorder);
+  v.state = static_cast<int>(h.state);
+  v.reason = str_or_empty(h.reason);
+  v.text = str_or_empty(h.text);
+  v.rows_per_s = h.rows_per_s;
+  v.lag_s = h.lag_s;
+  v.rows_total = h.rows_total;
+  v.rows_pending = h.rows_pending;
+  v.gaps = h.gaps;
+  v.rows_missing = h.rows_missing;
+  v.disk_free_bytes = h.disk_free_bytes;
+  v.min_free_bytes = h.min_free_bytes;
+  v.file = str_or_empty(h.file);
+  v.file_bytes = h.file_bytes;
+  v.files = h.files;
+  v.retained_bytes = h.retained_bytes;
+  v.files_deleted = h.files_deleted;
+  return v;
+}
+
+void RecorderBoard::update(const lmt_RecorderHealth& h, std::int64_t monotonic_ns) {
+  if (h.recorder == nullptr) return;
+  latest_[h.recorder] = {recorder_view(h), monotonic_ns};
+}
+
+std::vector<RecorderView> RecorderBoard::views(std::int64_t monotonic_ns) const {
+  std::vector<RecorderView> out;
+  for (const auto& [name, e] : latest_) {
+    out.push_back(e.first);
+    out.back().age_s = static_cast<double>(monotonic_ns - e.second) * 1e-9;
+  }
+  return out;
+}
+
 std::string new_command_id(const std::string& prefix) {
   static std::atomic<unsigned> counter{0};
   char host[256] = {0};

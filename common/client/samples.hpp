@@ -1,7 +1,11 @@
 #pragma once
 // The client's views (client/format.hpp) of the DDS samples it receives, copied out of the loans:
-// lmtctl and lmt-web read ControllerStatus, AxisState, MirrorStatus, Event and CommandAck alike.
+// lmtctl and lmt-web read ControllerStatus, AxisState, MirrorStatus, Event, CommandAck and
+// RecorderHealth alike.
+#include <cstdint>
+#include <map>
 #include <string>
+#include <vector>
 
 #include "client/format.hpp"
 #include "lmt.h"
@@ -14,6 +18,21 @@ MirrorView mirror_view(const lmt_MirrorStatus& s);
 ClockView clock_view(const lmt_SimClock& s);
 EventView event_view(const lmt_Event& e);
 AckView ack_view(const lmt_CommandAck& a);
+/// age_s 0: RecorderBoard sets it.
+RecorderView recorder_view(const lmt_RecorderHealth& h);
+
+/// The latest RecorderHealth of each recorder heard, for a status print (lmtctl, lmt-web): feed it
+/// every sample taken from a RecorderHealth reader, with the monotonic time it arrived.
+class RecorderBoard {
+ public:
+  void update(const lmt_RecorderHealth& h, std::int64_t monotonic_ns);
+  /// Every recorder heard, by name, with its age as of `monotonic_ns`.
+  std::vector<RecorderView> views(std::int64_t monotonic_ns) const;
+  bool empty() const { return latest_.empty(); }
+
+ private:
+  std::map<std::string, std::pair<RecorderView, std::int64_t>> latest_;
+};
 
 /// "<prefix><host>-<pid>-<monotonic ns>-<counter>": unique across processes and restarts
 /// (lmtctl: no prefix; lmt-web "web-"; the INDI driver "indi-").

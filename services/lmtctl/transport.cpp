@@ -103,6 +103,7 @@ class StatusMonitor {
         axis_reader_(ctx.bus.participant, ctx.bus.axis_state, dds::qos::axis_state(false)),  // no deadline
         clock_reader_(ctx.bus.participant, ctx.bus.sim_clock, dds::qos::sim_clock()),
         mirror_reader_(ctx.bus.participant, ctx.bus.mirror_status, dds::qos::status()),
+        recorder_reader_(ctx.bus.participant, ctx.bus.recorder_health, dds::qos::recorder_health()),
         status_ready_(status_reader_),
         waiter_(ctx) {
     waiter_.attach(status_ready_, 1);  // AxisState (1 kHz) is taken when we look, not waited on
@@ -135,6 +136,7 @@ class StatusMonitor {
       if (seen == nullptr) return;
       seen->mirror = client::mirror_view(s);
     });
+    recorder_reader_.take_each([&](const lmt_RecorderHealth& h) { recorders_.update(h, now); });
     return n;
   }
 
@@ -150,7 +152,8 @@ class StatusMonitor {
     // With `all`, the whole second: the other mounts' participants are discovered meanwhile, and
     // their transient-local status arrives with them.
     const std::int64_t extra = std::min(deadline, Clock::monotonic_ns() + 1000 * kMs);
-    while ((all_ || !me_.axis || !me_.clock) && !ctx_.stopped() && Clock::monotonic_ns() < extra) {
+    while ((all_ || !me_.axis || !me_.clock || recorders_.empty()) && !ctx_.stopped() &&
+           Clock::monotonic_ns() < extra) {
       waiter_.wait(extra, std::chrono::milliseconds(10));
       poll();
     }
@@ -191,9 +194,10 @@ class StatusMonitor {
   }
 
  private:
-  static client::Snapshot snapshot_of(const MountSeen& m) {
-    const double age = static_cast<double>(Clock::monotonic_ns() - m.status_rx_ns) / 1e9;
-    return {m.status, m.axis, m.clock, m.mirror, age};
+  client::Snapshot snapshot_of(const MountSeen& m) const {
+    const std::int64_t now = Clock::monotonic_ns();
+    const double age = static_cast<double>(now - m.status_rx_ns) / 1e9;
+    return {m.status, m.axis, m.clock, m.mirror, age, recorders_.views(now)};
   }
   /// Where a sample of `id` goes: the addressed mount's, with `all` any mount's, else nowhere.
   MountSeen* mount(const char* id) {
@@ -210,6 +214,8 @@ class StatusMonitor {
   dds::Reader<lmt_AxisState> axis_reader_;
   dds::Reader<lmt_SimClock> clock_reader_;
   dds::Reader<lmt_MirrorStatus> mirror_reader_;
+  dds::Reader<lmt_RecorderHealth> recorder_reader_;
+  client::RecorderBoard recorders_;  ///< the domain's recorders (not per mount)
   dds::ReadCondition status_ready_;
   Waiter waiter_;
 };

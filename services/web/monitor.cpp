@@ -39,6 +39,7 @@ Monitor::Monitor(int domain, Hub& hub)
       axis_reader_(bus_.participant, bus_.axis_state, dds::qos::axis_state(false)),  // no deadline
       clock_reader_(bus_.participant, bus_.sim_clock, dds::qos::sim_clock()),
       mirror_reader_(bus_.participant, bus_.mirror_status, dds::qos::status()),
+      recorder_reader_(bus_.participant, bus_.recorder_health, dds::qos::recorder_health()),
       event_reader_(bus_.participant, bus_.event, dds::qos::events()),
       ack_reader_(bus_.participant, bus_.command_ack, dds::qos::command()),  // before the writer (lmtctl)
       command_writer_(bus_.participant, bus_.operator_command, dds::qos::command()),
@@ -58,8 +59,9 @@ Monitor::~Monitor() = default;
 void Monitor::stop() { stop_.trigger(); }
 
 client::Snapshot Monitor::snapshot(const Mount& m) const {
-  return {m.status, m.axis, m.clock, m.mirror,
-          static_cast<double>(Clock::monotonic_ns() - m.status_rx_ns) / 1e9};
+  const std::int64_t now = Clock::monotonic_ns();
+  return {m.status, m.axis, m.clock, m.mirror, static_cast<double>(now - m.status_rx_ns) / 1e9,
+          recorders_.views(now)};
 }
 
 void Monitor::take_all() {
@@ -89,6 +91,7 @@ void Monitor::take_all() {
                      {"ready", m.mirror->ready}};
       frames.push_back(sse_frame("mirror", j.dump()));
     });
+    recorder_reader_.take_each([&](const lmt_RecorderHealth& h) { recorders_.update(h, Clock::monotonic_ns()); });
     event_reader_.take_each([&](const lmt_Event& e) {
       if (e.mount_id == nullptr) return;
       OJson j = client::event_json(client::event_view(e));

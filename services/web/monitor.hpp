@@ -13,6 +13,7 @@
 
 #include "web/api.hpp"
 #include "client/format.hpp"
+#include "client/samples.hpp"
 #include "web/hub.hpp"
 #include "service/bus.hpp"
 
@@ -80,6 +81,7 @@ class Monitor {
   dds::Reader<lmt_AxisState> axis_reader_;
   dds::Reader<lmt_SimClock> clock_reader_;
   dds::Reader<lmt_MirrorStatus> mirror_reader_;
+  dds::Reader<lmt_RecorderHealth> recorder_reader_;
   dds::Reader<lmt_Event> event_reader_;
   dds::Reader<lmt_CommandAck> ack_reader_;
   dds::Writer<lmt_OperatorCommand> command_writer_;
@@ -89,6 +91,7 @@ class Monitor {
 
   mutable std::mutex mutex_;  ///< guards everything below (the DDS thread against the HTTP threads)
   std::map<std::string, Mount> mounts_;
+  client::RecorderBoard recorders_;  ///< the domain's recorders (every mount's status shows them)
   std::deque<std::pair<std::string, OJson>> events_;  ///< (mount, event), the last kEventsKept
   std::map<std::string, CommandResult> pending_;      ///< command id -> acks so far
   std::condition_variable ack_cv_;

@@ -204,7 +204,7 @@ TEST(LmtctlFormat, StatusJsonHasTheDocumentedFieldsInOrderFromTheRightSamples) {
       "mount_id", "t_s",     "utc",    "mode",          "controller", "target",   "q_deg",
       "qd_deg_s", "ref_deg", "err_arcsec", "on_target", "parked",     "estop",    "offset_arcsec",
       "fault",    "fault_reason", "fault_code", "loop", "braked",     "controller_steps", "switches", "status_utc",
-      "status_age_s", "mirror"};
+      "status_age_s", "recording", "recorders", "mirror"};
   EXPECT_EQ(keys, documented);
   EXPECT_DOUBLE_EQ(j["t_s"].get<double>(), 1.5);
   EXPECT_EQ(j["utc"], "2023-03-02T04:00:01.500Z");
@@ -223,6 +223,62 @@ TEST(LmtctlFormat, StatusJsonHasTheDocumentedFieldsInOrderFromTheRightSamples) {
   EXPECT_EQ(j["status_utc"], "2023-03-02T04:00:00.500Z");
   EXPECT_DOUBLE_EQ(j["status_age_s"].get<double>(), 0.123);
   EXPECT_TRUE(j["mirror"].is_null());
+  EXPECT_EQ(j["recording"], "NONE");  // no recorder heard
+  EXPECT_EQ(j["recorders"], OJson::array());
+}
+
+TEST(LmtctlFormat, StatusShowsEachRecorderAndTheWorstOfThemAndSaysWhenNoneIsHeard) {
+  Snapshot m = tracking_snapshot();
+  std::string t = status_text(m, "lmt1");
+  EXPECT_NE(t.find("recorder: NONE heard on the domain: nothing is being recorded"), std::string::npos) << t;
+
+  RecorderView r;
+  r.name = "lmt-telemetry@h";
+  r.rows_per_s = 5030.4;
+  r.lag_s = 0.0123;
+  r.disk_free_bytes = 3ull << 30;
+  r.file = "/run/telemetry/lmt-x-001.db";
+  r.file_bytes = 1ull << 29;
+  r.files = 2;
+  r.age_s = 0.4;
+  m.recorders = {r};
+  OJson j = status_json(m, "lmt1");
+  EXPECT_EQ(j["recording"], "RECORDING");
+  ASSERT_EQ(j["recorders"].size(), 1u);
+  EXPECT_EQ(j["recorders"][0]["name"], "lmt-telemetry@h");
+  EXPECT_EQ(j["recorders"][0]["state"], "RECORDING");
+  EXPECT_DOUBLE_EQ(j["recorders"][0]["rows_per_s"].get<double>(), 5030.4);
+  EXPECT_DOUBLE_EQ(j["recorders"][0]["lag_s"].get<double>(), 0.012);
+  EXPECT_EQ(j["recorders"][0]["disk_free_bytes"], 3ull << 30);
+  t = status_text(m, "lmt1");
+  EXPECT_NE(t.find("recorder: RECORDING lmt-telemetry@h  5030 rows/s, lag 0.01 s, 0 gaps, disk free 3.00 GiB, "
+                   "/run/telemetry/lmt-x-001.db (0.50 GiB, 2 files)"),
+            std::string::npos)
+      << t;
+
+  // A second recorder, low on disk: the summary is the worst one, and the reason is shown.
+  RecorderView low = r;
+  low.name = "lmt-telemetry@k";
+  low.state = 1;
+  low.reason = "disk_low";
+  low.text = "0.5 GiB free";
+  m.recorders.push_back(low);
+  j = status_json(m, "lmt1");
+  EXPECT_EQ(j["recording"], "DEGRADED");
+  EXPECT_EQ(j["recorders"][1]["reason"], "disk_low");
+  t = status_text(m, "lmt1");
+  EXPECT_NE(t.find("recorder: DEGRADED lmt-telemetry@k"), std::string::npos) << t;
+  EXPECT_NE(t.find("disk_low: 0.5 GiB free"), std::string::npos) << t;
+
+  // Silent (its health too old): worse than DEGRADED, not as bad as a recorder that said STOPPED.
+  m.recorders[0].age_s = kRecorderSilentAfter_s + 1;
+  EXPECT_EQ(status_json(m, "lmt1")["recording"], "SILENT");
+  EXPECT_EQ(status_json(m, "lmt1")["recorders"][0]["state"], "SILENT");
+  EXPECT_NE(status_text(m, "lmt1").find("no health for 4 s: dead or stalled; the last said RECORDING"),
+            std::string::npos);
+  m.recorders[1].state = 2;
+  m.recorders[1].reason = "recording_stopped";
+  EXPECT_EQ(status_json(m, "lmt1")["recording"], "STOPPED");
 }
 
 TEST(LmtctlFormat, WithoutThePlantStatusJsonFallsBackToTheControllerAndSaysWhoseFaultItIs) {

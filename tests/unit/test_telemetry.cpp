@@ -15,6 +15,8 @@
 #include "lmt.h"
 #include "telemetry/database.hpp"
 #include "telemetry/export.hpp"
+#include "telemetry/health.hpp"
+#include "telemetry/retention.hpp"
 #include "telemetry/schema.hpp"
 
 using namespace lmt;
@@ -69,7 +71,7 @@ TEST(Schema, EveryIdlStructIsATopicWithItsMembersInOrder) {
   for (const auto& t : topics()) names.push_back(t.name);
   EXPECT_EQ(names, (std::vector<std::string>{"AxisState", "AxisCommand", "TrackReference", "ControllerStatus",
                                              "OperatorCommand", "CommandAck", "MirrorState", "MirrorCommand",
-                                             "MirrorStatus", "Event", "SimClock"}));
+                                             "MirrorStatus", "Event", "RecorderHealth", "SimClock"}));
   const TopicSchema& a = topic("AxisState");
   EXPECT_EQ(a.columns(), (std::vector<std::string>{"mount_id", "t_ns", "seq", "q_0", "q_1", "qd_0", "qd_1",
                                                    "tau_applied_0", "tau_applied_1", "braked", "fault", "fault_reason",
@@ -409,4 +411,202 @@ TEST(Recorder, ARecordOfAnotherIdlIsRefusedNotMixed) {
   } catch (const TelemetryError& e) {
     EXPECT_NE(std::string(e.what()).find("table AxisState has other columns"), std::string::npos) << e.what();
   }
+}
+
+// ---- the recorder's duty: rotation names, retention, the disk threshold, the limits' flags, health
+
+namespace {
+void touch(const fs::path& p, std::size_t bytes) { std::ofstream(p, std::ios::binary) << std::string(bytes, 'x'); }
+std::vector<std::string> names(const std::vector<RecordFile>& fs_) {
+  std::vector<std::string> out;
+  for (const auto& f : fs_) out.push_back(f.path.filename().string());
+  return out;
+}
+}  // namespace
+
+TEST(Retention, RotationNamesRoundTripAndSortByPartNotByText) {
+  const fs::path f = "/rec/run.db";
+  EXPECT_EQ(part_path(f, 0), f);
+  EXPECT_EQ(part_path(f, 1), "/rec/run-1.db");
+  EXPECT_EQ(part_path(f, 12), "/rec/run-12.db");
+  for (int i : {0, 1, 9, 10, 1000}) EXPECT_EQ(part_index(f, part_path(f, i)), i);
+  for (const char* other : {"/rec/run-.db", "/rec/run-x.db", "/rec/run-1.db-wal", "/rec/runs-1.db", "/rec/run-0.db",
+                            "/rec/other.db"})
+    EXPECT_FALSE(part_index(f, other).has_value()) << other;
+  EXPECT_EQ(run_path("/d", "20261219T010203Z", 42, 7), "/d/lmt-20261219T010203Z-42-007.db");
+  EXPECT_EQ(run_path("/d", "20261219T010203Z", 42, 1234), "/d/lmt-20261219T010203Z-42-1234.db");
+
+  TempDir d;
+  for (int i : {10, 2, 0, 1}) touch(part_path(d.path() / "run.db", i), 10);
+  touch(d.path() / "notes.txt", 10);
+  EXPECT_EQ(names(record_files(d.path() / "run.db", {})),
+            (std::vector<std::string>{"run.db", "run-1.db", "run-2.db", "run-10.db"}));
+  TempDir r;
+  for (const auto& [stamp, pid, i] : std::vector<std::tuple<std::string, long, int>>{
+           {"20261219T020000Z", 7, 1}, {"20261219T010000Z", 9, 1000}, {"20261219T010000Z", 9, 999},
+           {"20261219T010000Z", 9, 0}})
+    touch(run_path(r.path(), stamp, pid, i), 10);
+  touch(r.path() / "lmt-garbage.db", 10);
+  EXPECT_EQ(names(record_files({}, r.path())),
+            (std::vector<std::string>{"lmt-20261219T010000Z-9-000.db", "lmt-20261219T010000Z-9-999.db",
+                                      "lmt-20261219T010000Z-9-1000.db", "lmt-20261219T020000Z-7-001.db"}));
+}
+
+TEST(Retention, DeletesTheOldestRotatedFilesOnlyUntilTheRestFit) {
+  const auto file = [](const char* n, std::uint64_t b, bool in_use = false) { return RecordFile{n, b, in_use}; };
+  const std::vector<RecordFile> files = {file("a", 100), file("b", 100), file("c", 100), file("d", 100),
+                                         file("cur", 100)};
+  EXPECT_TRUE(retention_victims(files, "cur", 0).empty());    // 0: keep all
+  EXPECT_TRUE(retention_victims(files, "cur", 400).empty());  // the current file does not count
+  EXPECT_EQ(retention_victims(files, "cur", 399), (std::vector<fs::path>{"a"}));
+  EXPECT_EQ(retention_victims(files, "cur", 250), (std::vector<fs::path>{"a", "b"}));
+  EXPECT_EQ(retention_victims(files, "cur", 1), (std::vector<fs::path>{"a", "b", "c", "d"}));
+  EXPECT_EQ(retained_bytes(files, "cur"), 400u);
+  // A file in use (a -wal beside it) is neither deleted nor counted.
+  const std::vector<RecordFile> busy = {file("a", 100, true), file("b", 100), file("c", 100), file("cur", 100)};
+  EXPECT_EQ(retention_victims(busy, "cur", 150), (std::vector<fs::path>{"b"}));
+  EXPECT_EQ(retained_bytes(busy, "cur"), 200u);
+}
+
+TEST(Retention, ARotatingRecorderKeepsTheLimitDeletesOnlyTheOldestAndLosesNoRowOfTheFilesKept) {
+  TempDir d;
+  RecorderConfig c = RecorderConfig::to_file(d.path() / "r.db");
+  c.rotate_bytes = 128 * 1024;
+  c.keep_bytes = 3 * 128 * 1024;
+  c.batch_rows = 500;
+  std::vector<fs::path> written;
+  std::uint64_t deleted = 0;
+  constexpr std::uint64_t kRows = 30000;
+  {
+    Recorder r(c, Json::object());
+    for (std::uint64_t k = 0; k < kRows; ++k) {
+      const auto s = state(k);
+      r.write(topic("AxisState"), &s);
+    }
+    r.flush();
+    written = r.files();
+    deleted = r.files_deleted();
+    EXPECT_LE(r.retained_bytes(), c.keep_bytes);
+    EXPECT_GT(r.retained_bytes(), 0u);
+  }
+  ASSERT_GE(written.size(), 6u);
+  ASSERT_GE(deleted, 1u);
+  // The files left are the newest ones, consecutive: the oldest `deleted` went.
+  std::vector<fs::path> left;
+  for (const auto& f : written)
+    if (fs::exists(f)) left.push_back(f);
+  EXPECT_EQ(left, std::vector<fs::path>(written.begin() + static_cast<std::ptrdiff_t>(deleted), written.end()));
+  std::uint64_t rotated = 0;
+  for (std::size_t i = 0; i + 1 < left.size(); ++i) rotated += fs::file_size(left[i]);
+  EXPECT_LE(rotated, c.keep_bytes);
+  // Each row in exactly one file, and the files kept hold an unbroken run of seq up to the last.
+  std::int64_t rows = 0, first = -1, last = -1;
+  for (const auto& f : left) {
+    Database db(f, true);
+    Statement q = db.prepare("SELECT COUNT(*), MIN(seq), MAX(seq) FROM AxisState");
+    ASSERT_TRUE(q.step());
+    const auto n = sqlite3_column_int64(q.get(), 0), lo = sqlite3_column_int64(q.get(), 1),
+               hi = sqlite3_column_int64(q.get(), 2);
+    if (n == 0) continue;  // the newest part, opened by a rotation right after the last commit
+    if (first < 0) first = lo;
+    else EXPECT_EQ(lo, last + 1) << f;
+    EXPECT_EQ(hi - lo + 1, n) << f;
+    last = hi;
+    rows += n;
+  }
+  EXPECT_EQ(last, static_cast<std::int64_t>(kRows) - 1);
+  EXPECT_EQ(rows, last - first + 1);
+
+  // A restart after retention deleted the first parts (r.db itself included) carries on in the
+  // newest part, not in a fresh r.db.
+  ASSERT_FALSE(fs::exists(d.path() / "r.db"));
+  Recorder again(c, Json::object());
+  EXPECT_EQ(again.file(), left.back());
+}
+
+TEST(Retention, TheDiskThresholdAlarmsOnceAndRecoversOnlyAboveItsHysteresis) {
+  constexpr std::uint64_t kMiB = 1024 * 1024;
+  DiskThreshold off(0);
+  EXPECT_EQ(off.update(0), DiskThreshold::Change::none);
+  DiskThreshold t(100 * kMiB);
+  EXPECT_EQ(t.recover_bytes(), 110 * kMiB);
+  EXPECT_EQ(t.update(200 * kMiB), DiskThreshold::Change::none);
+  EXPECT_EQ(t.update(100 * kMiB), DiskThreshold::Change::none);  // at the threshold: not below it
+  EXPECT_EQ(t.update(100 * kMiB - 1), DiskThreshold::Change::became_low);
+  EXPECT_TRUE(t.low());
+  for (std::uint64_t f : {99 * kMiB, 105 * kMiB, 90 * kMiB, 110 * kMiB - 1})  // hovering: no second alarm
+    EXPECT_EQ(t.update(f), DiskThreshold::Change::none) << f;
+  EXPECT_EQ(t.update(110 * kMiB), DiskThreshold::Change::recovered);
+  EXPECT_FALSE(t.low());
+  EXPECT_EQ(DiskThreshold(kMiB).recover_bytes(), 2 * kMiB);  // at least 1 MiB of hysteresis
+}
+
+TEST(Retention, TheLimitsFlagsAreCheckedWithTheFlagAndTheRangeNamed) {
+  const auto l = recording_limits(1.5, 2, 64);
+  EXPECT_EQ(l.rotate_bytes, 1536u * 1024);
+  EXPECT_EQ(l.keep_bytes, 2ull << 30);
+  EXPECT_EQ(l.min_free_bytes, 64ull << 20);
+  EXPECT_EQ(recording_limits(0, 0, 0).keep_bytes, 0u);
+  const auto error = [](double r, double k, double m) {
+    try {
+      recording_limits(r, k, m);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(error(-1, 0, 0).find("--rotate-mb: -1 is outside [0, 1e+06]"), std::string::npos) << error(-1, 0, 0);
+  EXPECT_NE(error(1, -2, 0).find("--keep-gib: -2 is outside [0, 1e+06]"), std::string::npos) << error(1, -2, 0);
+  EXPECT_NE(error(0, 0, std::nan("")).find("--min-free-mb"), std::string::npos);
+  EXPECT_NE(error(0, 1, 0).find("--keep-gib: needs --rotate-mb"), std::string::npos);
+  EXPECT_NE(error(2048, 1, 0).find("--keep-gib: 1 GiB holds less than one rotated file of --rotate-mb 2048 MiB"),
+            std::string::npos)
+      << error(2048, 1, 0);
+  EXPECT_EQ(error(1024, 1, 0), "no error");
+}
+
+TEST(Health, SaysDiskLowOnceRecoversAndSaysRecordingStoppedOnceWithTheRowsLost) {
+  TempDir d;
+  Recorder r(RecorderConfig::to_file(d.path() / "h.db"), Json::object());
+  constexpr std::uint64_t kMiB = 1024 * 1024;
+  HealthMonitor m(100 * kMiB);
+  constexpr std::int64_t s = 1'000'000'000;
+  EXPECT_FALSE(m.update(r, 500 * kMiB, 1 * s, 50 * s, 0));
+  EXPECT_EQ(m.health().state, RecorderState::recording);
+  EXPECT_EQ(m.health().lag_s, -1);  // nothing recorded yet
+  for (std::uint64_t k = 0; k < 1000; ++k) {
+    const auto st = state(k);
+    r.write(topic("AxisState"), &st);
+  }
+  auto a = m.update(r, 50 * kMiB, 3 * s, 60 * s, 59 * s);
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->code, "disk_low");
+  EXPECT_EQ(a->severity, 2);
+  EXPECT_NE(a->text.find("50.0 MiB free"), std::string::npos) << a->text;
+  EXPECT_EQ(m.health().state, RecorderState::degraded);
+  EXPECT_EQ(m.health().reason, "disk_low");
+  EXPECT_DOUBLE_EQ(m.health().rows_per_s, 500.0);  // 1000 rows over 2 s
+  EXPECT_DOUBLE_EQ(m.health().lag_s, 1.0);
+  EXPECT_EQ(m.health().rows_total, 1000u);
+  EXPECT_EQ(m.health().rows_pending, 1000u);  // not committed yet
+  EXPECT_FALSE(m.update(r, 40 * kMiB, 4 * s, 61 * s, 61 * s));  // still low: no second alarm
+  r.flush();
+  a = m.update(r, 200 * kMiB, 5 * s, 62 * s, 61 * s);
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->code, "disk_ok");
+  EXPECT_EQ(a->severity, 0);
+  EXPECT_EQ(m.health().state, RecorderState::recording);
+  EXPECT_EQ(m.health().rows_pending, 0u);
+
+  a = m.stopped("SQLite: database or disk is full", &r);
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->code, "recording_stopped");
+  EXPECT_EQ(a->severity, 2);
+  EXPECT_NE(a->text.find("database or disk is full; 1000 rows committed"), std::string::npos) << a->text;
+  EXPECT_EQ(m.health().state, RecorderState::stopped);
+  EXPECT_FALSE(m.stopped("again", &r));  // said once
+  EXPECT_FALSE(m.update(r, 0, 6 * s, 63 * s, 61 * s));  // a stopped recorder raises no disk alarm
+  EXPECT_EQ(m.health().state, RecorderState::stopped);
+  m.shutdown();
+  EXPECT_EQ(m.health().reason, "recording_stopped");  // the cause stays
 }
