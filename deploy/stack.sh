@@ -4,7 +4,7 @@
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
 #                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--colocate]
 #                   [--mounts ID,ID,...] [--mount-config ID=DIR] [--web PORT [--web-token-file FILE]]
-#                   [--secure [--keystore DIR]]
+#                   [--secure [--keystore DIR]] [--rotate-mb N] [--keep-gib G] [--min-free-mb M]
 #
 # A fleet (--mounts lmt1,lmt2): each mount gets its own plant, ephemeris, axis controller and
 # mirror controller (instances named DAEMON@ID: logs/lmt-plant@lmt2.log, pids/, state/, stats/),
@@ -34,7 +34,13 @@
 #           process, lmt-drive (services/drive: the same daemons and topics, Cyclone's
 #           intra-process delivery); its log is logs/lmt-drive.log. status with --colocate
 #           too (it names the daemons of the run); down stops whichever ran.
-#   status  each daemon running (with its pid) or not; exit 0 when all run, 3 otherwise.
+#   status  each daemon running (with its pid) or not, and for one that is not, the last error its
+#           log holds (lmt-telemetry: "recording stopped: ..."; a dead recorder is said loudly: the
+#           run is not being recorded); exit 0 when all run, 3 otherwise.
+# The record (up): lmt-telemetry rotates its file at --rotate-mb N MiB (default 1024, about 40 min
+# at 1 kHz) and keeps at most --keep-gib G GiB of rotated files in telemetry/ (default 50, about a
+# day and a half), deleting the oldest; below --min-free-mb M MiB free (default 1024) it raises the
+# ERROR Event disk_low and says DEGRADED (common/telemetry/README.md, "Rotation and retention").
 # --secure (up): DDS Security (issue 14): each daemon authenticates as its own identity from the
 # keystore (--keystore DIR, default <run-dir>/keystore; when it has no keystore, a development
 # one is made there with deploy/pki.sh init, and said so); the readiness check's lmtctl is the
@@ -68,6 +74,11 @@ PLANT_CPU="${LMT_PLANT_CPU:-}"
 # its SQLite work yields to the loop).
 RECORDER_NICE="${LMT_RECORDER_NICE:-0}"
 
+# The record's rotation and retention (--rotate-mb, --keep-gib, --min-free-mb).
+ROTATE_MB=1024
+KEEP_GIB=50
+MIN_FREE_MB=1024
+
 READY_TIMEOUT_S="${LMT_READY_TIMEOUT_S:-60}"  # more for a large fleet on a small machine
 STOP_TIMEOUT_S=5
 
@@ -93,6 +104,9 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --web-token-file FILE  the operator token lmt-web accepts commands with (up; without: read-only)
   --secure         DDS Security: every daemon with its identity from the keystore (up)
   --keystore DIR   the keystore (default <run-dir>/keystore, made by deploy/pki.sh init if absent) (up)
+  --rotate-mb N    lmt-telemetry starts the next file at N MiB (default $ROTATE_MB; 0: never)   (up)
+  --keep-gib G     and keeps at most G GiB of rotated files, the oldest deleted (default $KEEP_GIB; 0: all) (up)
+  --min-free-mb M  below M MiB free: Event disk_low, recorder DEGRADED (default $MIN_FREE_MB; 0: off) (up)
 executables: \$LMT_BIN (now: $bin)
 EOF
 }
@@ -126,13 +140,14 @@ web_token_file=""
 secure=0
 keystore=""
 mount_configs=()
+record_flags=0
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
     --colocate) colocate=1; shift; continue ;;
     --secure) secure=1; shift; continue ;;
     --keystore) [ $# -ge 2 ] || usage_error "$1: missing value"; keystore="$2"; shift 2; continue ;;
-    --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config | --web | --web-token-file)
+    --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config | --web | --web-token-file | --rotate-mb | --keep-gib | --min-free-mb)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
     *) usage_error "unknown argument '$1'" ;;
   esac
@@ -148,6 +163,9 @@ while [ $# -gt 0 ]; do
     --mount-config) mount_configs+=("$2") ;;
     --web) web_port="$2" ;;
     --web-token-file) web_token_file="$2" ;;
+    --rotate-mb) ROTATE_MB="$2"; record_flags=1 ;;
+    --keep-gib) KEEP_GIB="$2"; record_flags=1 ;;
+    --min-free-mb) MIN_FREE_MB="$2"; record_flags=1 ;;
   esac
   shift 2
 done
@@ -197,6 +215,10 @@ if [ -n "$web_token_file" ]; then
   [ -f "$web_token_file" ] || usage_error "--web-token-file: '$web_token_file' is not a file"
   web_token_file="$(cd "$(dirname "$web_token_file")" && pwd)/$(basename "$web_token_file")"
 fi
+for f in rotate-mb:"$ROTATE_MB" keep-gib:"$KEEP_GIB" min-free-mb:"$MIN_FREE_MB"; do
+  [[ "${f#*:}" =~ ^[0-9]+([.][0-9]*)?$ ]] || usage_error "--${f%%:*}: '${f#*:}' is not a non-negative number"
+done
+[ "$record_flags" = 0 ] || [ "$action" = up ] || usage_error "--rotate-mb, --keep-gib, --min-free-mb: only with up"
 case "$mode" in
   realtime | lockstep) ;;
   *) usage_error "--mode: '$mode' is not one of: realtime, lockstep" ;;
@@ -407,7 +429,8 @@ daemon_flags() {
     [ -n "${mount_config[$mount]:-}" ] && extra+=(--config "${mount_config[$mount]}")
   fi
   [ "$name" = lmt-plant ] && [ -n "$start" ] && extra+=(--start "$start")
-  [ "$name" = lmt-telemetry ] && extra+=(--dir "$telemetry_dir")
+  [ "$name" = lmt-telemetry ] &&
+    extra+=(--dir "$telemetry_dir" --rotate-mb "$ROTATE_MB" --keep-gib "$KEEP_GIB" --min-free-mb "$MIN_FREE_MB")
   [ "$name" = lmt-web ] && extra+=(--http "127.0.0.1:$web_port")
   [ "$name" = lmt-web ] && [ -n "$web_token_file" ] && extra+=(--token-file "$web_token_file")
   # The plant's loop counters and latency histograms, once a second (tests/bench/bench_loop).
@@ -563,20 +586,29 @@ do_down() {
   echo "stack.sh: down (domain $domain, run dir $run_dir)"
 }
 
+# The last error or critical line of daemon $1's log (nothing if none).
+last_error() {
+  grep -E ' (critical|error): ' "$logs_dir/$1.log" 2>/dev/null | tail -n 1 || true
+}
+
 do_status() {
-  local name pid all=0
+  local name pid all=0 why
   echo "stack on domain $domain, run dir $run_dir"
   for name in "${INSTANCES[@]}"; do
     pid="$(recorded_pid "$name")"
     if [ -n "$pid" ] && is_daemon "$name" "$pid"; then
       printf '  %-28s running  pid %s\n' "$name" "$pid"
+      continue
     elif [ -n "$pid" ]; then
       printf '  %-28s not running (stale pid file: %s)\n' "$name" "$pid"
-      all=3
     else
       printf '  %-28s not running\n' "$name"
-      all=3
     fi
+    all=3
+    why="$(last_error "$name")"
+    [ -n "$why" ] && printf '  %-28s   its last error: %s\n' "" "${why:0:400}"
+    [ "${name%%@*}" = lmt-telemetry ] &&
+      printf '  %-28s   THE RUN IS NOT BEING RECORDED (restart it: deploy/stack.sh down, then up)\n' ""
   done
   return "$all"
 }

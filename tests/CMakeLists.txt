@@ -96,7 +96,7 @@ if(NOT LMT_SANITIZE)
   add_dependencies(test_pointing_stack lmt-plant lmt-ephemeris lmt-axis-controller lmtctl)
   gtest_discover_tests(test_pointing_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 
-  # The telemetry recorder with real daemons (domains 131-135).
+  # The telemetry recorder with real daemons (domains 131-135; recording as a duty: 201-203).
   add_executable(test_telemetry_stack integration/test_telemetry_stack.cpp)
   target_link_libraries(test_telemetry_stack PRIVATE lmt_simulation lmt_telemetry lmt_service GTest::gtest_main)
   target_compile_definitions(test_telemetry_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")

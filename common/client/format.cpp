@@ -140,7 +140,7 @@ OJson status_json(const Snapshot& m, const std::string& mount_id) {
 }
 
 const char* recorder_state_name(const RecorderView& r) {
-  if (r.age_s > kRecorderSilentAfter_s) return "SILENT";
+  if (r.age_s > kRecorderSilentAfter_s && r.state != 2) return "SILENT";  // STOPPED said so: it stays STOPPED
   switch (r.state) {
     case 0: return "RECORDING";
     case 1: return "DEGRADED";

@@ -82,7 +82,8 @@ struct RecorderView {
 };
 /// A recorder publishes its health about 1 Hz: older than this, it is SILENT (dead or stalled).
 constexpr double kRecorderSilentAfter_s = 3.0;
-/// RECORDING, DEGRADED, STOPPED, or SILENT when its health is older than kRecorderSilentAfter_s.
+/// RECORDING, DEGRADED, STOPPED, or SILENT when its health is older than kRecorderSilentAfter_s
+/// (a recorder whose last word was STOPPED stays STOPPED).
 const char* recorder_state_name(const RecorderView& r);
 /// The domain's recording as one word: NONE (no recorder heard), else the worst of the recorders
 /// (RECORDING < DEGRADED < SILENT < STOPPED).

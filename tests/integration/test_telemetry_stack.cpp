@@ -1,6 +1,7 @@
 // The telemetry recorder with real daemons on the test's own DDS domain (loopback only): every
 // AxisState of a run recorded, no gap; SIGKILL mid-run and a restart; a realtime run at 1 kHz
-// with every topic; bad flags. Every process is killed by pid at the end.
+// with every topic; bad flags; recording as a duty (issue 13 case 8: the disk below --min-free-mb,
+// a write error, rotation and retention). Every process is killed by pid at the end.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -9,6 +10,7 @@
 
 #include "fleet_support.hpp"
 #include "harness.hpp"
+#include "stack_support.hpp"
 #include "telemetry/database.hpp"
 #include "telemetry/export.hpp"
 #include "util/config.hpp"
@@ -196,6 +198,10 @@ TEST(Telemetry, BadFlagsAndUnwritableFilesAreClearErrors) {
                         Case{"--domain 134 --db a.db --dir /tmp", 2, "exactly one of --db FILE or --dir DIR"},
                         Case{"--domain 134 --dir /nonexistent", 2, "--dir: /nonexistent is not a directory"},
                         Case{"--domain 134 --db x.db --rotate-mb -1", 2, "--rotate-mb"},
+                        Case{"--domain 134 --db x.db --keep-gib 1", 2, "--keep-gib: needs --rotate-mb"},
+                        Case{"--domain 134 --db x.db --rotate-mb 2048 --keep-gib 1", 2,
+                             "--keep-gib: 1 GiB holds less than one rotated file"},
+                        Case{"--domain 134 --db x.db --min-free-mb -5", 2, "--min-free-mb: '-5' is not a number in"},
                         Case{"export --db /nonexistent.db --topic AxisState --format csv", 1, "does not exist"},
                         Case{"export --db x.db --topic Weather --format csv", 2, "unknown topic 'Weather'"},
                         Case{"export --db x.db --topic AxisState --format xml", 2, "not one of"},
@@ -208,4 +214,202 @@ TEST(Telemetry, BadFlagsAndUnwritableFilesAreClearErrors) {
     EXPECT_EQ(WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, c.status) << c.args << "\n" << text;
     EXPECT_NE(text.find(c.needle), std::string::npos) << c.args << "\n" << text;
   }
+}
+
+// ---- recording as a duty (issue 13, case 8) -----------------------------------------------------
+
+namespace {
+
+using lmt::testing::Observer;
+
+/// Events of `code` from lmt-telemetry seen by the observer.
+std::vector<Observer::Event> recorder_events(Observer& obs, const std::string& code) {
+  std::vector<Observer::Event> v;
+  for (const auto& e : obs.events())
+    if (e.code == code && e.source == "lmt-telemetry") v.push_back(e);
+  return v;
+}
+
+/// The mount goes on: the plant's steps advance by `steps` while the controller says TRACKING.
+bool keeps_tracking(Observer& obs, std::uint64_t steps, double timeout_s) {
+  const std::uint64_t from = obs.last().seq;
+  return obs.wait([&](const Observer::Last& l) { return l.mode == "TRACKING" && l.seq >= from + steps; }, timeout_s);
+}
+
+/// Every JSON line of a log that parses (lmtctl --json status --watch prints one per second).
+std::vector<Json> json_lines(const std::string& text) {
+  std::vector<Json> out;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line))
+    if (!line.empty() && line.front() == '{') {
+      try {
+        out.push_back(Json::parse(line));
+      } catch (const std::exception&) {
+      }
+    }
+  return out;
+}
+
+}  // namespace
+
+TEST(RecordingDuty, DiskBelowTheThresholdIsOneErrorEventTheHealthSaysDegradedAndTheMountTracksOn) {
+  Stack st(201, "duty-disk-low");
+  Observer obs(st.domain());
+  const fs::path db = st.dir() / "run.db";
+  const auto sc = scenario(st, 600.0);  // longer than the test: it is stopped, not completed
+  // A threshold above the disk's real free space (1e8 MiB, 95 TiB): the portable way to be low.
+  const pid_t rec = st.start("lmt-telemetry", {"--mode", "lockstep", "--db", db.string(), "--min-free-mb", "1e8"});
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
+  start_lockstep(st, sc, "lmt-telemetry");
+  ASSERT_TRUE(obs.wait_event("disk_low", 30)) << obs.event_text() << st.log("lmt-telemetry");
+  ASSERT_TRUE(keeps_tracking(obs, 5000, 90)) << obs.event_text();
+
+  // The health (1 Hz) once it has counted the run's rows.
+  Json j;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  do {
+    const auto r = st.lmtctl({"--json", "status"});
+    ASSERT_EQ(r.status, 0) << r.err;
+    j = Json::parse(r.out);
+  } while ((j["recorders"].empty() || j["recorders"][0]["rows_total"].get<double>() < 1000 ||
+            j["recorders"][0]["rows_per_s"].get<double>() <= 0) &&
+           std::chrono::steady_clock::now() < until);
+  EXPECT_EQ(j["recording"], "DEGRADED") << j.dump();
+  ASSERT_EQ(j["recorders"].size(), 1u) << j.dump();
+  const Json& h = j["recorders"][0];
+  EXPECT_EQ(h["state"], "DEGRADED");
+  EXPECT_EQ(h["reason"], "disk_low");
+  EXPECT_EQ(h["file"], db.string());
+  EXPECT_GE(h["rows_total"].get<double>(), 1000);
+  EXPECT_GT(h["rows_per_s"].get<double>(), 0);
+  EXPECT_GE(h["lag_s"].get<double>(), 0);
+  EXPECT_GT(h["disk_free_bytes"].get<double>(), 0);
+  EXPECT_LT(h["disk_free_bytes"].get<double>(), h["min_free_bytes"].get<double>());
+  const auto text = st.lmtctl({"status"});
+  EXPECT_NE(text.out.find("recorder: DEGRADED lmt-telemetry@"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("disk_low: "), std::string::npos) << text.out;
+
+  // Still recording, and said once however long it stays low (one alarm per change of state).
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  ASSERT_TRUE(keeps_tracking(obs, 5000, 90)) << obs.event_text();
+  const auto low = recorder_events(obs, "disk_low");
+  ASSERT_EQ(low.size(), 1u) << obs.event_text();
+  EXPECT_EQ(low[0].severity, 2);  // ERROR
+  EXPECT_NE(low[0].text.find("below --min-free-mb"), std::string::npos) << low[0].text;
+  EXPECT_TRUE(st.running(rec));
+  EXPECT_EQ(st.stop(rec), 0) << st.log("lmt-telemetry");
+  EXPECT_GT(rows(db, "SELECT COUNT(*) FROM AxisState"), 10000);
+  EXPECT_EQ(rows(db, "SELECT COUNT(*) - COUNT(DISTINCT seq) FROM AxisState"), 0);
+  EXPECT_GE(rows(db, "SELECT COUNT(*) FROM RecorderHealth WHERE state = 1 AND reason = 'disk_low'"), 1);
+  EXPECT_EQ(rows(db, "SELECT COUNT(*) FROM Event WHERE code = 'disk_low'"), 1);
+}
+
+TEST(RecordingDuty, AWriteErrorIsOneErrorEventAStoppedHealthThenExitOneAndTheMountTracksOn) {
+  Stack st(202, "duty-write-error");
+  Observer obs(st.domain());
+  const fs::path db = st.dir() / "run.db";
+  const auto sc = scenario(st, 600.0);
+  // A file that cannot grow past 2 MiB (RLIMIT_FSIZE, SIGXFSZ ignored: writes fail with EFBIG), as
+  // a full disk does, without root or a small file system.
+  const std::vector<std::string> limited = {"bash", "-c", "trap '' XFSZ; ulimit -f 2048 && exec \"$0\" \"$@\""};
+  const pid_t rec = st.start("lmt-telemetry", {"--mode", "lockstep", "--db", db.string()}, "lmt-telemetry", limited);
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
+  st.start("lmtctl", {"--json", "status", "--watch"}, "watch");
+  start_lockstep(st, sc, "lmt-telemetry");
+  ASSERT_TRUE(obs.wait_event("recording_stopped", 90)) << obs.event_text() << st.log("lmt-telemetry");
+  // It exits 1, after saying so.
+  const auto exited = [&] {  // without reaping it (stop() does, and returns its status)
+    siginfo_t si{};
+    return ::waitid(P_PID, static_cast<id_t>(rec), &si, WEXITED | WNOHANG | WNOWAIT) == 0 && si.si_pid == rec;
+  };
+  for (int i = 0; i < 200 && !exited(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const int status = st.stop(rec);
+  EXPECT_EQ(status, 1) << st.log("lmt-telemetry");
+  ASSERT_TRUE(keeps_tracking(obs, 10000, 90)) << obs.event_text();
+
+  const auto stopped = recorder_events(obs, "recording_stopped");
+  ASSERT_EQ(stopped.size(), 1u) << obs.event_text();
+  EXPECT_EQ(stopped[0].severity, 2);
+  EXPECT_NE(stopped[0].text.find("UNRECORDED"), std::string::npos) << stopped[0].text;
+  // The watching lmtctl showed the recorder STOPPED with the reason; a new one hears no recorder.
+  bool seen_stopped = false;
+  for (const auto& j : json_lines(st.log("watch")))
+    if (j.value("recording", "") == "STOPPED" && j["recorders"].size() == 1 &&
+        j["recorders"][0]["reason"] == "recording_stopped")
+      seen_stopped = true;
+  EXPECT_TRUE(seen_stopped) << st.log("watch");
+  const auto r = st.lmtctl({"--json", "status"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(Json::parse(r.out)["recording"], "NONE") << r.out;
+  EXPECT_NE(st.lmtctl({"status"}).out.find("recorder: NONE heard"), std::string::npos);
+  // What was committed before the error is intact.
+  EXPECT_EQ(telemetry::describe(db)["integrity"], "ok");
+  EXPECT_GT(rows(db, "SELECT COUNT(*) FROM AxisState"), 1000);
+}
+
+TEST(RecordingDuty, RotationPutsEveryRowInExactlyOneFileAndRetentionKeepsItsLimit) {
+  Stack st(203, "duty-rotation");
+  const fs::path all = st.dir() / "all", kept = st.dir() / "kept";
+  fs::create_directories(all);
+  fs::create_directories(kept);
+  const auto sc = scenario(st, 20.0);
+  // Two recorders on the run: one rotating only (every file kept), one rotating with retention
+  // (at most 1 MiB of rotated files of 0.25 MiB each).
+  const pid_t rec_all =
+      st.start("lmt-telemetry", {"--mode", "lockstep", "--dir", all.string(), "--rotate-mb", "0.25"}, "rec-all");
+  const pid_t rec_kept = st.start("lmt-telemetry",
+                                  {"--mode", "lockstep", "--dir", kept.string(), "--rotate-mb", "0.25", "--keep-gib",
+                                   "0.0009765625"},  // 1/1024 GiB: 1 MiB
+                                  "rec-kept");
+  ASSERT_TRUE(st.wait_log("rec-all", "ready")) << st.log("rec-all");
+  ASSERT_TRUE(st.wait_log("rec-kept", "ready")) << st.log("rec-kept");
+  st.start("lmt-plant", {"--mode", "lockstep", "--scenario", sc.string()});
+  for (const char* r : {"rec-all", "rec-kept"})
+    for (const char* topic : {"AxisState: 1 writer matched", "MirrorState: 1 writer matched"})
+      ASSERT_TRUE(st.wait_log(r, topic)) << st.log(r);
+  for (const char* d : {"lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "lockstep", "--scenario", sc.string()});
+  ASSERT_TRUE(st.wait_log("lmt-plant", "run complete", 120)) << st.log("lmt-plant");
+  const long n = completed_step(st);
+  ASSERT_EQ(n, 20000);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_EQ(st.stop(rec_all), 0) << st.log("rec-all");
+  EXPECT_EQ(st.stop(rec_kept), 0) << st.log("rec-kept");
+
+  // Every file a whole record; the AxisState rows in consecutive, abutting seq ranges: each state
+  // in exactly one file, none missing.
+  const auto files = telemetry::record_files({}, all);
+  ASSERT_GE(files.size(), 5u);
+  std::int64_t next = 0, total = 0;
+  for (const auto& f : files) {
+    EXPECT_FALSE(f.in_use) << f.path;  // closed cleanly: no -wal left
+    EXPECT_EQ(telemetry::describe(f.path)["integrity"], "ok") << f.path;
+    const auto n_rows = rows(f.path, "SELECT COUNT(*) FROM AxisState");
+    if (n_rows == 0) continue;
+    EXPECT_EQ(rows(f.path, "SELECT MIN(seq) FROM AxisState"), next) << f.path;
+    EXPECT_EQ(rows(f.path, "SELECT MAX(seq) - MIN(seq) + 1 FROM AxisState"), n_rows) << f.path;
+    next = rows(f.path, "SELECT MAX(seq) FROM AxisState") + 1;
+    total += n_rows;
+    EXPECT_EQ(rows(f.path, "SELECT COUNT(*) FROM _gaps WHERE topic = 'AxisState'"), 0) << f.path;
+  }
+  EXPECT_EQ(total, n + 1);
+  EXPECT_EQ(next, n + 1);
+
+  // Retention: the rotated files left hold at most 1 MiB; the oldest went, the newest stayed.
+  const auto left = telemetry::record_files({}, kept);
+  ASSERT_GE(left.size(), 2u);
+  std::uint64_t rotated = 0;
+  for (std::size_t i = 0; i + 1 < left.size(); ++i) rotated += left[i].bytes;
+  EXPECT_LE(rotated, 1024u * 1024u);
+  EXPECT_LT(left.size(), files.size());
+  EXPECT_NE(st.log("rec-kept").find("retention (at most 1048576 bytes of rotated files): deleted"), std::string::npos);
+  EXPECT_EQ(rows(left.back().path, "SELECT MAX(seq) FROM AxisState") >= 0 ? 1 : 0, 1);
+  // The newest files hold the run's end (the last state), consecutive down to what was kept.
+  std::int64_t max_seq = -1;
+  for (const auto& f : left) max_seq = std::max(max_seq, rows(f.path, "SELECT COALESCE(MAX(seq), -1) FROM AxisState"));
+  EXPECT_EQ(max_seq, n);
+  std::printf("rotation at 0.25 MiB: %zu files, %lld AxisState rows = states 0..%ld; with --keep-gib 1/1024: "
+              "%zu files left, %llu bytes of rotated files\n",
+              files.size(), static_cast<long long>(total), n, left.size(), static_cast<unsigned long long>(rotated));
 }

@@ -279,6 +279,8 @@ TEST(LmtctlFormat, StatusShowsEachRecorderAndTheWorstOfThemAndSaysWhenNoneIsHear
   m.recorders[1].state = 2;
   m.recorders[1].reason = "recording_stopped";
   EXPECT_EQ(status_json(m, "lmt1")["recording"], "STOPPED");
+  m.recorders[1].age_s = 60;  // it said STOPPED, then went away: still STOPPED
+  EXPECT_EQ(status_json(m, "lmt1")["recorders"][1]["state"], "STOPPED");
 }
 
 TEST(LmtctlFormat, WithoutThePlantStatusJsonFallsBackToTheControllerAndSaysWhoseFaultItIs) {
