@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # deploy/stack.sh as an operator uses it: up (realtime, its own domain), status, a command through
 # lmtctl, down -- and afterwards none of the processes it started is left. Then the same with
-# --colocate (the plant and both controllers in one process, lmt-drive; domain 186).
+# --colocate (the plant and both controllers in one process, lmt-drive; domain 186), whose
+# recorder is then killed: stack.sh status and lmtctl status say the run is not recorded.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 bin="$1"
@@ -18,6 +19,9 @@ trap cleanup EXIT
 pids=$(cat "$run_dir"/pids/*.pid)
 [ "$(echo "$pids" | wc -w)" -eq 5 ] || { echo "expected 5 pid files"; exit 1; }
 "$repo/deploy/stack.sh" status --domain "$domain" --run-dir "$run_dir"
+# The recorder rotates and retains by default, and its health is in the status.
+tr '\0' ' ' <"/proc/$(cat "$run_dir/pids/lmt-telemetry.pid")/cmdline" | grep -q -- "--rotate-mb 1024 --keep-gib 50 --min-free-mb 1024" ||
+  { echo "lmt-telemetry was not given the default rotation and retention"; exit 1; }
 "$bin/lmtctl" --domain "$domain" track --star Regulus
 "$bin/lmtctl" --domain "$domain" --timeout 90 wait on-target || { echo "not on target"; exit 1; }
 "$bin/lmtctl" --domain "$domain" --json status | grep -q '"mode":"TRACKING"' || { echo "not tracking"; exit 1; }
@@ -45,7 +49,8 @@ states=$("$bin/lmt-telemetry" export --db "${dbs[0]}" --topic AxisState --format
 domain=186
 rm -rf "$run_dir"
 run_dir="$(mktemp -d)"
-"$repo/deploy/stack.sh" up --colocate --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z
+"$repo/deploy/stack.sh" up --colocate --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z \
+  --rotate-mb 64 --keep-gib 2 --min-free-mb 0
 names=$(cd "$run_dir/pids" && echo *.pid)
 [ "$names" = "lmt-drive.pid lmt-ephemeris.pid lmt-telemetry.pid" ] || { echo "--colocate: pid files $names"; exit 1; }
 pids=$(cat "$run_dir"/pids/*.pid)
@@ -53,6 +58,17 @@ pids=$(cat "$run_dir"/pids/*.pid)
 "$bin/lmtctl" --domain "$domain" track --star Regulus
 "$bin/lmtctl" --domain "$domain" --timeout 90 wait on-target || { echo "--colocate: not on target"; exit 1; }
 "$bin/lmtctl" --domain "$domain" --json status | grep -q '"mode":"TRACKING"' || { echo "--colocate: not tracking"; exit 1; }
+"$bin/lmtctl" --domain "$domain" --json status | grep -q '"recording":"RECORDING"' || { echo "--colocate: not recording"; exit 1; }
+# The recorder dies: stack.sh status says the run is not recorded (exit 3), and so does lmtctl.
+rec_pid=$(cat "$run_dir/pids/lmt-telemetry.pid")
+tr '\0' ' ' <"/proc/$rec_pid/cmdline" | grep -q -- "--rotate-mb 64 --keep-gib 2 --min-free-mb 0" ||
+  { echo "--colocate: --rotate-mb/--keep-gib/--min-free-mb not passed to lmt-telemetry"; exit 1; }
+kill -KILL "$rec_pid"
+st=0
+out="$("$repo/deploy/stack.sh" status --colocate --domain "$domain" --run-dir "$run_dir")" || st=$?
+echo "$out"
+[ "$st" = 3 ] && echo "$out" | grep -q "THE RUN IS NOT BEING RECORDED" || { echo "status did not notice the dead recorder"; exit 1; }
+"$bin/lmtctl" --domain "$domain" --json status | grep -q '"recording":"NONE"' || { echo "lmtctl still hears a recorder"; exit 1; }
 "$repo/deploy/stack.sh" down --domain "$domain" --run-dir "$run_dir"
 for p in $pids; do
   state=$(awk '{print $3}' "/proc/$p/stat" 2>/dev/null || echo gone)
@@ -60,4 +76,4 @@ for p in $pids; do
 done
 grep -q "lmt-axis-controller stopped after" "$run_dir/logs/lmt-drive.log" ||
   { echo "--colocate: lmt-drive's controller did not stop in order"; exit 1; }
-echo "stack.sh: up, status, track, down, the run's record; the same co-located: ok"
+echo "stack.sh: up, status, track, down, the run's record; the same co-located, and a dead recorder noticed: ok"
