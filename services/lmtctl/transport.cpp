@@ -151,9 +151,14 @@ class StatusMonitor {
     if (!any_status()) return false;
     // With `all`, the whole second: the other mounts' participants are discovered meanwhile, and
     // their transient-local status arrives with them.
+    // A recorder's health (transient-local) comes with its participant's discovery, as the
+    // status does: up to 0.5 s more for it, so that a status without one means none is heard.
     const std::int64_t extra = std::min(deadline, Clock::monotonic_ns() + 1000 * kMs);
-    while ((all_ || !me_.axis || !me_.clock || recorders_.empty()) && !ctx_.stopped() &&
-           Clock::monotonic_ns() < extra) {
+    const std::int64_t recorder_until = std::min(extra, Clock::monotonic_ns() + 500 * kMs);
+    const auto waiting = [&] {
+      return all_ || !me_.axis || !me_.clock || (recorders_.empty() && Clock::monotonic_ns() < recorder_until);
+    };
+    while (waiting() && !ctx_.stopped() && Clock::monotonic_ns() < extra) {
       waiter_.wait(extra, std::chrono::milliseconds(10));
       poll();
     }

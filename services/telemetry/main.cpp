@@ -140,10 +140,10 @@ class TelemetryDaemon {
         spdlog::error("telemetry: the open transaction could not be committed either: {}", e.what());
       }
     }
-    // At start-up nobody may be matched yet: give discovery a moment, so the news reaches the
-    // readers already on the domain.
+    // At start-up nobody else may be matched yet (the one reader matched at once is the
+    // recorder's own): give discovery a moment, so the news reaches the readers on the domain.
     const std::int64_t until = Clock::monotonic_ns() + 2'000'000'000;
-    while (events_.matched() == 0 && Clock::monotonic_ns() < until && !shutdown_.stop_requested())
+    while (events_.matched() <= 1 && Clock::monotonic_ns() < until && !shutdown_.stop_requested())
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     if (const auto alarm = monitor_.stopped(why, recorder_ ? &*recorder_ : nullptr)) raise(*alarm);
     publish_health();

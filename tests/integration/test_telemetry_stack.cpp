@@ -315,7 +315,7 @@ TEST(RecordingDuty, AWriteErrorIsOneErrorEventAStoppedHealthThenExitOneAndTheMou
   const std::vector<std::string> limited = {"bash", "-c", "trap '' XFSZ; ulimit -f 2048 && exec \"$0\" \"$@\""};
   const pid_t rec = st.start("lmt-telemetry", {"--mode", "lockstep", "--db", db.string()}, "lmt-telemetry", limited);
   ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
-  st.start("lmtctl", {"--json", "status", "--watch"}, "watch");
+  st.start("lmtctl", {"--json", "--timeout", "60", "status", "--watch"}, "watch");
   start_lockstep(st, sc, "lmt-telemetry");
   ASSERT_TRUE(obs.wait_event("recording_stopped", 90)) << obs.event_text() << st.log("lmt-telemetry");
   // It exits 1, after saying so.
@@ -333,11 +333,15 @@ TEST(RecordingDuty, AWriteErrorIsOneErrorEventAStoppedHealthThenExitOneAndTheMou
   EXPECT_EQ(stopped[0].severity, 2);
   EXPECT_NE(stopped[0].text.find("UNRECORDED"), std::string::npos) << stopped[0].text;
   // The watching lmtctl showed the recorder STOPPED with the reason; a new one hears no recorder.
+  // (It prints once a second, and keeps the last health it heard.)
   bool seen_stopped = false;
-  for (const auto& j : json_lines(st.log("watch")))
-    if (j.value("recording", "") == "STOPPED" && j["recorders"].size() == 1 &&
-        j["recorders"][0]["reason"] == "recording_stopped")
-      seen_stopped = true;
+  for (int i = 0; i < 100 && !seen_stopped; ++i) {
+    for (const auto& j : json_lines(st.log("watch")))
+      if (j.value("recording", "") == "STOPPED" && j["recorders"].size() == 1 &&
+          j["recorders"][0]["reason"] == "recording_stopped")
+        seen_stopped = true;
+    if (!seen_stopped) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
   EXPECT_TRUE(seen_stopped) << st.log("watch");
   const auto r = st.lmtctl({"--json", "status"});
   ASSERT_EQ(r.status, 0) << r.err;
