@@ -26,7 +26,8 @@ struct Bus {
         mirror_command(participant, lmt_MirrorCommand_desc, "MirrorCommand", dds::qos::axis_command()),
         mirror_status(participant, lmt_MirrorStatus_desc, "MirrorStatus", dds::qos::status()),
         event(participant, lmt_Event_desc, "Event", dds::qos::events()),
-        event_mark(participant, lmt_EventMark_desc, "EventMark", dds::qos::event_marks()) {}
+        event_mark(participant, lmt_EventMark_desc, "EventMark", dds::qos::event_marks()),
+        recorder_health(participant, lmt_RecorderHealth_desc, "RecorderHealth", dds::qos::recorder_health()) {}
 
   dds::Participant participant;
   bool realtime;
@@ -42,6 +43,7 @@ struct Bus {
   dds::Topic<lmt_MirrorStatus> mirror_status;    ///< QoS as ControllerStatus
   dds::Topic<lmt_Event> event;
   dds::Topic<lmt_EventMark> event_mark;  ///< the first and the latest Event of each code
+  dds::Topic<lmt_RecorderHealth> recorder_health;  ///< lmt-telemetry's own health
 };
 
 }  // namespace lmt::service

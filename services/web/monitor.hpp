@@ -81,6 +81,7 @@ class Monitor {
   dds::Reader<lmt_AxisState> axis_reader_;
   dds::Reader<lmt_SimClock> clock_reader_;
   dds::Reader<lmt_MirrorStatus> mirror_reader_;
+  dds::Reader<lmt_RecorderHealth> recorder_reader_;
   dds::Reader<lmt_Event> event_reader_;
   dds::Reader<lmt_CommandAck> ack_reader_;
   dds::Writer<lmt_OperatorCommand> command_writer_;
@@ -91,6 +92,7 @@ class Monitor {
 
   mutable std::mutex mutex_;  ///< guards everything below (the DDS thread against the HTTP threads)
   std::map<std::string, Mount> mounts_;
+  client::RecorderBoard recorders_;  ///< the domain's recorders (every mount's status shows them)
   std::deque<std::pair<std::string, OJson>> events_;  ///< (mount, event), the last kEventsKept
   struct Pending {
     client::SentCommand sent;
