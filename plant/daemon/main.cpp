@@ -175,6 +175,9 @@ class PlantDaemon {
     loop_ = Loop::ended;  // the listeners touch nothing more
   }
 
+  /// Lockstep at most `hz` steps per wall second (0: as fast as the answers come).
+  void set_lockstep_rate(double hz) { lockstep_period_ns_ = hz > 0 ? std::llround(1e9 / hz) : 0; }
+
   int run() {
     spdlog::info("lmt-plant ready: mount '{}', domain {}, mode {}, start {}, step {} s{}", opts_.mount_id,
                  opts_.domain, opts_.mode, format_utc_iso8601(scenario_.start, 3), scenario_.step_s,
@@ -460,6 +463,17 @@ class PlantDaemon {
     last_publish_ns_ = Clock::monotonic_ns();
   }
 
+  /// Lockstep with a rate: sleeps until this state's slot (t0 + n / rate, never reset, so a late
+  /// step is caught up and the mean rate holds). The run stays deterministic: only when a state
+  /// is published changes, not what is in it.
+  void pace_lockstep() {
+    if (lockstep_period_ns_ == 0) return;
+    const std::int64_t now = Clock::monotonic_ns();
+    if (paced_ == 0) pace_t0_ns_ = now;
+    const std::int64_t slot = pace_t0_ns_ + static_cast<std::int64_t>(++paced_) * lockstep_period_ns_;
+    if (slot > now) std::this_thread::sleep_for(std::chrono::nanoseconds(slot - now));
+  }
+
   void run_lockstep() {
     wait_for_peers();
     {
@@ -479,6 +493,7 @@ class PlantDaemon {
         publish_cv_.wait_for(lock, std::chrono::milliseconds(100), [this] { return publish_due_; });
         due = std::exchange(publish_due_, false);
       }
+      if (due) pace_lockstep();
       std::lock_guard lock(loop_guard_);
       if (loop_ != Loop::lockstep) break;
       if (due) {
@@ -673,6 +688,9 @@ class PlantDaemon {
   bool explicit_start_ = false;                       ///< --start or a scenario: sim time is not UTC
   std::array<std::atomic<double>, 2> saved_q_{};      ///< for the state file (background thread)
   std::optional<std::filesystem::path> stats_file_;
+  std::int64_t lockstep_period_ns_ = 0;  ///< --lockstep-rate: the least wall time per step (0: none)
+  std::int64_t pace_t0_ns_ = 0;          ///< the first paced step's wall time
+  std::uint64_t paced_ = 0;              ///< steps paced since
   service::LoopStats stats_;
   std::atomic<std::int64_t> sim_t_ns_{0};  ///< for the background thread
   bool answered_ = false;         ///< the answer to the current state came
@@ -693,7 +711,10 @@ int lmt::daemons::plant_main(int argc, char** argv, service::ShutdownSignal& shu
       "lmt-plant", "The simulated telescope mount on DDS.",
       {{"start", "UTC", "sim time starts at this instant, e.g. 2023-03-02T04:00:00Z (default: now)"},
        {"state-file", "FILE", "keep the axes' position here (every 100 ms) and start from it (not with --scenario)"},
-       {"stats-file", "FILE", "write the loop's counters and latency histograms here once a second (JSON)"}},
+       {"stats-file", "FILE", "write the loop's counters and latency histograms here once a second (JSON)"},
+       {"lockstep-rate", "HZ",
+        "lockstep: at most HZ steps per wall second, e.g. 1000 for sim time at the wall's pace (default 0: as fast "
+        "as the answers come)"}},
       argc, argv,
       [&](const CommandLine& cli, const service::DaemonOptions& o) {
         std::optional<TimeNs> start;
@@ -708,7 +729,10 @@ int lmt::daemons::plant_main(int argc, char** argv, service::ShutdownSignal& shu
         if (auto f = cli.str("state-file")) state_file = *f;
         std::optional<std::filesystem::path> stats_file;
         if (auto f = cli.str("stats-file")) stats_file = *f;
+        const double lockstep_rate = cli.number("lockstep-rate", Range::closed(0, 1e6), 0);
+        if (lockstep_rate > 0 && o.mode != "lockstep") throw ConfigError("--lockstep-rate: only with --mode lockstep");
         PlantDaemon d(o, start, state_file, stats_file, shutdown);
+        d.set_lockstep_rate(lockstep_rate);
         return d.run();
       });
 }

@@ -22,6 +22,9 @@ namespace {
 constexpr int kDomain = 40;
 constexpr int kPort = 17600;
 const char* const kMode = "lockstep";
+// Lockstep at twice the wall's pace at most: a client sees a slew take its time (an abort
+// comes during it) and the sky move at a rate a person would, however fast the host is.
+const char* const kLockstepRate = "2000";
 constexpr double kArcsec = kRad / 3600;
 const Eigen::Vector2d kParkDeg{20.0, 60.0};
 
@@ -162,7 +165,10 @@ Shared* g = nullptr;
 
 void start_daemons() {
   for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
-    g->daemons[d] = g->st->start(d, {"--mode", kMode, "--config", g->cfg.string()});
+    g->daemons[d] = g->st->start(d, std::string(d) == "lmt-plant"
+                                         ? std::vector<std::string>{"--mode", kMode, "--config", g->cfg.string(),
+                                                                    "--lockstep-rate", kLockstepRate}
+                                         : std::vector<std::string>{"--mode", kMode, "--config", g->cfg.string()});
   for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
     ASSERT_TRUE(g->st->wait_log(d, "ready")) << d << ":\n" << g->st->log(d);
 }

@@ -61,6 +61,47 @@ INSTANTIATE_TEST_SUITE_P(EachLaw, Lockstep,
                            return n;
                          });
 
+// Lockstep with --lockstep-rate: the plant publishes no faster than the rate (its slots are
+// t0 + n / rate), and what it computes is the same as unpaced. Its bad values are refused.
+TEST(Lockstep, APacedRunKeepsToItsRateAndStillReproducesTheBatchRun) {
+  constexpr int kDomain = 114;
+  constexpr double kRate = 4000, kSeconds = 4;  // 4 s of sim time at 1 kHz: at least 1 s of wall time
+  Stack st(kDomain, "lockstep-paced");
+  for (const auto& [args, why] : {std::pair{std::vector<std::string>{"--mode", "lockstep", "--lockstep-rate", "-1"},
+                                            "--lockstep-rate"},
+                                  std::pair{std::vector<std::string>{"--mode", "realtime", "--lockstep-rate", "100"},
+                                            "only with --mode lockstep"}}) {
+    const pid_t bad = st.start("lmt-plant", args, "bad-plant");
+    EXPECT_EQ(st.wait_exit(bad, 10), 2) << st.log("bad-plant");
+    EXPECT_NE(st.log("bad-plant").find(why), std::string::npos) << st.log("bad-plant");
+  }
+
+  Json sc = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
+  sc["controller"] = "idc";
+  sc["duration_s"] = kSeconds;
+  const auto file = st.dir() / "scenario.json";
+  std::ofstream(file) << sc.dump(2);
+  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
+  const auto steps = static_cast<std::uint64_t>(std::llround(kSeconds / s.step_s));
+
+  Observer obs(kDomain);
+  st.start("lmt-plant", {"--mode", "lockstep", "--scenario", file.string(), "--lockstep-rate", std::to_string(kRate)});
+  for (const char* d : {"lmt-ephemeris", "lmt-axis-controller"}) st.start(d, {"--mode", "lockstep", "--scenario", file.string()});
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.seq >= 100; }, 60)) << st.log("lmt-plant");
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::uint64_t k0 = obs.last().seq;
+  ASSERT_TRUE(obs.wait([&](const Observer::Last& l) { return l.seq >= steps; }, 120))
+      << "stack reached step " << obs.last().seq << "\n" << st.log("lmt-plant");
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double rate = static_cast<double>(steps - k0) / wall_s;
+  const sim::RunResult batch = sim::run_closed_loop(s, env(), sim::make_reference(s, env()), "idc", {});
+  const double dq = (obs.last().q - batch.final_state.q).cwiseAbs().maxCoeff();
+  std::printf("paced at %.0f steps/s: %.0f steps/s over %.2f s; |dq| against lmt-sim %.3e rad\n", kRate, rate, wall_s,
+              dq);
+  EXPECT_LE(rate, kRate * 1.02);  // the slots bound it (a late step is caught up, never run ahead)
+  EXPECT_LE(dq, 1e-9);
+}
+
 // ---- operator flows, realtime ---------------------------------------------------------------
 
 TEST(Operator, TrackOnTargetAndSwitchLawsWhileTracking) {
