@@ -11,7 +11,8 @@ set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
-units=(lmt.target lmt-telemetry.service lmt-plant.service lmt-ephemeris.service lmt-axis-controller.service lmt-mirror-controller.service)
+units=(lmt.target lmt-colocated.target lmt-telemetry.service lmt-plant.service lmt-ephemeris.service lmt-axis-controller.service
+  lmt-mirror-controller.service lmt-drive.service)
 
 if ! command -v systemd-analyze >/dev/null 2>&1; then
   echo "verify.sh: systemd-analyze not found; the units were not checked"
@@ -47,15 +48,17 @@ for unit in "${units[@]}"; do
 done
 
 # The realtime settings the loop needs (issue 11): every service may raise its DDS receive
-# thread (LimitRTPRIO, --rt-recv); the plant its step thread and its locked memory.
+# thread (LimitRTPRIO, --rt-recv); the plant (alone or in lmt-drive) its step thread and its locked memory.
 for unit in "${units[@]}"; do
   case "$unit" in *.service) ;; *) continue ;; esac
   for want in '^LimitRTPRIO=[0-9]' '^CPUSchedulingPolicy=' '^ExecStart=.* --rt-recv'; do
     grep -q -- "$want" "$here/$unit" || { echo "verify.sh: $unit: no line matching '$want'" >&2; exit 1; }
   done
 done
-for want in '^LimitMEMLOCK=infinity' '^ExecStart=.* --rt-priority [1-9][0-9]* --mlock'; do
-  grep -q -- "$want" "$here/lmt-plant.service" || { echo "verify.sh: lmt-plant.service: no line matching '$want'" >&2; exit 1; }
+for unit in lmt-plant.service lmt-drive.service; do
+  for want in '^LimitMEMLOCK=infinity' '^ExecStart=.* --rt-priority [1-9][0-9]* --mlock'; do
+    grep -q -- "$want" "$here/$unit" || { echo "verify.sh: $unit: no line matching '$want'" >&2; exit 1; }
+  done
 done
 
 # verify exits non-zero on errors; warnings (printed) are failures too, so that they get fixed.
