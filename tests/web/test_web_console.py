@@ -354,6 +354,8 @@ class Browser(unittest.TestCase):
             time.sleep(1.0)
             self.wait_text('az', lambda t: t != first, 10)  # the second read differs
             self.assertNotEqual(self.text('lat-p50'), '–')
+            # The recorder's health, as the API says it (RECORDING with the stack's recorder up).
+            self.wait_text('record', lambda t: t.split(' ')[0] == http('GET', '/api/status')[1]['recording'], 10)
             self.assertEqual(self.driver.execute_script('return document.getElementById("sky-path") !== null'), True)
             self.assertEqual(self.severe_console(), [])
         finally:

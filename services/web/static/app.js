@@ -280,6 +280,7 @@ function showStatus(msg) {
     setText('overruns', String(l.overruns));
   }
   if (s.mirror) showMirror(s.mirror);
+  if (s.recording !== undefined) showRecording(s.recording, s.recorders || []);
   const t = Date.parse(s.utc || s.status_utc) / 1000;
   if (isFinite(t)) {
     pushSeries(state.err, t, s.err_arcsec[0], s.err_arcsec[1]);
@@ -288,6 +289,15 @@ function showStatus(msg) {
   }
   drawMount();
   if (s.target !== state.skyTarget) { state.skyTarget = s.target; loadSky(); }
+}
+
+// The recorder's health (RecorderHealth): the worst state heard first, as lmtctl status says it.
+function showRecording(summary, recorders) {
+  if (summary === 'NONE') { setText('record', 'NONE: no recorder heard, nothing is being recorded', 'bad'); return; }
+  const r = recorders.find(x => x.state === summary) || recorders[0];
+  let text = summary + ' ' + r.name + ', ' + fmt(r.rows_per_s, 0) + ' rows/s, lag ' + fmt(r.lag_s, 2) + ' s';
+  if (r.reason) text += ' (' + r.reason + (r.text ? ': ' + r.text : '') + ')';
+  setText('record', text, summary === 'RECORDING' ? 'good' : 'bad');
 }
 
 function showMirror(m) {
