@@ -27,6 +27,7 @@
 #include <limits>
 #include <mutex>
 #include <numbers>
+#include <optional>
 #include <thread>
 
 #include <time.h>
@@ -276,9 +277,10 @@ class PlantDaemon {
     state_writer_.write(s);
     // SimClock every kClockPeriodS of sim time, not every step: its readers (the ephemeris,
     // lmtctl, the web console, the INDI driver) need "now" to a few ms, and a per-step clock cost
-    // each of them a wake-up per step (in lockstep the ephemeris spent 7.7 us of CPU per step on
-    // it; tests/bench/README.md). The controllers take their time from AxisState.t_ns.
-    if (!clock_published_ || s.seq < last_clock_step_ || s.seq - last_clock_step_ >= clock_every_) {
+    // each of them a wake-up per step (in lockstep the ephemeris spent 7.7-10.7 us of CPU per
+    // step on it; tests/bench/README.md, rows 16a/16b). The controllers take their time from
+    // AxisState.t_ns. Also after a jump back (a republished or restarted sequence).
+    if (!last_clock_step_ || s.seq < *last_clock_step_ || s.seq - *last_clock_step_ >= clock_every_) {
       lmt_SimClock c{};
       c.mount_id = s.mount_id;
       c.t_ns = s.t_ns;
@@ -286,7 +288,6 @@ class PlantDaemon {
       c.step_s = scenario_.step_s;
       clock_writer_.write(c);
       last_clock_step_ = s.seq;
-      clock_published_ = true;
     }
     publish_mirror_state();
   }
@@ -650,11 +651,10 @@ class PlantDaemon {
   service::EventPort events_;              ///< before the listener that publishes through it
   dds::Writer<lmt_AxisState> state_writer_;
   dds::Writer<lmt_SimClock> clock_writer_;
-  /// SimClock's period in steps (kClockPeriodS / step, at least 1) and the step it last carried.
+  /// SimClock's period in steps (kClockPeriodS / step, at least 1) and the step it last carried (none yet).
   const std::uint64_t clock_every_ =
       std::max<std::uint64_t>(1, static_cast<std::uint64_t>(std::llround(kClockPeriodS / scenario_.step_s)));
-  std::uint64_t last_clock_step_ = 0;
-  bool clock_published_ = false;
+  std::optional<std::uint64_t> last_clock_step_;
   service::MountWriters command_writers_;  ///< this mount's AxisCommand writers (liveliness); before the listener
   /// The loop's state is used by the step thread and the answers' listener, one at a time
   /// (loop_guard_; before the listeners, which may run as soon as their readers exist, and

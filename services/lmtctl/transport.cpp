@@ -281,11 +281,10 @@ int run_wait_on_target(Context& ctx) {
 // ------------------------------------------------------------------------------------------------
 // Events
 
-/// Prints the mount's events: the recent ones every daemon keeps (transient-local, 100 each),
-/// received within 1 s (they arrive with discovery; --timeout if shorter); --watch: then every
-/// new one until stopped.
-/// The history first (for a window: the daemons' last 100 Events and their EventMarks, the first
-/// and the latest of each code, in time order), then with --watch each new Event as it comes.
+/// Prints the mount's events. First the history, received within 1 s (it arrives with discovery;
+/// --timeout if shorter): every daemon's last 100 Events (transient-local) merged with its
+/// EventMarks, the first and the latest of each code, in time order, each Event once. Then, with
+/// --watch, each new Event as it comes, until stopped.
 int run_events(Context& ctx, bool watch) {
   dds::Reader<lmt_Event> reader(ctx.bus.participant, ctx.bus.event, dds::qos::events());
   dds::Reader<lmt_EventMark> marks(ctx.bus.participant, ctx.bus.event_mark, dds::qos::event_marks());

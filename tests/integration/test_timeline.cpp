@@ -62,6 +62,13 @@ void night_timeline(int kDomain, bool colocated) {
   Stack st(kDomain, colocated ? "timeline-colocated" : "timeline");
   Json sc = load_json_file(default_deploy_dir() / "scenarios" / "night-timeline.json");
   sc["controller"] = law;
+  // The timeline's commands are issued inside the stack, and their acks (volatile, as every
+  // CommandAck) reach only the readers matched by then. Lockstep runs its first 0.5 s of sim time
+  // in about 10 ms of wall time co-located, sooner than this process's collector discovers the
+  // daemons, so the whole timeline starts 20 s of sim time later here (the same in lmt-sim).
+  constexpr double kLeadS = 20;
+  for (auto& c : sc["commands"]) c["t_s"] = c["t_s"].get<double>() + kLeadS;
+  sc["duration_s"] = sc["duration_s"].get<double>() + kLeadS;
   const auto file = st.dir() / "scenario.json";
   std::ofstream(file) << sc.dump(2);
   const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
