@@ -26,7 +26,7 @@ set -euo pipefail
 declare -A PUBLISH=(
   [plant]="AxisState MirrorState SimClock Event EventMark"
   [axis-controller]="AxisCommand ControllerStatus CommandAck Event EventMark"
-  [ephemeris]="TrackReference SkyReadout CommandAck Event EventMark"
+  [ephemeris]="TrackReference SkyReadout PointingModelState CommandAck Event EventMark"
   [mirror-controller]="MirrorCommand MirrorStatus CommandAck Event EventMark"
   [telemetry]="RecorderHealth Event EventMark"
   [weather]="Weather Event EventMark"
@@ -37,7 +37,7 @@ declare -A PUBLISH=(
 )
 DAEMON_IDENTITIES=(plant ephemeris axis-controller mirror-controller telemetry weather web indi)
 TOPICS=(AxisState AxisCommand TrackReference ControllerStatus OperatorCommand CommandAck SimClock MirrorState
-  MirrorCommand MirrorStatus Event EventMark RecorderHealth Weather SkyReadout)
+  MirrorCommand MirrorStatus Event EventMark RecorderHealth Weather SkyReadout PointingModelState)
 # The 1 kHz loop's topics: their data protection is --streams, ENCRYPT by default (issue 22: signed
 # streams carried the mount's data in clear; the measured cost is in tests/bench/README.md,
 # bench_security); every other topic's data is encrypted.

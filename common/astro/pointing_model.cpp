@@ -229,4 +229,36 @@ AzEl PointingModel::axis_to_sky(const AzEl& axis) const {
                                        name_, axis.az_rad / kDeg, axis.el_rad / kDeg, kNewtonMaxIterations));
 }
 
+IndexSync IndexSync::make(const PointingModel* m, const AzEl& sky, const AzEl& axis, std::string name,
+                          double max_on_sky_arcsec, const std::string& context) {
+  const PointingModel none;
+  const PointingModel& base = m ? *m : none;
+  const AzEl predicted = base.sky_to_axis(sky);
+  // axis + dIA = predicted_A + dIA must be the axis: dIA = axis_A - predicted_A (azimuth wrapped);
+  // axis_E = predicted_E - dIE: dIE = predicted_E - axis_E.
+  IndexSync r;
+  r.d_ia_arcsec = wrap_pi(axis.az_rad - predicted.az_rad) * kArcsecPerRad;
+  r.d_ie_arcsec = (predicted.el_rad - axis.el_rad) * kArcsecPerRad;
+  r.on_sky_arcsec = std::hypot(r.d_ia_arcsec * std::cos(sky.el_rad), r.d_ie_arcsec);
+  if (!(r.on_sky_arcsec <= max_on_sky_arcsec))
+    throw ConfigError(fmt::format("{}: the position given is {:.1f} arcsec from where the mount points (az {:+.1f}, "
+                                  "alt {:+.1f} arcsec on the axes); a sync corrects at most {} arcsec: is it "
+                                  "the field the mount is centred on?",
+                                  context, r.on_sky_arcsec, r.d_ia_arcsec, -r.d_ie_arcsec,
+                                  format_number(max_on_sky_arcsec)));
+  std::vector<std::pair<std::string, double>> terms;
+  bool ia = false, ie = false;
+  for (std::size_t k = 0; k < base.terms_.size(); ++k) {
+    const std::string& n = base.terms_[k].name();
+    double c = base.coef_arcsec_[k];
+    if (n == "IA") c += r.d_ia_arcsec, ia = true;
+    if (n == "IE") c += r.d_ie_arcsec, ie = true;
+    terms.emplace_back(n, c);
+  }
+  if (!ia) terms.emplace_back("IA", r.d_ia_arcsec);
+  if (!ie) terms.emplace_back("IE", r.d_ie_arcsec);
+  r.model = PointingModel(std::move(name), terms, context);
+  return r;
+}
+
 }  // namespace lmt::astro

@@ -114,9 +114,26 @@ class PointingModel {
   std::optional<std::int64_t> n_observations;
 
  private:
+  friend struct IndexSync;
   std::string name_ = "none";
   std::vector<PointingTerm> terms_;
   std::vector<double> coef_arcsec_;
+};
+
+/// A SYNC as an index correction (TPOINT's IA and IE): the operator says the mount's axis angles
+/// `axis` (now) point at `sky`, the observed place of what is centred. The model `m` (null: none)
+/// gets IA and IE changed so that its forward map takes `sky` exactly to `axis`, every other term
+/// kept: IA and IE enter the forward map as constants (axis A = A - dA(sky) with dA containing
+/// -IA; axis E = E - dE(sky) with dE containing +IE), so the change is exact, not first order.
+/// The fit's figures (sigma, RMS) do not describe the result and are dropped.
+struct IndexSync {
+  PointingModel model;
+  double d_ia_arcsec = 0, d_ie_arcsec = 0;  ///< the change of IA and IE
+  double on_sky_arcsec = 0;                 ///< the sync's size on the sky: sqrt((dA cos E)^2 + dE^2)
+  /// ConfigError (naming `context`) when the sync is larger than `max_on_sky_arcsec`, or IA / IE
+  /// would leave the coefficients' bound.
+  static IndexSync make(const PointingModel* m, const AzEl& sky, const AzEl& axis, std::string name,
+                        double max_on_sky_arcsec, const std::string& context);
 };
 
 }  // namespace lmt::astro

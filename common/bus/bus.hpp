@@ -74,6 +74,7 @@ LMT_BUS_TOPIC(EventMark);
 LMT_BUS_TOPIC(RecorderHealth);
 LMT_BUS_TOPIC(Weather);
 LMT_BUS_TOPIC(SkyReadout);
+LMT_BUS_TOPIC(PointingModelState);
 #undef LMT_BUS_TOPIC
 
 /// One participant on `domain` and its topics, each created on first use (thread-safe) and
@@ -123,6 +124,7 @@ class Bus {
   const dds::Topic<lmt_RecorderHealth>& recorder_health() const { return topic<lmt_RecorderHealth>(); }
   const dds::Topic<lmt_Weather>& weather() const { return topic<lmt_Weather>(); }
   const dds::Topic<lmt_SkyReadout>& sky_readout() const { return topic<lmt_SkyReadout>(); }
+  const dds::Topic<lmt_PointingModelState>& pointing_model() const { return topic<lmt_PointingModelState>(); }
 
  private:
   template <class Make>

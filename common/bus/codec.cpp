@@ -38,6 +38,8 @@ ControllerStatus decode(const lmt_ControllerStatus& s) {
   v.eta_s = s.eta_s;
   v.motion_command = str_or_empty(s.motion_command);
   v.track_id = s.track_id;
+  v.pointing_model_id = s.pointing_model_id;
+  v.pointing_model = str_or_empty(s.pointing_model);
   return v;
 }
 
@@ -204,6 +206,21 @@ void encode(const SkyReadout& v, lmt_SkyReadout& s) {
   put(s.atmosphere, v.atmosphere, "SkyReadout.atmosphere", Oversize::truncate);
   s.q_axis_deg[0] = v.q_axis_deg[0];
   s.q_axis_deg[1] = v.q_axis_deg[1];
+}
+
+PointingModelState decode(const lmt_PointingModelState& s) {
+  return PointingModelState{str_or_empty(s.mount_id), s.t_ns,           s.id, str_or_empty(s.name),
+                            str_or_empty(s.model),    str_or_empty(s.source)};
+}
+
+void encode(const PointingModelState& v, lmt_PointingModelState& s) {
+  s = lmt_PointingModelState{};
+  put(s.mount_id, v.mount_id, "PointingModelState.mount_id", Oversize::truncate);
+  s.t_ns = v.t_ns;
+  s.id = v.id;
+  put(s.name, v.name, "PointingModelState.name");
+  put(s.model, v.model, "PointingModelState.model");  // a model too large is refused, never cut
+  put(s.source, v.source, "PointingModelState.source", Oversize::truncate);
 }
 
 Event decode(const lmt_Event& e) {

@@ -15,6 +15,7 @@ SimClock decode(const lmt_SimClock& s);
 RecorderHealth decode(const lmt_RecorderHealth& h);
 Weather decode(const lmt_Weather& w);
 SkyReadout decode(const lmt_SkyReadout& s);
+PointingModelState decode(const lmt_PointingModelState& s);
 Event decode(const lmt_Event& e);
 Event decode(const lmt_EventMark& m);
 CommandAck decode(const lmt_CommandAck& a);
@@ -26,6 +27,9 @@ void encode(const RecorderHealth& h, lmt_RecorderHealth& out);
 void encode(const Weather& w, lmt_Weather& out);
 /// lmt-ephemeris publishes the sky readout through it.
 void encode(const SkyReadout& s, lmt_SkyReadout& out);
+/// lmt-ephemeris publishes the pointing model in force through it (a name or model beyond its
+/// bound is refused: ConfigError naming the field; a source is cut).
+void encode(const PointingModelState& m, lmt_PointingModelState& out);
 
 /// A char* member of a sample as a string ("" for null).
 inline std::string str_or_empty(const char* s) { return s ? s : ""; }

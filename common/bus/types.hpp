@@ -31,6 +31,8 @@ struct ControllerStatus {
   double eta_s = -1;           ///< the planned motion's remaining time (-1: none)
   std::string motion_command;  ///< the slew / park command it answers
   std::uint64_t track_id = 0;
+  std::int64_t pointing_model_id = 0;  ///< the PointingModelState the axis controller slews with
+  std::string pointing_model;          ///< its name
 };
 
 /// The plant's AxisState (what a client shows of it).
@@ -103,6 +105,16 @@ struct SkyReadout {
   double on_sky_error_arcsec = -1;
   std::string pointing_model, atmosphere;
   double q_axis_deg[2] = {0, 0};  ///< the axis angles it was computed from
+};
+
+/// The mount's pointing model in force (lmt-ephemeris; astro/pointing_model.hpp).
+struct PointingModelState {
+  std::string mount_id;
+  TimeNs t_ns = 0;
+  std::int64_t id = 0;
+  std::string name;   ///< "none" without a model
+  std::string model;  ///< MODEL.json, compact ("": none)
+  std::string source;
 };
 
 /// An Event, or an EventMark (the first or the latest Event of a code: `last` says which).

@@ -1,11 +1,14 @@
 #include "client/command.hpp"
 
 #include "astro/coordinates.hpp"
+#include "astro/pointing_model.hpp"
 
 #include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
+#include <sstream>
 #include <utility>
 
 namespace lmt::client {
@@ -56,19 +59,25 @@ const char* const kUsage =
     "  pointing add --out OBS.csv [--sigma S]  centred on the tracked star (after offsets): append its\n"
     "                                          observed place and the axis angles (lmt-ephemeris's\n"
     "                                          SkyReadout) to OBS.csv, for lmt-pointing fit\n"
+    "  pointing load MODEL.json                make this pointing model the mount's: its content is\n"
+    "                                          sent (lmt-ephemeris; a track restarts with it)\n"
+    "  pointing sync --star NAME | --body NAME | --ra RA --dec DEC [--frame F]\n"
+    "                                          the mount points there now: IA and IE of the model\n"
+    "                                          change so that it does (lmt-ephemeris)\n"
     "exit status: 0 done; 1 internal error; 2 bad usage or command rejected/failed by its owner;\n"
     "  3 nothing within --timeout (no status, no owner, no answer, not on target); 130 interrupted\n";
 
 const std::vector<std::string>& operator_command_names() {
   static const std::vector<std::string> names = {"track",  "slew",   "stop",       "estop", "reset",
                                                  "park",   "unpark", "offset",     "controller",
-                                                 "gains",  "mirror-focal-length", "mirror-stop"};
+                                                 "gains",  "mirror-focal-length", "mirror-stop",
+                                                 "pointing-load", "pointing-sync"};
   return names;
 }
 
 std::string owner_hint(const std::string& command) {
   if (command.rfind("mirror", 0) == 0) return "lmt-mirror-controller";
-  return command == "track" ? "lmt-ephemeris" : "lmt-axis-controller";
+  return command == "track" || command.rfind("pointing-", 0) == 0 ? "lmt-ephemeris" : "lmt-axis-controller";
 }
 
 namespace {
@@ -141,6 +150,41 @@ Options read_options(const CommandLine& cli) {
   return o;
 }
 
+namespace {
+/// The target of `track` and `pointing sync`: --star, --body, or --ra and --dec with --frame.
+Plan target_plan(const CommandLine& cli, const std::string& what, std::optional<double> duration) {
+  const bool star = cli.has("star"), body = cli.has("body"), ra = cli.has("ra"), dec = cli.has("dec");
+  if (star + body + (ra || dec) > 1)
+    throw ConfigError(what + ": give one of --star NAME, --body NAME or --ra RA --dec DEC, not more");
+  if (cli.has("frame") && !(ra || dec))
+    throw ConfigError("--frame: the frame of --ra and --dec; --star and --body have none");
+  if (star) return build::track_star(*cli.str("star"), duration);
+  // The ephemeris names the bodies it knows when it refuses one.
+  if (body) return build::track_body(*cli.str("body"), duration);
+  if (ra && dec) {
+    // Parsed here (astro/coordinates), so that a bad form is refused naming the flag, nothing sent.
+    const double ra_deg = astro::parse_ra(*cli.str("ra"), "--ra");
+    const double dec_deg = astro::parse_dec(*cli.str("dec"), "--dec");
+    const astro::Frame frame =
+        cli.has("frame") ? astro::frame_from_string(*cli.str("frame"), "--frame") : astro::Frame::icrs;
+    return build::track_radec(ra_deg, dec_deg, duration, frame);
+  }
+  if (ra || dec)
+    throw ConfigError(what + ": --" + (ra ? "ra" : "dec") + " needs --" + (ra ? "dec" : "ra") + " too");
+  throw ConfigError(what + ": needs --star NAME, --body NAME or --ra RA --dec DEC");
+}
+
+/// `pointing load FILE`: the model checked here whole (astro::PointingModel::load: at most 64 KiB,
+/// every field), then its JSON object sent as written; the daemon checks it again.
+OJson read_model_file(const std::string& path) {
+  astro::PointingModel::load(path);  // ConfigError naming the file and the field
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return OJson::parse(text.str());
+}
+}  // namespace
+
 /// Checks the command, its words and flags, and builds its JSON arguments.
 Plan make_plan(const CommandLine& cli) {
   const auto& words = cli.positional();
@@ -161,8 +205,10 @@ Plan make_plan(const CommandLine& cli) {
   else if (c == "mirror") n_words = words.size() >= 2 && words[1] == "focal-length" ? 3 : 2;
   else if (c == "offset") own_flags = {"daz", "dalt"};
   else if (c == "pointing") {
-    n_words = 2;
-    own_flags = {"out", "sigma"};
+    const std::string what = words.size() >= 2 ? words[1] : "";
+    n_words = what == "load" ? 3 : 2;
+    if (what == "add") own_flags = {"out", "sigma"};
+    if (what == "sync") own_flags = {"star", "body", "ra", "dec", "frame"};
   }
   else if (c != "stop" && c != "estop" && c != "reset" && c != "park" && c != "unpark")
     throw ConfigError("unknown command '" + c + "'");
@@ -176,7 +222,7 @@ Plan make_plan(const CommandLine& cli) {
     const char* what = c == "controller" ? "a law: tida-pbc, idc or nbc-stsm"
                        : c == "gains"    ? "a law and a JSON object: gains NAME JSON"
                        : c == "mirror"   ? "focal-length METRES, or stop"
-                       : c == "pointing" ? "what to do: add"
+                       : c == "pointing" ? "what to do: add, load MODEL.json or sync"
                                          : "what to wait for: on-target";
     throw ConfigError("'" + c + "' needs " + what);
   }
@@ -189,34 +235,20 @@ Plan make_plan(const CommandLine& cli) {
   } else if (c == "wait") {
     if (words[1] != "on-target") throw ConfigError("wait: '" + words[1] + "' is not one of: on-target");
   } else if (c == "track") {
-    const bool star = cli.has("star"), body = cli.has("body"), ra = cli.has("ra"), dec = cli.has("dec");
-    if (star + body + (ra || dec) > 1)
-      throw ConfigError("track: give one of --star NAME, --body NAME or --ra RA --dec DEC, not more");
-    if (cli.has("frame") && !(ra || dec))
-      throw ConfigError("--frame: the frame of --ra and --dec; --star and --body have none");
     const std::optional<double> duration =
         cli.has("duration") ? std::optional<double>(strict_number(cli, "duration")) : std::nullopt;
-    if (star) {
-      plan = build::track_star(*cli.str("star"), duration);
-    } else if (body) {
-      plan = build::track_body(*cli.str("body"), duration);  // the ephemeris names the bodies it knows when it refuses one
-    } else if (ra && dec) {
-      // Parsed here (astro/coordinates), so that a bad form is refused naming the flag, nothing sent.
-      const double ra_deg = astro::parse_ra(*cli.str("ra"), "--ra");
-      const double dec_deg = astro::parse_dec(*cli.str("dec"), "--dec");
-      const astro::Frame frame =
-          cli.has("frame") ? astro::frame_from_string(*cli.str("frame"), "--frame") : astro::Frame::icrs;
-      plan = build::track_radec(ra_deg, dec_deg, duration, frame);
-    } else if (ra || dec) {
-      throw ConfigError(std::string("track: --") + (ra ? "ra" : "dec") + " needs --" + (ra ? "dec" : "ra") + " too");
-    } else {
-      throw ConfigError("track: needs --star NAME, --body NAME or --ra RA --dec DEC");
-    }
+    plan = target_plan(cli, "track", duration);
   } else if (c == "slew") {
     if (!cli.has("az") || !cli.has("alt")) throw ConfigError("slew: needs --az DEG and --alt DEG");
     plan = build::slew(strict_number(cli, "az"), strict_number(cli, "alt"));
+  } else if (c == "pointing" && words[1] == "load") {
+    plan.command = "pointing-load";
+    plan.args["model"] = read_model_file(words[2]);
+  } else if (c == "pointing" && words[1] == "sync") {
+    plan = target_plan(cli, "pointing sync", std::nullopt);
+    plan.command = "pointing-sync";
   } else if (c == "pointing") {
-    if (words[1] != "add") throw ConfigError("pointing: '" + words[1] + "' is not one of: add");
+    if (words[1] != "add") throw ConfigError("pointing: '" + words[1] + "' is not one of: add, load, sync");
     const auto out = cli.str("out");
     if (!out || out->empty()) throw ConfigError("pointing add: needs --out OBS.csv");
     double sigma = 1.0;
@@ -289,6 +321,11 @@ Plan track_radec(double ra_deg, double dec_deg, std::optional<double> duration_s
   p.args["dec_deg"] = finite(dec_deg, "track.dec_deg");
   if (frame != astro::Frame::icrs) p.args["frame"] = astro::to_string(frame);
   return with_duration(std::move(p), duration_s);
+}
+Plan pointing_sync(double ra_deg, double dec_deg, astro::Frame frame) {
+  Plan p = track_radec(ra_deg, dec_deg, std::nullopt, frame);
+  p.command = "pointing-sync";
+  return p;
 }
 Plan slew(double az_deg, double alt_deg) {
   Plan p{"slew"};

@@ -60,6 +60,8 @@ Plan track_body(const std::string& body, std::optional<double> duration_s = {});
 /// or apparent ("frame": "apparent"; the owner turns it into ICRS at its clock, astro::to_icrs).
 Plan track_radec(double ra_deg, double dec_deg, std::optional<double> duration_s = {},
                  astro::Frame frame = astro::Frame::icrs);
+/// `pointing-sync`: the mount points at these coordinates now (as track_radec's).
+Plan pointing_sync(double ra_deg, double dec_deg, astro::Frame frame = astro::Frame::icrs);
 Plan slew(double az_deg, double alt_deg);
 Plan offset(double daz_arcsec, double dalt_arcsec);
 Plan mirror_focal_length(double focal_length_m);

@@ -112,6 +112,8 @@ Qos weather() {
 
 Qos sky_readout() { return status(); }
 
+Qos pointing_model() { return status(); }
+
 Qos command() {
   Qos q;
   dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
@@ -143,10 +145,11 @@ Qos topic(std::string_view name, bool realtime) {
   if (name == "RecorderHealth") return recorder_health();
   if (name == "Weather") return weather();
   if (name == "SkyReadout") return sky_readout();
+  if (name == "PointingModelState") return pointing_model();
   throw ConfigError("topic '" + std::string(name) +
                     "': not a topic of idl/lmt.idl (AxisState, AxisCommand, TrackReference, ControllerStatus, "
                     "OperatorCommand, CommandAck, SimClock, MirrorState, MirrorCommand, MirrorStatus, Event, "
-                    "EventMark, RecorderHealth, Weather, SkyReadout)");
+                    "EventMark, RecorderHealth, Weather, SkyReadout, PointingModelState)");
 }
 
 Qos recording(std::string_view topic) {

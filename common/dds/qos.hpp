@@ -64,6 +64,9 @@ Qos recorder_health();
 Qos weather();
 /// SkyReadout: as status() (reliable, transient-local, keep-last 1 per mount).
 Qos sky_readout();
+/// PointingModelState: as status() (reliable, transient-local, keep-last 1 per mount): an axis
+/// controller that starts late, or restarts, adopts the model in force at once.
+Qos pointing_model();
 /// OperatorCommand / CommandAck: reliable, keep-all bounded to 1000 samples.
 Qos command();
 /// SimClock: reliable, transient-local, keep-last 1; automatic liveliness with a 500 ms lease

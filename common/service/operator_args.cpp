@@ -16,17 +16,19 @@ const Range kDecRange = Range::closed(-90.0, 90.0);
 const Range kTrackDurationRange{0.0, 86400.0, true, false};
 
 namespace {
-/// parse_track and check_track: `now` null only validates (apparent coordinates are not converted).
-TrackArgs read_track(const Json& args, const astro::Catalogue& catalogue, const TimeNs* now) {
-  ObjectReader r(args, "track");
+/// parse_track, check_track and parse_pointing_sync (`what`; a sync has no duration): `now` null
+/// only validates (apparent coordinates are not converted).
+TrackArgs read_track(const Json& args, const astro::Catalogue& catalogue, const TimeNs* now,
+                     const std::string& what = "track") {
+  ObjectReader r(args, what);
   const bool by_name = r.has("star");
   const bool by_coords = astro::gives_equatorial(r);
   const bool by_body = r.has("body");
   if (by_name + by_coords + by_body > 1)
-    throw ConfigError("track: give one of \"star\", \"body\", or \"ra\" and \"dec\" (or \"ra_deg\" and \"dec_deg\"), "
+    throw ConfigError(what + ": give one of \"star\", \"body\", or \"ra\" and \"dec\" (or \"ra_deg\" and \"dec_deg\"), "
                       "not more");
   if (!by_name && !by_coords && !by_body)
-    throw ConfigError("track: give either \"star\" (a catalogue name), \"body\" (" +
+    throw ConfigError(what + ": give either \"star\" (a catalogue name), \"body\" (" +
                       fmt::format("{}", fmt::join(astro::body_names(), ", ")) + "), \"ra\" (" + astro::kRaForms +
                       ") and \"dec\" (" + astro::kDecForms + "), or \"ra_deg\" in " + kRaRange.describe() +
                       " and \"dec_deg\" in " + kDecRange.describe() + "; with coordinates, \"frame\": icrs (default) "
@@ -51,7 +53,7 @@ TrackArgs read_track(const Json& args, const astro::Catalogue& catalogue, const 
     if (now) c = astro::to_icrs(c, *now);
     t.star = astro::star_from_radec(c.ra_deg, c.dec_deg, fmt::format("RA {:.4f} Dec {:+.4f}", c.ra_deg, c.dec_deg));
   }
-  if (r.has("duration_s")) t.duration_s = r.number("duration_s", kTrackDurationRange);
+  if (what == "track" && r.has("duration_s")) t.duration_s = r.number("duration_s", kTrackDurationRange);
   r.finish();
   return t;
 }
@@ -62,6 +64,18 @@ TrackArgs parse_track(const Json& args, const astro::Catalogue& catalogue, TimeN
 }
 
 void check_track(const Json& args, const astro::Catalogue& catalogue) { read_track(args, catalogue, nullptr); }
+
+astro::Star parse_pointing_sync(const Json& args, const astro::Catalogue& catalogue, TimeNs now) {
+  return read_track(args, catalogue, &now, "pointing-sync").star;
+}
+
+astro::PointingModel parse_pointing_load(const Json& args) {
+  ObjectReader r(args, "pointing-load");
+  const Json& m = r.object("model");
+  astro::PointingModel p = astro::PointingModel::from_json(m, "pointing-load.model");
+  r.finish();
+  return p;
+}
 
 SlewArgs parse_slew(const Json& args, const model::MountLimits& limits) {
   ObjectReader r(args, "slew");

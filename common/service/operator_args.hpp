@@ -8,6 +8,7 @@
 #include <string>
 
 #include "astro/catalogue.hpp"
+#include "astro/pointing_model.hpp"
 #include "model/params.hpp"
 #include "util/config.hpp"
 #include "util/time.hpp"
@@ -28,6 +29,14 @@ TrackArgs parse_track(const Json& args, const astro::Catalogue& catalogue, TimeN
 /// The same checks, without a clock, for those who only need to know whether the owner would
 /// accept it (the drive, sim::drive_action).
 void check_track(const Json& args, const astro::Catalogue& catalogue);
+
+/// `pointing-sync`: what the mount is centred on, given as `track` gives a target (a star, a body,
+/// or coordinates with their frame), without a duration. The owner (lmt-ephemeris) turns it into
+/// an index correction of the pointing model (astro::IndexSync).
+astro::Star parse_pointing_sync(const Json& args, const astro::Catalogue& catalogue, TimeNs now);
+/// `pointing-load`: {"model": a MODEL.json object} (astro::PointingModel::from_json, every field
+/// checked; the command's args are at most 64 KiB, OperatorCommand.args).
+astro::PointingModel parse_pointing_load(const Json& args);
 extern const Range kTrackDurationRange;
 
 /// `slew`: az in [0, 360), alt inside the altitude limits.

@@ -660,6 +660,11 @@ const Measured& AxisSupervisor::require_state() const {
   return *last_;
 }
 
+void AxisSupervisor::set_pointing_model(std::shared_ptr<const astro::PointingModel> m, std::int64_t id) {
+  config_.pointing_model = std::move(m);
+  pointing_model_id_ = id;
+}
+
 /// Motion is refused while the emergency stop is latched or the mount is parked; the reason
 /// says what would work.
 void AxisSupervisor::require_movable(const std::string& what) const {
@@ -901,6 +906,8 @@ const Status& AxisSupervisor::status() {
   st.motion_command = slew_command_;
   const bool on_track = state_ == State::acquiring || state_ == State::tracking || state_ == State::reference_lost;
   st.track_id = on_track ? track_.id() : 0;
+  st.pointing_model_id = pointing_model_id_;
+  st.pointing_model = config_.pointing_model && !config_.pointing_model->empty() ? config_.pointing_model->name() : "none";
   return st;
 }
 

@@ -140,6 +140,8 @@ struct Status {
   double eta_s = -1;           ///< the planned motion's remaining time, from its plan (-1: none planned)
   std::string motion_command;  ///< the slew / park command that motion answers ("" for a stop or a join)
   std::uint64_t track_id = 0;  ///< the track followed or being acquired (0: none)
+  std::int64_t pointing_model_id = 0;  ///< the pointing model slews go through (set_pointing_model)
+  std::string pointing_model;          ///< its name, or "none"
 };
 
 /// What a track's command follows of a status (TrackAcks).
@@ -219,6 +221,11 @@ class AxisSupervisor {
   /// latch that only an operator's re-arm, received by the plant itself, releases).
   static constexpr double kPlantReleaseTimeout_s = 2.0;
 
+  /// The pointing model later slews go through (the ephemeris's PointingModelState, `id`); null or
+  /// empty: none. A slew under way keeps the axis angles it was planned to.
+  void set_pointing_model(std::shared_ptr<const astro::PointingModel> m, std::int64_t id);
+  std::int64_t pointing_model_id() const { return pointing_model_id_; }
+
   State state() const { return state_; }
   Mode mode() const { return mode_of(state_); }
   const Status& status();
@@ -292,6 +299,7 @@ class AxisSupervisor {
   void publish_status();
 
   SupervisorConfig config_;
+  std::int64_t pointing_model_id_ = 0;
   control::ControllerBank bank_;
   const model::MountModel& model_;
   std::optional<control::LoadTwist> load_twist_;

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <cmath>
+#include <utility>
 
 namespace lmt::supervisor {
 namespace {
@@ -13,6 +14,13 @@ constexpr int kModeTracking = 2, kModeFault = 4;
 void TrackAcks::started(const std::string& id, std::uint64_t track_id) {
   if (id_) finish(AckState::superseded, "superseded by track " + id);
   id_ = id;
+  track_id_ = track_id;
+  adopted_ = false;
+  announced_end_.reset();
+}
+
+void TrackAcks::continued(std::uint64_t track_id) {
+  if (!id_) return;
   track_id_ = track_id;
   adopted_ = false;
   announced_end_.reset();
@@ -49,6 +57,17 @@ void TrackAcks::status(const TrackProgress& p) {
   if (p.mode == kModeFault)
     return finish(AckState::failed, std::string("fault ") + fault_code_name(p.fault_code) + ": " + p.fault_reason);
   finish(AckState::failed, "the track ended before the mount was on target (stopped, or it could not be joined)");
+}
+
+void ModelAcks::started(const std::string& id, std::int64_t model_id) {
+  if (id_) desk_.ack(*id_, AckState::superseded, "superseded by pointing model command " + id);
+  id_ = id;
+  model_id_ = model_id;
+}
+
+void ModelAcks::status(std::int64_t pointing_model_id) {
+  if (!id_ || pointing_model_id != model_id_) return;
+  desk_.ack(*std::exchange(id_, std::nullopt), AckState::complete, "");
 }
 
 }  // namespace lmt::supervisor

@@ -41,6 +41,10 @@ class TrackAcks {
   /// The track command `id` was accepted and started track `track_id`: a previous track command
   /// still open is SUPERSEDED by it.
   void started(const std::string& id, std::uint64_t track_id);
+  /// The open track command (if any) now follows track `track_id`, the same track restarted (a
+  /// pointing model loaded or synced, TrackManager::set_pointing_model): it completes when the
+  /// mount is on target on that one.
+  void continued(std::uint64_t track_id);
   /// Each status of the mount, in order.
   void status(const TrackProgress& p);
   /// The open track command's id, if any.
@@ -54,6 +58,24 @@ class TrackAcks {
   std::uint64_t track_id_ = 0;
   bool adopted_ = false;                 ///< the supervisor's status has shown this track
   std::optional<TimeNs> announced_end_;  ///< the expected end last announced
+};
+
+/// The acknowledgements of `pointing-load` and `pointing-sync` on their owner's side
+/// (lmt-ephemeris): the ephemeris adopts the model at once (its tracks), the axis controller when
+/// its PointingModelState arrives (its slews). A command is ACCEPTED and IN_PROGRESS when the
+/// ephemeris has adopted the model, then COMPLETE once the axis controller's status shows the
+/// model's id, or SUPERSEDED by a later model.
+class ModelAcks {
+ public:
+  explicit ModelAcks(CommandDesk& desk) : desk_(desk) {}
+  void started(const std::string& id, std::int64_t model_id);
+  /// ControllerStatus.pointing_model_id, each status in order.
+  void status(std::int64_t pointing_model_id);
+
+ private:
+  CommandDesk& desk_;
+  std::optional<std::string> id_;
+  std::int64_t model_id_ = 0;
 };
 
 }  // namespace lmt::supervisor

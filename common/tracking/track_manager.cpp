@@ -375,6 +375,7 @@ std::optional<Sample> TrackManager::next_sample(Track& tr) {
   r.last = s.q.y() < min_alt_rad_ || k >= tr.k_last;
   ++published_total_;
   tr.last_t_ns = t_ns;
+  tr.last_q1_rad = r.q[0];
   if (s.q.y() < min_alt_rad_) {
     tr.streaming = false;
     spdlog::warn(
@@ -407,6 +408,26 @@ void TrackManager::set_atmosphere(double pressure_hpa, double temperature_c, dou
   places_.site.temperature_c = temperature_c;
   places_.site.relative_humidity = relative_humidity;
   if (track_ && track_->place.observer) track_->place.observer->set_atmosphere(pressure_hpa, temperature_c, relative_humidity);
+}
+
+std::optional<std::uint64_t> TrackManager::set_pointing_model(std::shared_ptr<const astro::PointingModel> model,
+                                                              TimeNs now, const std::optional<astro::Star>& retarget) {
+  places_.site.pointing_model = std::move(model);
+  if (!track_ || !track_->streaming || !(now > 0) || now < track_->t0) return std::nullopt;
+  const TimeNs end = track_->t0 + seconds_to_ns(track_->duration_s);
+  if (now >= end) return std::nullopt;
+  const astro::Star star = retarget.value_or(track_->star);
+  const double remaining_s = static_cast<double>(end - now) * 1e-9;
+  // The same turn of the cable wrap: the new stream's first azimuth (in [0, 2 pi)) moved by whole
+  // turns to the one nearest the old track's last axis angle (published at most --horizon ahead).
+  double az_offset = track_->az_offset_rad;
+  if (track_->last_t_ns > 0) {
+    const double az0 = make_place(star, places_).f(now).az_rad;
+    az_offset = 2 * std::numbers::pi * std::round((track_->last_q1_rad - az0) / (2 * std::numbers::pi));
+  }
+  const std::string by = fmt::format("restarted from track {} with pointing model '{}'", track_->id,
+                                     places_.site.pointing_model ? places_.site.pointing_model->name() : "none");
+  return start(star, now, remaining_s, by, az_offset, operator_track_);
 }
 
 }  // namespace lmt::tracking

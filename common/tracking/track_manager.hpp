@@ -129,6 +129,7 @@ struct Track {
   astro::ReferenceStream stream;
   bool streaming = true;
   TimeNs last_t_ns = 0;
+  double last_q1_rad = 0;  ///< the last sample's azimuth axis angle (once last_t_ns > 0)
 };
 
 class TrackManager {
@@ -179,6 +180,14 @@ class TrackManager {
   /// The atmosphere refraction uses from now on, for the current track (its samples not yet
   /// computed) and every later one: the live weather (common/weather, lmt-ephemeris).
   void set_atmosphere(double pressure_hpa, double temperature_c, double relative_humidity);
+  /// The pointing model the sky maps to axis angles through from now on (null: none). A track
+  /// streaming at `now` (> 0) is restarted at `now` with it, for the rest of its duration, on the
+  /// same cable-wrap turn (the model moves it by at most 1 deg), of `retarget` when given (a sync:
+  /// what the mount is centred on) else of its own target: its samples already published keep the
+  /// old model, and the supervisor joins the new track from where the mount is. Returns the new
+  /// track's id, or nothing when no track was restarted.
+  std::optional<std::uint64_t> set_pointing_model(std::shared_ptr<const astro::PointingModel> model, TimeNs now,
+                                                  const std::optional<astro::Star>& retarget = std::nullopt);
 
  private:
   void check_keyhole(const astro::Star& star, const astro::PlaceFunction& f, TimeNs t0, double duration_s) const;

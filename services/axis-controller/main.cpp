@@ -1,6 +1,7 @@
 // lmt-axis-controller: the mount's supervisor (common/supervisor/axis_supervisor.hpp) on DDS.
 // AxisState, TrackReference, OperatorCommand and the plant's liveliness go in; AxisCommand,
-// ControllerStatus, Event and CommandAck come out. Everything it decides is the supervisor's:
+// ControllerStatus, Event and CommandAck come out; the ephemeris's PointingModelState sets the
+// pointing model a slew's sky az/alt go through. Everything it decides is the supervisor's:
 // this file only carries it.
 //   realtime: answers the newest AxisState; a state the track does not cover yet is held.
 //   lockstep: answers every state in order; an answer waits for the reference that covers it.
@@ -22,6 +23,7 @@
 #include <optional>
 
 #include "bus/bus.hpp"
+#include "bus/codec.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/entries.hpp"
@@ -98,6 +100,7 @@ class AxisControllerDaemon : public sv::Outputs {
         ref_listener_(dds::on_liveliness([this](const dds_liveliness_changed_status_t& st) { ref_voice_.liveliness(st); })),
         ref_reader_(bus_.participant, bus_.track_reference(), dds::qos::track_reference(), &ref_listener_),
         status_writer_(bus_.participant, bus_.controller_status(), dds::qos::status()),
+        model_reader_(bus_.participant, bus_.pointing_model(), dds::qos::pointing_model()),
         commands_(bus_, "lmt-axis-controller", o.mount_id, clock_),
         supervisor_(sim::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),
         continuity_(model_, env_.telescope.limits, scenario_ ? scenario_->step_s : sv::SupervisorConfig{}.step_s,
@@ -106,11 +109,13 @@ class AxisControllerDaemon : public sv::Outputs {
         wake_(bus_.participant),
         waitset_(bus_.participant),
         ref_ready_(ref_reader_),
-        command_ready_(commands_.reader()) {
+        command_ready_(commands_.reader()),
+        model_ready_(model_reader_) {
     state_voice_.attach(state_reader_.handle());
     ref_voice_.attach(ref_reader_.handle());
     waitset_.attach(ref_ready_, 2);
     waitset_.attach(command_ready_, 3);
+    waitset_.attach(model_ready_, 6);
     waitset_.attach(guard_, 4);
     waitset_.attach(wake_, 5);
     shutdown_.on_signal([this] { guard_.trigger(); }, this);
@@ -195,6 +200,8 @@ class AxisControllerDaemon : public sv::Outputs {
     st.eta_s = s.eta_s;
     bus::put(st.motion_command, s.motion_command, "ControllerStatus.motion_command", bus::Oversize::truncate);
     st.track_id = s.track_id;
+    st.pointing_model_id = s.pointing_model_id;
+    bus::put(st.pointing_model, s.pointing_model, "ControllerStatus.pointing_model", bus::Oversize::truncate);
     status_writer_.write(st);
   }
 
@@ -277,7 +284,30 @@ class AxisControllerDaemon : public sv::Outputs {
     // a scenario references wait in the reader until the first AxisState has told the time.
     if (scenario_ || seen_state_) take_references();
     commands_.poll();
+    take_pointing_model();
     if (awaited_track_) take_acks();
+  }
+
+  /// The ephemeris's pointing model in force, for the slews to come (its id then shows in
+  /// ControllerStatus, which completes the ephemeris's `pointing-load`). One that does not parse
+  /// is refused with an ERROR Event, and the slews keep the model they had.
+  void take_pointing_model() {
+    model_reader_.take_each([this](const lmt_PointingModelState& s) {
+      if (opts_.mount_id != s.mount_id || s.id == supervisor_.pointing_model_id()) return;
+      const bus::PointingModelState m = bus::decode(s);
+      try {
+        std::shared_ptr<const astro::PointingModel> pm;
+        if (!m.model.empty())
+          pm = std::make_shared<const astro::PointingModel>(astro::PointingModel::parse(m.model, "PointingModelState.model"));
+        supervisor_.set_pointing_model(pm, m.id);
+        spdlog::info("pointing model {} '{}' ({}): slews on the sky go through it from now on", m.id,
+                     pm ? pm->name() : "none", m.source);
+      } catch (const ConfigError& e) {
+        events_.error("pointing_model_refused",
+                      fmt::format("PointingModelState {} from the ephemeris refused, slews keep model '{}': {}", m.id,
+                                  supervisor_.status().pointing_model, e.what()));
+      }
+    });
   }
 
   /// Answers the pending states in order. One that must wait (lockstep: for a reference, or for
@@ -351,6 +381,7 @@ class AxisControllerDaemon : public sv::Outputs {
   dds::Listener ref_listener_;  ///< before the reader it is attached to
   dds::Reader<lmt_TrackReference> ref_reader_;
   dds::Writer<lmt_ControllerStatus> status_writer_;
+  dds::Reader<lmt_PointingModelState> model_reader_;
   service::CommandPort commands_;
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris
   sv::AxisSupervisor supervisor_;
@@ -359,7 +390,7 @@ class AxisControllerDaemon : public sv::Outputs {
   dds::GuardCondition guard_;
   dds::GuardCondition wake_;  ///< for the control thread: a state waits for its reference (lockstep)
   dds::WaitSet waitset_;
-  dds::ReadCondition ref_ready_, command_ready_;
+  dds::ReadCondition ref_ready_, command_ready_, model_ready_;
   std::deque<sv::Measured> pending_;  ///< states taken, not answered yet (in order)
   bool seen_state_ = false;
   std::size_t next_command_ = 0;

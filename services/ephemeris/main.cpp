@@ -1,4 +1,4 @@
-// lmt-ephemeris: owns the operator command "track"; streams the target's TrackReference samples
+// lmt-ephemeris: owns the operator commands "track", "pointing-load" and "pointing-sync"; streams the target's TrackReference samples
 // (10 Hz PVA of the observed az/alt) --horizon s ahead of "now", the plant's SimClock (docs/ARCHITECTURE.md §1,
 // §4; before it, a TRACK is rejected). A DDS adapter over tracking::TrackManager
 // (common/tracking/track_manager.hpp: validation, keyhole, cable wrap, setting, resume).
@@ -7,6 +7,9 @@
 //   the controller can answer state 0; samples equal the batch simulator's. Operator tracks use the
 //   scenario's ephemeris model and refraction, otherwise ERFA with site.json.
 //   --state-file FILE keeps the current track; a restart resumes it (Event track_resumed).
+// The pointing model in force (site.json's at the start, then each one loaded or synced) is
+// published as PointingModelState, which the axis controller's slews follow; a track streaming
+// when it changes is restarted with it (common/astro/README.md, "Loading and syncing").
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -46,6 +49,7 @@ constexpr TimeNs kClockJumpNs = 60 * kNsPerSecond;  // a SimClock step larger th
 
 const Range kHorizonRange{0.0, 600.0, true, false};
 const Range kScenarioDurationRange{0.0, 172800.0, true, false};  // as Scenario::from_json and --duration
+constexpr double kMaxSyncArcsec = 3600.0;  // a sync corrects at most 1 deg (the model's coefficients' bound)
 
 enum Token : dds_attach_t { kSimClockToken = 1, kCommandToken = 2, kShutdownToken = 3 };
 
@@ -107,6 +111,10 @@ class EphemerisDaemon {
         command_ready_(commands_.reader()) {
     clock_voice_.attach(clock_reader_.handle());
     commands_.own_long("track", [this](const std::string& id, const Json& args) { return do_track(id, args); });
+    commands_.own_long("pointing-load",
+                       [this](const std::string& id, const Json& args) { return do_pointing_load(id, args); });
+    commands_.own_long("pointing-sync",
+                       [this](const std::string& id, const Json& args) { return do_pointing_sync(id, args); });
     waitset_.attach(clock_ready_, kSimClockToken);
     waitset_.attach(command_ready_, kCommandToken);
     waitset_.attach(guard_, kShutdownToken);
@@ -149,6 +157,7 @@ class EphemerisDaemon {
                                                  m->rms_after_arcsec ? format_number(*m->rms_after_arcsec, 4)
                                                                      : std::string("not stated")));
 
+    if (model_writer_) publish_model(site_model_state());
     notify_.ready();
     bool backlog = false;
     while (!shutdown_.stop_requested()) {
@@ -225,7 +234,8 @@ class EphemerisDaemon {
                      format_utc_iso8601(c.t_ns, 3), c.q[0] * kRadToDeg, c.parked ? ", parked" : "",
                      c.estop ? ", emergency stop latched" : "");
       tracks_.set_status({c.t_ns, c.q[0], c.parked, c.estop});
-      sky_q_ = {c.t_ns, c.q[0], c.q[1]};
+      sky_q_ = {c.t_ns, c.q[0], c.q[1], static_cast<int>(c.mode), c.offset_arcsec[0], c.offset_arcsec[1]};
+      model_acks_.status(c.pointing_model_id);
       track_acks_.status({c.t_ns, static_cast<int>(c.mode), c.track_id, c.eta_s, c.motion_command,
                           c.on_target, c.estop, static_cast<supervisor::FaultCode>(c.fault_code),
                           c.fault_reason});
@@ -371,6 +381,106 @@ class EphemerisDaemon {
     return 0;
   }
 
+  /// The pointing model of site.json, as the first PointingModelState.
+  bus::PointingModelState site_model_state() {
+    bus::PointingModelState m;
+    const auto& pm = tracks_.places().site.pointing_model;
+    m.name = pm && !pm->empty() ? pm->name() : "none";
+    m.model = pm && !pm->empty() ? pm->to_json().dump() : "";
+    m.source = "site.json";
+    return m;
+  }
+
+  /// Publishes `m` as the model in force (its id and instant set here). ConfigError, with nothing
+  /// published, when this identity may not write PointingModelState or the model is too large.
+  std::int64_t publish_model(bus::PointingModelState m) {
+    m.mount_id = opts_.mount_id;
+    m.t_ns = clock_.started() ? clock_.now() : 0;
+    m.id = std::max(model_id_ + 1, Clock::wall_now());  // unique across restarts: later ones larger
+    lmt_PointingModelState s{};
+    bus::encode(m, s);
+    if (!model_writer_)
+      throw ConfigError("this identity's permissions grant no write on PointingModelState (a keystore from before "
+                        "it: deploy/pki.sh renew DIR ephemeris --only permissions renews them)");
+    model_writer_->write(s);
+    model_id_ = m.id;
+    return m.id;
+  }
+
+  /// The model `m` in force from now: published for the axis controller, then the ephemeris's
+  /// own (a track streaming is restarted with it, of `retarget` when given). Returns what it did.
+  std::string adopt_model(const std::string& id, std::shared_ptr<const astro::PointingModel> m,
+                          const std::string& source, const std::optional<astro::Star>& retarget) {
+    bus::PointingModelState st;
+    st.name = m && !m->empty() ? m->name() : "none";
+    st.model = m && !m->empty() ? m->to_json().dump() : "";
+    st.source = source;
+    const std::int64_t model_id = publish_model(std::move(st));  // refused: nothing has changed
+    const tracking::Track* before = tracks_.current();
+    const std::string was = before ? fmt::format("track {} '{}'", before->id, before->target) : std::string();
+    const auto restarted = tracks_.set_pointing_model(m, clock_.started() ? clock_.now() : 0, retarget);
+    model_acks_.started(id, model_id);
+    std::string text = fmt::format("pointing model {} '{}' ({} terms) in force, from {}", model_id,
+                                   m ? m->name() : "none", m ? m->terms().size() : 0, source);
+    if (restarted) {
+      track_acks_.continued(*restarted);
+      text += fmt::format("; {} restarted with it as track {} '{}' (the mount joins it)", was, *restarted,
+                          tracks_.current()->target);
+      check_eop(*tracks_.current());
+      publish_due(now());
+    }
+    events_.info("pointing_model", text);
+    spdlog::info("{}", text);
+    return text;
+  }
+
+  /// `pointing-load`: a MODEL.json's content, checked whole before anything changes.
+  double do_pointing_load(const std::string& id, const Json& args) {
+    auto m = std::make_shared<const astro::PointingModel>(service::parse_pointing_load(args));
+    adopt_model(id, m, "pointing-load " + id, std::nullopt);
+    return 0;
+  }
+
+  /// `pointing-sync`: the mount's axis angles of the last ControllerStatus point at the target
+  /// given (its observed place at that instant, with the tracks' atmosphere): IA and IE change so
+  /// that the model says so exactly (astro::IndexSync). Refused while the mount slews (its axis
+  /// angles are no position), with an operator's offset in force (the sync would absorb it: clear
+  /// it, or record the observation with `lmtctl pointing add`), or without a recent status.
+  double do_pointing_sync(const std::string& id, const Json& args) {
+    if (!clock_.started())
+      throw ConfigError(fmt::format("pointing-sync: no time yet: no SimClock from lmt-plant on domain {}",
+                                    opts_.domain));
+    const astro::Star star = service::parse_pointing_sync(args, setup_.env.catalogue, clock_.now());
+    take_status();
+    constexpr TimeNs kFreshNs = 2 * kNsPerSecond;
+    if (!sky_q_ || clock_.now() - sky_q_->t_ns > kFreshNs)
+      throw ConfigError("pointing-sync: no ControllerStatus from lmt-axis-controller within 2 s: the axis angles "
+                        "are not known");
+    if (sky_q_->mode == lmt_MODE_SLEWING)
+      throw ConfigError("pointing-sync: the mount is slewing; sync once it has stopped or is tracking");
+    if (sky_q_->offset_az_arcsec != 0 || sky_q_->offset_alt_arcsec != 0)
+      throw ConfigError(fmt::format("pointing-sync: an operator offset of ({}, {}) arcsec is in force, which the "
+                                    "sync would absorb: send 'offset' 0 0 first, or record the observation with "
+                                    "'lmtctl pointing add'",
+                                    sky_q_->offset_az_arcsec, sky_q_->offset_alt_arcsec));
+    // The target's observed place, the model's "sky": the tracks' own place function without a model.
+    tracking::PlaceModel sky = tracks_.places();
+    sky.site.pointing_model.reset();
+    const astro::HorizontalPlace there = tracking::make_place(star, sky).f(sky_q_->t_ns);
+    const auto& current = tracks_.places().site.pointing_model;
+    std::string base = current && !current->empty() ? current->name() : "sync";
+    if (const auto cut = base.find(" +sync "); cut != std::string::npos) base.resize(cut);
+    base.resize(std::min<std::size_t>(base.size(), 40));
+    const std::string name = base + " +sync " + format_utc_iso8601(clock_.now(), 0).substr(11, 8);
+    astro::IndexSync s = astro::IndexSync::make(current.get(), {there.az_rad, there.alt_rad},
+                                                {sky_q_->q1, sky_q_->q2}, name, kMaxSyncArcsec, "pointing-sync");
+    adopt_model(id, std::make_shared<const astro::PointingModel>(std::move(s.model)),
+                fmt::format("pointing-sync {} on '{}' (IA {:+.2f}, IE {:+.2f} arcsec: {:.2f} arcsec on the sky)", id,
+                            star.name, s.d_ia_arcsec, s.d_ie_arcsec, s.on_sky_arcsec),
+                star);
+    return 0;
+  }
+
   /// One WARN Event (eop_fallback) per edge of the EOP table a track runs past: the observed place
   /// falls back to site.json's constants there, and the Event says how stale and what it costs.
   void check_eop(const tracking::Track& tr) {
@@ -438,6 +548,8 @@ class EphemerisDaemon {
   struct AxisAngles {
     TimeNs t_ns = 0;
     double q1 = 0, q2 = 0;
+    int mode = 0;  ///< idl ControllerMode
+    double offset_az_arcsec = 0, offset_alt_arcsec = 0;
   };
   std::optional<AxisAngles> sky_q_;  ///< the last ControllerStatus's instant and axis angles
   TimeNs sky_published_t_ = 0;
@@ -458,6 +570,23 @@ class EphemerisDaemon {
   std::int64_t next_recorder_check_ = 0;
   service::CommandPort commands_;
   supervisor::TrackAcks track_acks_{commands_.desk()};
+  supervisor::ModelAcks model_acks_{commands_.desk()};
+  /// None when this identity's permissions grant no PointingModelState (an older keystore): then
+  /// pointing-load and pointing-sync are refused saying so.
+  std::optional<dds::Writer<lmt_PointingModelState>> model_writer_ = make_model_writer(bus_);
+  static std::optional<dds::Writer<lmt_PointingModelState>> make_model_writer(const bus::Bus& bus) {
+    try {
+      return std::optional<dds::Writer<lmt_PointingModelState>>(std::in_place, bus.participant, bus.pointing_model(),
+                                                                dds::qos::pointing_model());
+    } catch (const dds::DdsError& e) {
+      if (e.code() != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
+      spdlog::warn("this identity's permissions grant no write on PointingModelState (a keystore from before it: "
+                   "deploy/pki.sh renew DIR ephemeris --only permissions renews them); the axis controller's slews "
+                   "keep site.json's pointing model, and pointing-load / pointing-sync are refused");
+      return std::nullopt;
+    }
+  }
+  std::int64_t model_id_ = 0;  ///< the last PointingModelState published
   service::EventPort events_;
   dds::GuardCondition guard_;
   dds::WaitSet waitset_;

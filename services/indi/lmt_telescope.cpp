@@ -58,7 +58,7 @@ const char* state_name(IPState s) { return pstateStr(s); }
 LmtTelescope::LmtTelescope() {
   setVersion(1, 0);
   setTelescopeConnection(CONNECTION_NONE);
-  // SYNC is offered so that a client asking for it hears why it is refused (see README).
+  // SYNC: an index correction of the stack's pointing model (pointing-sync; see README).
   SetTelescopeCapability(TELESCOPE_CAN_GOTO | TELESCOPE_CAN_SYNC | TELESCOPE_CAN_ABORT | TELESCOPE_CAN_PARK |
                              TELESCOPE_HAS_TIME | TELESCOPE_HAS_LOCATION | TELESCOPE_CAN_CONTROL_TRACK,
                          0);
@@ -313,6 +313,25 @@ void LmtTelescope::start_track(const astro::RaDec& jnow, bool keep_tracking) {
             TargetN[AXIS_RA].value, TargetN[AXIS_DE].value, icrs.ra_rad / kDeg, icrs.dec_rad / kDeg);
 }
 
+// SYNC (a plate solve's answer, as Ekos's alignment sends it): the mount points at this JNow place
+// now. lmt-ephemeris turns it into an index correction of the pointing model (pointing-sync:
+// IA and IE change so that the axis angles read back there) and restarts a current track on it, so
+// the mount stays where it is; a later goto lands by the corrected model.
+void LmtTelescope::sync(const astro::RaDec& jnow) {
+  const astro::RaDec icrs = astro::icrs_from_jnow(jnow, link_->now(link_->me()));
+  if (!send(Purpose::Sync, [&] { return client::build::pointing_sync(icrs.ra_rad / kDeg, icrs.dec_rad / kDeg); },
+            "EQUATORIAL_EOD_COORD (SYNC)")) {
+    EqNP.s = IPS_ALERT;
+    publish(EqNP);
+    return;
+  }
+  if (goto_) goto_->jnow = jnow, goto_->icrs = icrs;  // the stack tracks the synced place from now
+  EqNP.s = IPS_BUSY;
+  publish(EqNP);
+  LOGF_INFO("Sync to JNow RA %.6f h Dec %.6f deg (ICRS %.6f / %.6f deg) sent.", jnow.ra_rad / kDeg / 15,
+            jnow.dec_rad / kDeg, icrs.ra_rad / kDeg, icrs.dec_rad / kDeg);
+}
+
 bool LmtTelescope::Abort() {
   supersede_motion();
   goto_.reset();
@@ -365,14 +384,13 @@ bool LmtTelescope::ISNewNumber(const char* dev, const char* name, double values[
       if (IUFindNumber(&EqNP, names[i]) == &EqN[AXIS_RA]) ra_h = values[i];
       else dec = values[i];
     }
-    if (IUFindOnSwitch(&CoordSP) != nullptr && std::strcmp(IUFindOnSwitch(&CoordSP)->name, "SYNC") == 0) {
-      refuse(EqNP, "SYNC is refused: the LMT's axes read absolute encoders, so there is no position to re-zero; "
-                   "correct a pointing error with LMT_OFFSET (DAZ, DALT in arcsec) while tracking");
-      return false;
-    }
     if (!isConnected() || !link_) {
       refuse(EqNP, "EQUATORIAL_EOD_COORD: not connected to the stack");
       return false;
+    }
+    if (IUFindOnSwitch(&CoordSP) != nullptr && std::strcmp(IUFindOnSwitch(&CoordSP)->name, "SYNC") == 0) {
+      sync({std::fmod(ra_h, 24.0) * 15 * kDeg, dec * kDeg});
+      return true;
     }
     const bool keep = std::strcmp(IUFindOnSwitch(&CoordSP)->name, "TRACK") == 0;
     start_track({std::fmod(ra_h, 24.0) * 15 * kDeg, dec * kDeg}, keep);
@@ -729,6 +747,10 @@ void LmtTelescope::handle_ack(const bus::CommandAck& a) {
       if (!ok) eq_alert_ = reason;
       break;
     case Purpose::StopAtTarget:
+      break;
+    case Purpose::Sync:
+      EqNP.s = done;
+      if (ok) LOG_INFO("Synced: the pointing model's index terms now put the mount where the client said.");
       break;
     case Purpose::Abort:
       AbortSP.s = done;

@@ -41,7 +41,7 @@ class LmtTelescope : public INDI::Telescope {
  private:
   /// What a command sent was for: how its acks change the properties.
   enum class Purpose { Goto, Horizontal, StopAtTarget, Abort, Park, Unpark, TrackOff, Law, Estop, Reset, Offset,
-                       MirrorFocus, MirrorStop };
+                       MirrorFocus, MirrorStop, Sync };
   struct Pending {
     Purpose purpose;
     std::string name;  ///< the OperatorCommand's name
@@ -63,6 +63,7 @@ class LmtTelescope : public INDI::Telescope {
   void update_state();
   void update_readouts();
   void start_track(const astro::RaDec& jnow, bool keep_tracking);
+  void sync(const astro::RaDec& jnow);
   void supersede_motion();
 
   // Properties.

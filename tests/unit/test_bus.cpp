@@ -42,7 +42,7 @@ TEST(Bus, CreatesATopicOnlyWhenFirstUsedAndOnceAndTheUntypedOneBesideIt) {
 TEST(Bus, EveryIdlTopicHasARoleQosAndAnUnknownNameIsRefusedNamingIt) {
   for (const char* name : {"AxisState", "AxisCommand", "TrackReference", "ControllerStatus", "OperatorCommand",
                            "CommandAck", "SimClock", "MirrorState", "MirrorCommand", "MirrorStatus", "Event",
-                           "EventMark", "RecorderHealth", "Weather", "SkyReadout"})
+                           "EventMark", "RecorderHealth", "Weather", "SkyReadout", "PointingModelState"})
     EXPECT_NO_THROW(dds::qos::topic(name, true)) << name;
   try {
     dds::qos::topic("Wind", false);

@@ -72,7 +72,7 @@ TEST(Schema, EveryIdlStructIsATopicWithItsMembersInOrder) {
   EXPECT_EQ(names, (std::vector<std::string>{"AxisState", "AxisCommand", "TrackReference", "ControllerStatus",
                                              "OperatorCommand", "CommandAck", "MirrorState", "MirrorCommand",
                                              "MirrorStatus", "Event", "EventMark", "RecorderHealth", "SimClock",
-                                             "Weather", "SkyReadout"}));
+                                             "Weather", "SkyReadout", "PointingModelState"}));
   const TopicSchema& a = topic("AxisState");
   EXPECT_EQ(a.columns(), (std::vector<std::string>{"mount_id", "t_ns", "seq", "q_0", "q_1", "qd_0", "qd_1",
                                                    "tau_applied_0", "tau_applied_1", "braked", "fault", "fault_reason",
