@@ -184,8 +184,9 @@ class TrackManager {
   /// streaming at `now` (> 0) is restarted at `now` with it, for the rest of its duration, on the
   /// same cable-wrap turn (the model moves it by at most 1 deg), of `retarget` when given (a sync:
   /// what the mount is centred on) else of its own target: its samples already published keep the
-  /// old model, and the supervisor joins the new track from where the mount is. Returns the new
-  /// track's id, or nothing when no track was restarted.
+  /// old model, and the supervisor joins the new track from where the mount is. A track whose
+  /// samples are all published (its last --horizon seconds, or it set) is not restarted. Returns
+  /// the new track's id, or nothing when no track was restarted.
   std::optional<std::uint64_t> set_pointing_model(std::shared_ptr<const astro::PointingModel> model, TimeNs now,
                                                   const std::optional<astro::Star>& retarget = std::nullopt);
 

@@ -234,7 +234,7 @@ class EphemerisDaemon {
                      format_utc_iso8601(c.t_ns, 3), c.q[0] * kRadToDeg, c.parked ? ", parked" : "",
                      c.estop ? ", emergency stop latched" : "");
       tracks_.set_status({c.t_ns, c.q[0], c.parked, c.estop});
-      sky_q_ = {c.t_ns, c.q[0], c.q[1], static_cast<int>(c.mode), c.offset_arcsec[0], c.offset_arcsec[1]};
+      sky_q_ = {c.t_ns, c.q[0], c.q[1], static_cast<int>(c.mode), c.offset_arcsec[0], c.offset_arcsec[1], c.on_target};
       model_acks_.status(c.pointing_model_id);
       track_acks_.status({c.t_ns, static_cast<int>(c.mode), c.track_id, c.eta_s, c.motion_command,
                           c.on_target, c.estop, static_cast<supervisor::FaultCode>(c.fault_code),
@@ -444,7 +444,7 @@ class EphemerisDaemon {
   /// `pointing-sync`: the mount's axis angles of the last ControllerStatus point at the target
   /// given (its observed place at that instant, with the tracks' atmosphere): IA and IE change so
   /// that the model says so exactly (astro::IndexSync). Refused while the mount slews (its axis
-  /// angles are no position), with an operator's offset in force (the sync would absorb it: clear
+  /// angles are no position) or tracks without being on target yet, with an operator's offset in force (the sync would absorb it: clear
   /// it, or record the observation with `lmtctl pointing add`), or without a recent status.
   double do_pointing_sync(const std::string& id, const Json& args) {
     if (!clock_.started())
@@ -458,6 +458,9 @@ class EphemerisDaemon {
                         "are not known");
     if (sky_q_->mode == lmt_MODE_SLEWING)
       throw ConfigError("pointing-sync: the mount is slewing; sync once it has stopped or is tracking");
+    if (sky_q_->mode == lmt_MODE_TRACKING && !sky_q_->on_target)
+      throw ConfigError("pointing-sync: the mount is not yet on its track (still joining or settling): its axis "
+                        "angles are no position to sync; sync once it is on target");
     if (sky_q_->offset_az_arcsec != 0 || sky_q_->offset_alt_arcsec != 0)
       throw ConfigError(fmt::format("pointing-sync: an operator offset of ({}, {}) arcsec is in force, which the "
                                     "sync would absorb: send 'offset' 0 0 first, or record the observation with "
@@ -550,6 +553,7 @@ class EphemerisDaemon {
     double q1 = 0, q2 = 0;
     int mode = 0;  ///< idl ControllerMode
     double offset_az_arcsec = 0, offset_alt_arcsec = 0;
+    bool on_target = false;
   };
   std::optional<AxisAngles> sky_q_;  ///< the last ControllerStatus's instant and axis angles
   TimeNs sky_published_t_ = 0;

@@ -79,8 +79,9 @@ const astro::Catalogue& shipped_catalogue() {
   return c;
 }
 
-/// Every other operator command, by the first character of its input: track, slew, offset,
-/// controller, or one without arguments.
+/// Every other operator command, by the first character of its input: track (and pointing-sync,
+/// the same target without a duration), slew, offset, controller (and pointing-load), or one
+/// without arguments.
 void operator_command(const std::string& text) {
   if (text.empty()) return;
   const Json args = parse_json_text(text.substr(1), "fuzz command");
@@ -88,6 +89,12 @@ void operator_command(const std::string& text) {
   switch (static_cast<unsigned char>(text[0]) % 5) {
     case 0: {
       static const TimeNs epoch = parse_utc_iso8601("2026-12-24T00:00:00Z");  // of "frame": "apparent"
+      try {
+        const astro::Star s = service::parse_pointing_sync(args, shipped_catalogue(), epoch);
+        if (!(s.dec_rad >= -1.5707963268 && s.dec_rad <= 1.5707963268)) finding("pointing-sync", "declination out");
+        if (args.contains("duration_s")) finding("pointing-sync", "a duration accepted");
+      } catch (const ConfigError&) {
+      }
       const auto t = service::parse_track(args, shipped_catalogue(), epoch);
       if (t.duration_s && !service::kTrackDurationRange.contains(*t.duration_s))
         finding("track", "an accepted duration_s outside its range");
@@ -107,7 +114,15 @@ void operator_command(const std::string& text) {
         finding("offset", "an accepted offset beyond max_offset_arcsec");
       break;
     }
-    case 3: (void)service::parse_controller(args); break;
+    case 3:
+      try {
+        const astro::PointingModel m = service::parse_pointing_load(args);
+        for (double c : m.coefficients_arcsec())
+          if (!(std::abs(c) <= astro::PointingModel::kMaxCoefficientArcsec)) finding("pointing-load", "a coefficient out");
+      } catch (const ConfigError&) {
+      }
+      (void)service::parse_controller(args);
+      break;
     default: service::parse_no_args(args, "stop"); break;
   }
 }

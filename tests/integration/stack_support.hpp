@@ -61,6 +61,9 @@ class Observer {
     int fault_code = 0;         ///< the plant's (idl FaultCode)
     bool operator_needed = false;  ///< the plant's latch holds for an operator's re-arm
     std::string status_fault_reason;  ///< ControllerStatus's
+    std::string pointing_model;       ///< the model the axis controller slews with
+    std::int64_t pointing_model_id = 0;
+    std::uint64_t track_id = 0;
   };
   /// The extremes of the plant's states seen since the last call (rad, rad/s).
   struct Extremes {
@@ -179,6 +182,9 @@ class Observer {
         last_.ref = {s.ref[0], s.ref[1]};
         last_.status_t_ns = s.t_ns;
         last_.status_fault_reason = s.fault_reason;
+        last_.pointing_model = s.pointing_model;
+        last_.pointing_model_id = s.pointing_model_id;
+        last_.track_id = s.track_id;
         max_err_ = std::max({max_err_, std::abs(s.err_arcsec[0]), std::abs(s.err_arcsec[1])});
       });
       events_reader_.take_each([this](const lmt_Event& e) {

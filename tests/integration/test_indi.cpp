@@ -364,13 +364,37 @@ TEST_F(Indi, AGotoOfAStarUpNowInJNowTracksItOnTargetWithinOneArcsecOfTheEphemeri
   setprop("-n", "LMT.LMT_OFFSET.DAZ;DALT=0;0");
   EXPECT_TRUE(obs().wait([](const Observer::Last& x) { return x.offset_arcsec.isZero(); }, 5));
 
-  // SYNC is refused with its reason, and the mount keeps tracking.
+  ASSERT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "TRACKING" && x.on_target; }, 10));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // settled, as for an exposure
+  // SYNC, as a plate solve sends it: the mount is said to point 40" north of the star. The stack
+  // makes it an index correction (pointing-sync): EQUATORIAL_EOD_COORD reads the synced place, and
+  // the mount stays on the star's place (it keeps tracking, now the synced place by the new model).
   const std::size_t m2 = sniff().mark();
   setprop("-s", "LMT.ON_COORD_SET.SYNC=On");
-  setprop("-n", spec);
-  EXPECT_TRUE(sniff().wait_message("SYNC is refused", m2, 5)) << sniff().messages(m2);
+  astro::RaDec synced = astro::jnow_from_icrs(star, Clock::wall_now());
+  synced.dec_rad += 40 * kArcsec;
+  setprop("-n", eod_spec(synced));
+  EXPECT_TRUE(sniff().wait_message("Synced", m2, 10)) << sniff().messages(m2);
   setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
-  EXPECT_EQ(obs().last().mode, "TRACKING");
+  ASSERT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "TRACKING" && x.on_target; }, 10));
+  EXPECT_NE(obs().last().pointing_model.find("+sync"), std::string::npos) << obs().last().pointing_model;
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  const auto after = obs().last();
+  const astro::HorizontalPlace still = place.observe(star, after.status_t_ns);
+  const double q_vs_star = separation(after.q[0], after.q[1], still.az_rad, still.alt_rad) / kArcsec;
+  const auto e2 = getprop("LMT.EQUATORIAL_EOD_COORD.*");
+  const double d_sync = separation(number(e2, "LMT.EQUATORIAL_EOD_COORD.RA") * 15 * kRad,
+                                   number(e2, "LMT.EQUATORIAL_EOD_COORD.DEC") * kRad, synced.ra_rad, synced.dec_rad) /
+                        kArcsec;
+  std::printf("after SYNC 40\" north: the axes %.3f\" from the star's place, EQUATORIAL_EOD_COORD %.3f\" from the "
+              "synced place\n",
+              q_vs_star, d_sync);
+  EXPECT_LT(q_vs_star, 2.0);
+  EXPECT_LT(d_sync, 2.0);
+  // The next cases point by the sky without a model again: a model with no terms.
+  std::ofstream(g->st->dir() / "zero-model.json") << R"({"name": "zero", "terms": {}})";
+  const auto z = g->st->lmtctl({"--timeout", "30", "pointing", "load", (g->st->dir() / "zero-model.json").string()});
+  ASSERT_EQ(z.status, 0) << z.out << z.err;
 
   // TRACK_STATE off stops tracking: Idle, and the mount holds.
   setprop("-s", "LMT.TELESCOPE_TRACK_STATE.TRACK_OFF=On");

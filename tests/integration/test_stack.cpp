@@ -1,6 +1,7 @@
 // The distributed system as it runs: real daemons on the test's own DDS domain (loopback only),
 // driven through lmtctl, every process killed by pid at the end.
 #include <fcntl.h>
+#include <fmt/format.h>
 #include <erfa.h>
 #include <gtest/gtest.h>
 #include <sys/stat.h>
@@ -735,6 +736,118 @@ TEST(Ephemeris, APointingModelInSiteJsonShiftsTheTrackReferenceByItsPrediction) 
   std::printf("pointing model in the ephemeris: %zu samples, the axis angles within %.2e rad of the forward map, "
               "%.1f arcsec from the sky\n",
               got.size(), worst, shift * astro::kArcsecPerRad);
+}
+
+// `lmtctl pointing load` and `pointing sync` on a tracking stack (lockstep at 2x, quick slews):
+//   * a model loaded while tracking: the ack COMPLETE once the axis controller has adopted it
+//     (ControllerStatus.pointing_model), the track restarted with it (an INFO Event), and back on
+//     target the reference is the model's forward map of the star's observed place (< 1");
+//   * a bad model is refused naming its term, and the model in force stays;
+//   * a sync refused with an operator offset in force, saying what to do;
+//   * a sync 60" north of the star: IA and IE change, the mount stays on the star (its axis
+//     angles the old model's forward map, < 1"), and the sky readout reads the synced place (< 1").
+TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnIndexCorrection) {
+  constexpr int kDomain = 190;
+  const std::string name = star_up_now(35, 70);
+  ASSERT_FALSE(name.empty());
+  Stack st(kDomain, "pointing-load");
+  const auto cfg = st.dir() / "config";
+  fs::create_directories(cfg);
+  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
+    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  Json t = load_json_file(cfg / "telescope.json");
+  t["limits"]["v_max_deg_s"] = {20.0, 20.0};
+  t["limits"]["a_max_deg_s2"] = {20.0, 20.0};
+  t["limits"]["j_max_deg_s3"] = {100.0, 100.0};
+  std::ofstream(cfg / "telescope.json") << t.dump(2);
+  Observer obs(kDomain);
+  st.start("lmt-plant", {"--mode", "lockstep", "--config-dir", cfg.string(), "--lockstep-rate", "2000"});
+  st.start("lmt-ephemeris", {"--mode", "lockstep", "--config-dir", cfg.string()});
+  st.start("lmt-axis-controller", {"--mode", "lockstep", "--config-dir", cfg.string()});
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.pointing_model == "none" && l.pointing_model_id > 0; }, 10))
+      << "the axis controller has not adopted the ephemeris's first PointingModelState: '" << obs.last().pointing_model
+      << "'\n" << st.log("lmt-axis-controller");
+  const std::int64_t first_id = obs.last().pointing_model_id;
+
+  auto r = st.lmtctl({"track", "--star", name});
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  r = st.lmtctl({"--timeout", "120", "wait", "on-target"});
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-axis-controller");
+  const std::uint64_t track_before = obs.last().track_id;
+
+  const Json model{{"name", "night 1"}, {"terms", {{"IA", 40.0}, {"IE", -25.0}, {"CA", 10.0}, {"AN", 8.0}}}};
+  std::ofstream(st.dir() / "model.json") << model.dump(2);
+  r = st.lmtctl({"--timeout", "30", "pointing", "load", (st.dir() / "model.json").string()});
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-ephemeris");
+  EXPECT_NE(r.out.find("COMPLETE"), std::string::npos) << r.out;
+  EXPECT_EQ(obs.last().pointing_model, "night 1");
+  EXPECT_GT(obs.last().pointing_model_id, first_id);
+  ASSERT_TRUE(obs.wait_event("pointing_model", 5)) << obs.event_text();
+  EXPECT_NE(obs.event("pointing_model")->text.find("restarted with it as track"), std::string::npos)
+      << obs.event_text();
+  ASSERT_TRUE(obs.wait([&](const Observer::Last& l) { return l.track_id > track_before; }, 5));
+  r = st.lmtctl({"--timeout", "60", "wait", "on-target"});
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const astro::Star& star = env().catalogue.find(name);
+  const astro::PointingModel m1 = astro::PointingModel::from_json(model, "model.json");
+  astro::ErfaObserver place(env().site);
+  auto off = [](const Eigen::Vector2d& q, const astro::AzEl& a) {
+    return std::hypot(std::remainder(q[0] - a.az_rad, 2 * std::numbers::pi) * std::cos(a.el_rad), q[1] - a.el_rad) *
+           astro::kArcsecPerRad;
+  };
+  auto l = obs.last();
+  astro::HorizontalPlace p = place.observe(star, l.status_t_ns);
+  const double ref_vs_model = off(l.ref, m1.sky_to_axis({p.az_rad, p.alt_rad}));
+  const double ref_vs_sky = off(l.ref, {p.az_rad, p.alt_rad});
+  std::printf("after pointing load: the reference %.3f\" from the model's forward map of %s, %.1f\" from its sky\n",
+              ref_vs_model, name.c_str(), ref_vs_sky);
+  EXPECT_LT(ref_vs_model, 1.0);
+  EXPECT_GT(ref_vs_sky, 30.0);
+
+  // A bad model: refused naming the term; the model in force stays.
+  std::ofstream(st.dir() / "bad.json") << R"({"name": "bad", "terms": {"IB": 3}})";
+  r = st.lmtctl({"pointing", "load", (st.dir() / "bad.json").string()});
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  EXPECT_NE((r.out + r.err).find("'IB'"), std::string::npos) << r.out << r.err;
+  EXPECT_EQ(obs.last().pointing_model, "night 1");
+
+  // A sync with an offset in force is refused, saying what to do.
+  ASSERT_EQ(st.lmtctl({"offset", "--daz", "5", "--dalt", "0"}).status, 0);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& x) { return x.offset_arcsec[0] == 5; }, 5));
+  r = st.lmtctl({"pointing", "sync", "--star", name});
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  EXPECT_NE((r.out + r.err).find("offset"), std::string::npos) << r.out << r.err;
+  ASSERT_EQ(st.lmtctl({"offset", "--daz", "0", "--dalt", "0"}).status, 0);
+  ASSERT_TRUE(obs.wait([](const Observer::Last& x) { return x.offset_arcsec.isZero(); }, 5));
+  r = st.lmtctl({"--timeout", "60", "wait", "on-target"});
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+
+  // The sync: the plate solve says the mount points 60" north of the star (ICRS).
+  const double ra_deg = star.ra_rad / kRad, dec_deg = star.dec_rad / kRad + 60.0 / 3600.0;
+  r = st.lmtctl({"--timeout", "30", "pointing", "sync", "--ra", fmt::format("{:.9f}", ra_deg), "--dec",
+                 fmt::format("{:.9f}", dec_deg)});
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-ephemeris");
+  EXPECT_EQ(obs.last().pointing_model.rfind("night 1 +sync ", 0), 0u) << obs.last().pointing_model;
+  r = st.lmtctl({"--timeout", "60", "wait", "on-target"});
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  l = obs.last();
+  p = place.observe(star, l.status_t_ns);
+  const double q_vs_star = off(l.q, m1.sky_to_axis({p.az_rad, p.alt_rad}));
+  r = st.lmtctl({"status", "--json"});
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  const Json sky = Json::parse(r.out).at("sky");
+  const double dra = std::remainder(sky.at("ra_icrs_deg").get<double>() - ra_deg, 360.0) * std::cos(dec_deg * kRad) * 3600;
+  const double ddec = (sky.at("dec_icrs_deg").get<double>() - dec_deg) * 3600;
+  std::printf("after the sync: the axes %.3f\" from the old model's forward map of %s (the mount stayed); the "
+              "readout %.3f\" from the synced place (RA %.3f\", Dec %.3f\"), model '%s'\n",
+              q_vs_star, name.c_str(), std::hypot(dra, ddec), dra, ddec, sky.at("pointing_model").get<std::string>().c_str());
+  EXPECT_LT(q_vs_star, 1.5);
+  EXPECT_LT(std::hypot(dra, ddec), 1.5);  // on target (< 1") plus the annual parallax and proper motion (< 0.4")
+  EXPECT_EQ(sky.at("pointing_model").get<std::string>(), obs.last().pointing_model);
 }
 
 // ---- the weather (issue 27 item 2) -----------------------------------------------------------------

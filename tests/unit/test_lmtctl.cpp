@@ -731,3 +731,44 @@ TEST(LmtctlPointing, TheObservationIsTheReadoutsTargetAndAxisAnglesAndEachRefusa
   EXPECT_EQ(fs::file_size(f), size);
   fs::remove(f);
 }
+
+namespace {
+// lmtctl pointing load: the file checked here whole, then its JSON sent as written; pointing sync:
+// the target as track takes it, without a duration; each bad form refused naming the flag or field.
+TEST(LmtctlPointing, LoadSendsTheModelsContentAndSyncTakesATargetAsTrackDoes) {
+  const fs::path dir = fs::temp_directory_path() / ("lmtctl-pointing-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "m.json") << R"({"name": "night 1", "terms": {"IA": 12.5, "IE": -3}, "rms_after_arcsec": 1.2})";
+  const Plan load = parse_invocation({"pointing", "load", (dir / "m.json").string()}).plan;
+  EXPECT_EQ(load.command, "pointing-load");
+  EXPECT_EQ(load.args.at("model").at("name"), "night 1");
+  EXPECT_EQ(load.args.at("model").at("terms").at("IA"), 12.5);
+  EXPECT_EQ(owner_hint(load.command), "lmt-ephemeris");
+  const Plan sync = parse_invocation({"pointing", "sync", "--ra", "10h08m22.3s", "--dec", "+11:58:02"}).plan;
+  EXPECT_EQ(sync.command, "pointing-sync");
+  EXPECT_NEAR(sync.args.at("ra_deg").get<double>(), 152.092917, 1e-6);
+  EXPECT_EQ(parse_invocation({"pointing", "sync", "--star", "Regulus"}).plan.args.at("star"), "Regulus");
+  EXPECT_EQ(parse_invocation({"pointing", "sync", "--ra", "1", "--dec", "2", "--frame", "apparent"}).plan.args.at("frame"),
+            "apparent");
+  std::ofstream(dir / "bad.json") << R"({"name": "x", "terms": {"IB": 1}})";
+  std::ofstream(dir / "text.json") << "not json";
+  for (const auto& [words, why] : std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"pointing", "load"}, "'pointing' needs what to do"},
+           {{"pointing", "load", (dir / "bad.json").string()}, "term 'IB' is not a term of this model"},
+           {{"pointing", "load", (dir / "text.json").string()}, "text.json"},
+           {{"pointing", "load", (dir / "missing.json").string()}, "missing.json"},
+           {{"pointing", "sync"}, "pointing sync: needs --star NAME, --body NAME or --ra RA --dec DEC"},
+           {{"pointing", "sync", "--star", "Vega", "--ra", "1"}, "pointing sync: give one of"},
+           {{"pointing", "sync", "--ra", "25h", "--dec", "0"}, "--ra"},
+           {{"pointing", "sync", "--star", "Vega", "--duration", "5"}, "--duration is not a flag of 'pointing'"},
+           {{"pointing", "load", "m.json", "--out", "x"}, "--out is not a flag of 'pointing'"}}) {
+    try {
+      parse_invocation(words);
+      ADD_FAILURE() << why;
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+  }
+  fs::remove_all(dir);
+}
+}  // namespace

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -207,6 +208,48 @@ TEST(PointingFit, ADegenerateSkyCoverageIsRefusedNamingTheTermsItCannotSeparate)
             std::string::npos);
   EXPECT_NE(refusal([&] { fit_pointing_model(sky, {"IA", "IA"}, "x"); }).find("IA is given twice"), std::string::npos);
   EXPECT_NE(refusal([&] { fit_pointing_model(sky, {}, "x"); }).find("no terms"), std::string::npos);
+}
+
+// A SYNC as an index correction: IA and IE change so that the forward map takes the synced sky
+// place exactly to the axis angles (to 1e-12 rad: IA and IE are constants of the forward map);
+// every other term is kept; a sync larger than its bound is refused saying how large it was.
+TEST(PointingSync, IaAndIeChangeSoThatTheSyncedPlaceMapsExactlyToTheAxisAngles) {
+  const astro::PointingModel m("night", {{"IE", 5.0}, {"CA", 10.0}, {"NPAE", -4.0}, {"AN", 12.0}, {"TF", 20.0}});
+  std::mt19937_64 rng(28);
+  std::uniform_real_distribution<double> az(0, 2 * std::numbers::pi), el(10 * kDeg, 85 * kDeg), d(-300, 300);
+  for (int i = 0; i < 200; ++i) {
+    const astro::AzEl sky{az(rng), el(rng)};
+    // The axis angles the mount actually has: the model's forward map off by up to 300".
+    const astro::AzEl fwd = m.sky_to_axis(sky);
+    const astro::AzEl axis{fwd.az_rad + d(rng) / astro::kArcsecPerRad + (i % 2 ? 4 * std::numbers::pi : 0.0),
+                           fwd.el_rad + d(rng) / astro::kArcsecPerRad};
+    const astro::IndexSync s = astro::IndexSync::make(&m, sky, axis, "night +sync", 3600, "sync");
+    const astro::AzEl got = s.model.sky_to_axis(sky);
+    EXPECT_NEAR(std::remainder(got.az_rad - axis.az_rad, 2 * std::numbers::pi), 0.0, 1e-12);
+    EXPECT_NEAR(got.el_rad, axis.el_rad, 1e-12);
+    EXPECT_DOUBLE_EQ(s.model.coefficient_arcsec("CA"), 10.0);
+    EXPECT_DOUBLE_EQ(s.model.coefficient_arcsec("TF"), 20.0);
+    EXPECT_NEAR(s.model.coefficient_arcsec("IE"), 5.0 + s.d_ie_arcsec, 1e-9);
+    EXPECT_NEAR(s.model.coefficient_arcsec("IA"), s.d_ia_arcsec, 1e-9);
+    // And the readback of those axis angles is the synced place.
+    const astro::AzEl back = s.model.axis_to_sky(axis);
+    EXPECT_NEAR(std::remainder(back.az_rad - sky.az_rad, 2 * std::numbers::pi) * std::cos(sky.el_rad), 0.0, 1e-11);
+    EXPECT_NEAR(back.el_rad, sky.el_rad, 1e-11);
+  }
+  // No model: the result has IA and IE only.
+  const astro::IndexSync s0 = astro::IndexSync::make(nullptr, {1.0, 0.7}, {1.0 + 1e-4, 0.7 - 2e-4}, "sync", 3600, "sync");
+  EXPECT_EQ(s0.model.terms().size(), 2u);
+  EXPECT_NEAR(s0.d_ia_arcsec, 1e-4 * astro::kArcsecPerRad, 1e-6);
+  EXPECT_NEAR(s0.d_ie_arcsec, 2e-4 * astro::kArcsecPerRad, 1e-6);
+  EXPECT_NEAR(s0.on_sky_arcsec, std::hypot(1e-4 * std::cos(0.7), 2e-4) * astro::kArcsecPerRad, 1e-6);
+  // Too large a sync: refused, saying how large.
+  try {
+    astro::IndexSync::make(&m, {1.0, 0.7}, {1.0 + 0.03, 0.7}, "x", 3600, "pointing-sync");
+    ADD_FAILURE() << "a 1.3 deg sync accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("pointing-sync: the position given is"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("at most 3600 arcsec"), std::string::npos) << e.what();
+  }
 }
 
 TEST(PointingModelJson, AModelIsWrittenAndReadBackAsItWas) {

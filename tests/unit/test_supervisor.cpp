@@ -867,7 +867,8 @@ TEST(TrackAcks, EveryTrackCommandEndsOnceWhateverTheStatusesSay) {
     std::vector<TrackProgress> shown;  // the status each ack answered
     for (int i = 0; i < 60; ++i) {
       if (rng() % 6 == 0) {
-        const std::string id = "t" + std::to_string(ids.size());
+        std::string id = "t";
+        id += std::to_string(ids.size());  // (not "t" + ...: GCC 12 -Wrestrict false positive)
         r.desk.handle(id, "A", "track", "{}");
         t.started(id, ++track);
         ids.push_back(id);
@@ -955,4 +956,46 @@ TEST(TrackAcks, TheFinalAckSaysWhatEndedTheTrack) {
   t.status({7, 2, 4, -1, "", true, false, FaultCode::none, ""});
   EXPECT_EQ(last().state, AckState::complete);
   EXPECT_FALSE(t.open());
+}
+
+// A track restarted with a new pointing model (TrackAcks::continued): the open command follows the
+// new track and completes on target on it, not superseded by it.
+TEST(TrackAcks, ATrackRestartedWithANewPointingModelIsTheSameCommand) {
+  DeskRig r;
+  r.desk.own_long("track", [](const std::string&, const Json&) { return 0.0; });
+  TrackAcks t(r.desk);
+  r.desk.handle("a", "A", "track", "{}");
+  t.started("a", 1);
+  t.status({1, 2, 1, -1, "", false, false, FaultCode::none, ""});
+  t.continued(7);
+  t.status({2, 2, 1, -1, "", false, false, FaultCode::none, ""});  // not adopted yet: the old track
+  t.status({3, 2, 7, 2.0, "", false, false, FaultCode::none, ""});
+  ASSERT_TRUE(t.open());
+  t.status({4, 2, 7, -1, "", true, false, FaultCode::none, ""});
+  EXPECT_EQ(r.to("A", "a").back(), AckState::complete);
+  EXPECT_FALSE(t.open());
+  t.continued(8);  // nothing open: nothing to follow
+  EXPECT_FALSE(t.open());
+}
+
+// pointing-load / pointing-sync (ModelAcks): COMPLETE once the axis controller's status shows the
+// model's id, not before; a later model supersedes an open one; each command answered once.
+TEST(ModelAcks, AModelCommandCompletesWhenTheAxisControllerHasAdoptedItsModel) {
+  DeskRig r;
+  r.desk.own_long("pointing-load", [](const std::string&, const Json&) { return 0.0; });
+  ModelAcks m(r.desk);
+  r.desk.handle("a", "A", "pointing-load", "{}");
+  m.started("a", 100);
+  m.status(99);
+  EXPECT_EQ(r.to("A", "a").back(), AckState::in_progress);
+  r.desk.handle("b", "A", "pointing-load", "{}");
+  m.started("b", 101);
+  EXPECT_EQ(r.to("A", "a").back(), AckState::superseded);
+  m.status(100);  // the superseded model adopted on its way: nothing for b yet
+  EXPECT_EQ(r.to("A", "b").back(), AckState::in_progress);
+  m.status(101);
+  EXPECT_EQ(r.to("A", "b").back(), AckState::complete);
+  const std::size_t n = r.acks.size();
+  m.status(101);
+  EXPECT_EQ(r.acks.size(), n);
 }

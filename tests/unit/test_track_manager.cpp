@@ -452,6 +452,95 @@ TEST(TrackManager, WithAPointingModelTheSamplesAreTheAxisAnglesOfTheObservedPlac
   EXPECT_NEAR(p[0].q[1], observe(star, p[0].t_ns).alt_rad, 1e-12);
 }
 
+// A model loaded or synced while a track streams (lmt-ephemeris's pointing-load / pointing-sync):
+// the track restarts at that instant, for the rest of its duration, with a new id and on the same
+// cable-wrap turn; its samples are the new model's forward map of the observed place, those
+// already taken stay; of a sync's place when one is given. Without a track nothing restarts.
+TEST(TrackManager, ANewPointingModelRestartsTheStreamingTrackWithItOnTheSameTurn) {
+  TrackManager m(places(), model::MountLimits{});
+  EXPECT_FALSE(m.set_pointing_model(nullptr, now0()).has_value());  // no track: nothing restarts
+  const astro::Star star = on_meridian(600, -30.0);
+  const std::uint64_t first = m.track(args(star, 60.0), now0());
+  const auto before = take(m, at(20));
+  ASSERT_FALSE(before.empty());
+  m.take_changed();
+  auto model = std::make_shared<const astro::PointingModel>(
+      astro::PointingModel("night", {{"IA", 40.0}, {"IE", -25.0}, {"CA", 10.0}}));
+  const auto restarted = m.set_pointing_model(model, at(10));
+  ASSERT_TRUE(restarted.has_value());
+  EXPECT_GT(*restarted, first);
+  EXPECT_TRUE(m.take_changed());  // an operator's track: the state file is written again
+  const tracking::Track& tr = *m.current();
+  EXPECT_EQ(tr.id, *restarted);
+  EXPECT_EQ(tr.target, star.name);
+  EXPECT_EQ(tr.t0, at(10));
+  EXPECT_NEAR(tr.duration_s, 50.0, 1e-9);
+  const auto after = take(m, at(25));  // as the ephemeris publishes: up to --horizon ahead
+  ASSERT_FALSE(after.empty());
+  const auto observe = erfa();
+  for (const Sample& x : after) {
+    EXPECT_EQ(x.track_id, *restarted);
+    const astro::HorizontalPlace sky = observe(star, x.t_ns);
+    const astro::AzEl axis = model->sky_to_axis({sky.az_rad, sky.alt_rad});
+    EXPECT_NEAR(std::remainder(x.q[0] - axis.az_rad, kTwoPi), 0.0, 1e-12);
+    EXPECT_NEAR(x.q[1], axis.el_rad, 1e-12);
+  }
+  // The same turn: the first new azimuth within the model's shift of the old track's at that instant.
+  const Sample* old_at = nullptr;
+  for (const Sample& x : before)
+    if (x.t_ns == at(10)) old_at = &x;
+  ASSERT_NE(old_at, nullptr);
+  EXPECT_LT(std::abs(after.front().q[0] - old_at->q[0]), 100 / astro::kArcsecPerRad);
+  EXPECT_GT(std::abs(after.front().q[0] - old_at->q[0]) * astro::kArcsecPerRad, 10.0);
+  EXPECT_EQ(m.places().site.pointing_model, model);
+
+  // A sync's place replaces the target; after the track's end, or once all its samples are
+  // published (its last --horizon seconds), nothing restarts.
+  astro::Star there = star;
+  there.name = "synced";
+  there.dec_rad += 60 / astro::kArcsecPerRad;
+  const auto synced = m.set_pointing_model(model, at(30), there);
+  ASSERT_TRUE(synced.has_value());
+  EXPECT_EQ(m.current()->target, "synced");
+  take(m, at(100));
+  EXPECT_FALSE(m.set_pointing_model(nullptr, at(40)).has_value());
+  EXPECT_EQ(m.places().site.pointing_model, nullptr);
+}
+
+// The arguments of pointing-load and pointing-sync as the ephemeris reads them: each bad one
+// refused naming the field.
+TEST(PointingArgs, ALoadTakesAModelObjectAndASyncATargetWithoutADuration) {
+  const astro::Catalogue cat = astro::Catalogue::load_default();
+  EXPECT_EQ(service::parse_pointing_load(Json{{"model", {{"name", "m"}, {"terms", {{"IA", 3.0}}}}}}).name(), "m");
+  EXPECT_EQ(service::parse_pointing_sync(Json{{"star", "Regulus"}}, cat, now0()).name, "Regulus");
+  EXPECT_NEAR(service::parse_pointing_sync(Json{{"ra", "10h00m00s"}, {"dec", 5.0}}, cat, now0()).ra_rad / kDeg, 150.0,
+              1e-9);
+  for (const auto& [j, why] : std::vector<std::pair<Json, std::string>>{
+           {Json::object(), "pointing-load.model: required"},
+           {Json{{"model", 3}}, "pointing-load.model"},
+           {Json{{"model", {{"name", "m"}, {"terms", {{"IA", 4000.0}}}}}}, "pointing-load.model.terms.IA: 4000 is outside"},
+           {Json{{"model", {{"name", "m"}, {"terms", Json::object()}}}, {"extra", 1}}, "pointing-load: unknown field(s): extra"}}) {
+    try {
+      service::parse_pointing_load(j);
+      ADD_FAILURE() << j.dump();
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+  }
+  for (const auto& [j, why] : std::vector<std::pair<Json, std::string>>{
+           {Json::object(), "pointing-sync: give either"},
+           {Json{{"star", "Regulus"}, {"duration_s", 5}}, "pointing-sync: unknown field(s): duration_s"},
+           {Json{{"star", "Nostar"}}, "pointing-sync.star"},
+           {Json{{"ra", "25h"}, {"dec", 0}}, "pointing-sync.ra"}}) {
+    try {
+      service::parse_pointing_sync(j, cat, now0());
+      ADD_FAILURE() << j.dump();
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(Site, APointingModelIsReadFromAFileOrInlineAndABadOneIsRefusedNamingTheField) {
   const Json inline_model{{"name", "inline"}, {"terms", {{"IA", 5.0}, {"TF", 2.0}}}};
   const astro::Site s = astro::Site::from_json(Json{{"pointing_model", inline_model}}, "site.json");
