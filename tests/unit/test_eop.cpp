@@ -391,6 +391,49 @@ TEST(EopPlace, TheTableGivesTheSamePlaceAsItsValuesTypedInAsConstants) {
   }
 }
 
+// Issue 27's accuracy target: with the same EOP (the excerpt's), refraction and site, the observed
+// place the ephemeris streams (ErfaObserver's fast path, as tracking::make_place builds it) agrees
+// with SOFA/ERFA's eraAtco13, called here directly with the table's values, to 0.05" over a
+// night: every catalogue star above 5 deg, every 10 min (plus a few s, off the second) for 12 h.
+TEST(EopPlace, OverANightTheStreamedPlaceIsEraAtco13sWithTheSameTableAndRefraction) {
+  Site site = excerpt_site();
+  site.refraction = true;
+  site.pressure_hpa = 780.0;  // a station's values, not the defaults
+  site.temperature_c = 4.0;
+  site.relative_humidity = 0.6;
+  const Catalogue cat = Catalogue::load_default();
+  ErfaObserver fast(site);
+  const TimeNs t0 = utc("2023-03-01T18:00:00Z");
+  double worst = 0;
+  int n = 0;
+  for (int k = 0; k <= 72; ++k) {
+    const TimeNs t = t0 + k * 600 * kNsPerSecond + k * 7'919'000'000LL / 10;
+    const auto e = site.eop->at(t);
+    ASSERT_TRUE(e);
+    const double days = static_cast<double>(t) / (86400.0 * 1e9);  // no leap second in this night
+    const double jd1 = 2440587.5 + std::floor(days), jd2 = days - std::floor(days);
+    for (const Star& s : cat.stars()) {
+      double aob = 0, zob = 0, hob = 0, dob = 0, rob = 0, eo = 0;
+      ASSERT_EQ(eraAtco13(s.ra_rad, s.dec_rad, s.pm_ra_rad_per_yr, s.pm_dec_rad_per_yr, s.parallax_arcsec, s.rv_km_s,
+                          jd1, jd2, e->dut1_s, site.longitude_deg * ERFA_DD2R, site.latitude_deg * ERFA_DD2R,
+                          site.height_m, e->xp_arcsec * ERFA_DAS2R, e->yp_arcsec * ERFA_DAS2R, site.pressure_hpa,
+                          site.temperature_c, site.relative_humidity, site.wavelength_um, &aob, &zob, &hob, &dob, &rob,
+                          &eo),
+                0);
+      const double alt = ERFA_DPI / 2 - zob;
+      if (alt < 5 * ERFA_DD2R) continue;
+      const HorizontalPlace f = fast.observe(s, t);
+      worst = std::max(worst, eraSeps(f.az_rad, f.alt_rad, aob, alt) / ERFA_DAS2R);
+      ++n;
+    }
+  }
+  std::printf("over 12 h, %d places of catalogue stars above 5 deg (refraction at 780 hPa, 4 C, the excerpt's "
+              "EOP): the streamed place within %.2e arcsec of eraAtco13\n",
+              n, worst);
+  EXPECT_GT(n, 2000);
+  EXPECT_LT(worst, 0.05);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Outside the table
 
