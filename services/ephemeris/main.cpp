@@ -458,14 +458,14 @@ class EphemerisDaemon {
                         "are not known");
     if (sky_q_->mode == lmt_MODE_SLEWING)
       throw ConfigError("pointing-sync: the mount is slewing; sync once it has stopped or is tracking");
-    if (sky_q_->mode == lmt_MODE_TRACKING && !sky_q_->on_target)
-      throw ConfigError("pointing-sync: the mount is not yet on its track (still joining or settling): its axis "
-                        "angles are no position to sync; sync once it is on target");
     if (sky_q_->offset_az_arcsec != 0 || sky_q_->offset_alt_arcsec != 0)
       throw ConfigError(fmt::format("pointing-sync: an operator offset of ({}, {}) arcsec is in force, which the "
                                     "sync would absorb: send 'offset' 0 0 first, or record the observation with "
                                     "'lmtctl pointing add'",
                                     sky_q_->offset_az_arcsec, sky_q_->offset_alt_arcsec));
+    if (sky_q_->mode == lmt_MODE_TRACKING && !sky_q_->on_target)
+      throw ConfigError("pointing-sync: the mount is not yet on its track (still joining or settling): its axis "
+                        "angles are no position to sync; sync once it is on target");
     // The target's observed place, the model's "sky": the tracks' own place function without a model.
     tracking::PlaceModel sky = tracks_.places();
     sky.site.pointing_model.reset();

@@ -15,6 +15,7 @@
 #include <set>
 #include <thread>
 
+#include "fleet_support.hpp"
 #include "harness.hpp"
 #include "stack_support.hpp"
 #include "astro/coordinates.hpp"
@@ -738,14 +739,17 @@ TEST(Ephemeris, APointingModelInSiteJsonShiftsTheTrackReferenceByItsPrediction) 
               got.size(), worst, shift * astro::kArcsecPerRad);
 }
 
-// `lmtctl pointing load` and `pointing sync` on a tracking stack (lockstep at 2x, quick slews):
+// `lmtctl pointing load` and `pointing sync` on a tracking stack (lockstep at 2x, quick slews),
+// recorded by lmt-telemetry:
 //   * a model loaded while tracking: the ack COMPLETE once the axis controller has adopted it
 //     (ControllerStatus.pointing_model), the track restarted with it (an INFO Event), and back on
 //     target the reference is the model's forward map of the star's observed place (< 1");
 //   * a bad model is refused naming its term, and the model in force stays;
 //   * a sync refused with an operator offset in force, saying what to do;
 //   * a sync 60" north of the star: IA and IE change, the mount stays on the star (its axis
-//     angles the old model's forward map, < 1"), and the sky readout reads the synced place (< 1").
+//     angles the old model's forward map, < 1.5"), and the sky readout reads the synced place;
+//   * the record holds the three models in force (site.json's, the load, the sync) and the
+//     ControllerStatus rows naming the loaded one.
 TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnIndexCorrection) {
   constexpr int kDomain = 190;
   const std::string name = star_up_now(35, 70);
@@ -761,6 +765,9 @@ TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnInd
   t["limits"]["j_max_deg_s3"] = {100.0, 100.0};
   std::ofstream(cfg / "telescope.json") << t.dump(2);
   Observer obs(kDomain);
+  const fs::path db = st.dir() / "run.db";
+  const pid_t rec = st.start("lmt-telemetry", {"--mode", "lockstep", "--db", db.string()});
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
   st.start("lmt-plant", {"--mode", "lockstep", "--config-dir", cfg.string(), "--lockstep-rate", "2000"});
   st.start("lmt-ephemeris", {"--mode", "lockstep", "--config-dir", cfg.string()});
   st.start("lmt-axis-controller", {"--mode", "lockstep", "--config-dir", cfg.string()});
@@ -825,6 +832,7 @@ TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnInd
   r = st.lmtctl({"--timeout", "60", "wait", "on-target"});
   ASSERT_EQ(r.status, 0) << r.out << r.err;
 
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // settled, as for an exposure
   // The sync: the plate solve says the mount points 60" north of the star (ICRS).
   const double ra_deg = star.ra_rad / kRad, dec_deg = star.dec_rad / kRad + 60.0 / 3600.0;
   r = st.lmtctl({"--timeout", "30", "pointing", "sync", "--ra", fmt::format("{:.9f}", ra_deg), "--dec",
@@ -848,6 +856,13 @@ TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnInd
   EXPECT_LT(q_vs_star, 1.5);
   EXPECT_LT(std::hypot(dra, ddec), 1.5);  // on target (< 1") plus the annual parallax and proper motion (< 0.4")
   EXPECT_EQ(sky.at("pointing_model").get<std::string>(), obs.last().pointing_model);
+
+  // The record: each model in force (site.json's, the load, the sync) and the status naming it.
+  EXPECT_EQ(st.stop(rec), 0) << st.log("lmt-telemetry");
+  EXPECT_EQ(query_int(db, "SELECT COUNT(*) FROM PointingModelState"), 3);
+  EXPECT_EQ(query_int(db, "SELECT COUNT(*) FROM PointingModelState WHERE name = 'night 1' AND source LIKE 'pointing-load %'"), 1);
+  EXPECT_EQ(query_int(db, "SELECT COUNT(*) FROM PointingModelState WHERE name LIKE 'night 1 +sync %' AND source LIKE 'pointing-sync %'"), 1);
+  EXPECT_GT(query_int(db, "SELECT COUNT(*) FROM ControllerStatus WHERE pointing_model = 'night 1'"), 0);
 }
 
 // ---- the weather (issue 27 item 2) -----------------------------------------------------------------
@@ -878,6 +893,9 @@ TEST(Weather, AStationsPressureReachesTheReferenceAndAStaleOneFallsBackWithAnEve
   Observer obs(kDomain);
   bus::Bus bus(kDomain, false);
   dds::Reader<lmt_TrackReference> refs(bus.participant, bus.track_reference(), dds::qos::track_reference());
+  const fs::path db = st.dir() / "run.db";
+  const pid_t rec = st.start("lmt-telemetry", {"--mode", "realtime", "--db", db.string()});
+  ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");
   st.start("lmt-weather", {"--config-dir", cfg.string(), "--station", "mast", "--source", fifo.string()});
   ASSERT_TRUE(st.wait_log("lmt-weather", "ready")) << st.log("lmt-weather");
   const int station = ::open(fifo.c_str(), O_WRONLY | O_NONBLOCK);
@@ -984,4 +1002,9 @@ TEST(Weather, AStationsPressureReachesTheReferenceAndAStaleOneFallsBackWithAnEve
               "%zu stale ones within %.1e rad of site.json's\n",
               fresh.size(), off_by(fresh, with), off_by(fresh, without) * astro::kArcsecPerRad, after.size(),
               off_by(after, without));
+  // The recorder records the weather: the station's samples, by station.
+  EXPECT_EQ(st.stop(rec), 0) << st.log("lmt-telemetry");
+  const std::int64_t recorded = query_int(db, "SELECT COUNT(*) FROM Weather WHERE station = 'mast' AND pressure_hpa = 1000");
+  std::printf("the record holds %lld Weather rows of station mast at 1000 hPa\n", static_cast<long long>(recorded));
+  EXPECT_GE(recorded, 5);
 }
