@@ -505,6 +505,21 @@ class Browser(unittest.TestCase):
         finally:
             self.shot('radec_refused')
 
+    def test_3b_a_body_goes_by_name(self):
+        """track body: the Moon or a planet by name to lmt-ephemeris, which answers (accepted when
+        it is up, refused saying when it rises otherwise); then the mount is stopped again."""
+        try:
+            self.use_token()
+            from selenium.webdriver.support.ui import Select
+            Select(self.driver.find_element('id', 'body-select')).select_by_value('jupiter')
+            self.driver.find_element('id', 'track-body').click()
+            self.wait_text('ack-track-body', lambda t: 'by lmt-ephemeris' in t and
+                           ('ACCEPTED' in t or ('REJECTED' in t and 'upiter' in t)), 20)
+            if 'ACCEPTED' in self.text('ack-track-body'):
+                lmtctl('--timeout', '30', 'stop', timeout=40)
+        finally:
+            self.shot('body')
+
     def test_4_estop_and_reset(self):
         try:
             self.use_token()

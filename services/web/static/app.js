@@ -27,7 +27,7 @@ async function getJson(url) {
 
 // ---- access -------------------------------------------------------------------------------
 const CONTROL_IDS = ['estop', 'reset', 'stop', 'park', 'unpark', 'star-search', 'star-list', 'track-star', 'ra',
-  'dec', 'radec-frame', 'track-radec', 'slew-az', 'slew-alt', 'slew', 'law-select', 'law-switch', 'off-az', 'off-alt', 'offset-set'];
+  'dec', 'radec-frame', 'track-radec', 'body-select', 'track-body', 'slew-az', 'slew-alt', 'slew', 'law-select', 'law-switch', 'off-az', 'off-alt', 'offset-set'];
 
 function applyAccess() {
   const ro = state.info.read_only;
@@ -109,6 +109,7 @@ function wireControls() {
     if (!name) { $('ack-track-star').textContent = 'choose a star'; return; }
     send('track', { star: name }, 'ack-track-star');
   };
+  $('track-body').onclick = () => send('track', { body: $('body-select').value }, 'ack-track-body');
   $('track-radec').onclick = () => {
     // As typed: the owner parses RA/Dec (10h08m22.3s, +11:58:02, degrees) and says what is wrong.
     const ra = $('ra').value.trim(), dec = $('dec').value.trim();
