@@ -1,5 +1,9 @@
 #include "astro/sky.hpp"
 
+#include <algorithm>
+
+#include <Eigen/Geometry>
+
 #include <cmath>
 
 #include <erfa.h>
@@ -56,6 +60,23 @@ SkyPosition sky_at(HorizontalPlace p, const Site& site, TimeNs t) {
   s.parallactic_rad =
       std::atan2(std::sin(s.ha_rad), std::tan(e.phi) * std::cos(di) - std::sin(di) * std::cos(s.ha_rad));
   return s;
+}
+
+SkyOffsetFrame sky_offset_frame(double az_rad, double alt_rad, double latitude_rad) {
+  const Eigen::Vector3d s(std::cos(alt_rad) * std::cos(az_rad), std::cos(alt_rad) * std::sin(az_rad), std::sin(alt_rad));
+  const Eigen::Vector3d p(std::cos(latitude_rad), 0.0, std::sin(latitude_rad));
+  const Eigen::Vector3d sp = s.cross(p);
+  if (sp.norm() < 1e-6) throw ConfigError("a sky offset at the celestial pole has no east or west");
+  if (std::cos(alt_rad) < 1e-6) throw ConfigError("a sky offset at the zenith has no azimuth");
+  const Eigen::Vector3d e = sp.normalized();
+  const Eigen::Vector3d n = e.cross(s);
+  const Eigen::Vector3d u_az(-std::sin(az_rad), std::cos(az_rad), 0.0);
+  const Eigen::Vector3d u_alt(-std::sin(alt_rad) * std::cos(az_rad), -std::sin(alt_rad) * std::sin(az_rad),
+                              std::cos(alt_rad));
+  SkyOffsetFrame f;
+  f.jacobian << e.dot(u_az) / std::cos(alt_rad), n.dot(u_az) / std::cos(alt_rad), e.dot(u_alt), n.dot(u_alt);
+  f.dec_rad = std::asin(std::clamp(s.dot(p), -1.0, 1.0));
+  return f;
 }
 
 }  // namespace lmt::astro

@@ -15,6 +15,8 @@
 //    -1 below the horizon.
 //  * Parallactic angle: q = atan2(sin H, tan(lat) cos(dec) - sin(dec) cos H) (Meeus 1998,
 //    "Astronomical Algorithms", eq. 14.1), with the apparent declination.
+#include <Eigen/Core>
+
 #include "astro/catalogue.hpp"
 #include "astro/observer.hpp"
 #include "astro/pointing_model.hpp"
@@ -43,5 +45,19 @@ double airmass_kasten_young(double alt_rad);
 
 /// The angle between two observed places, sqrt((daz cos alt)^2 + dalt^2) (small angles), rad.
 double on_sky_error_rad(HorizontalPlace a, HorizontalPlace b);
+
+/// A small displacement on the sky, (east, north) = (dRA cos dec, dDec), as the change of the
+/// horizontal place (d az, d alt) at (az, alt) for latitude `lat`: the guide corrections of INDI
+/// and PHD2, turned into axis angles at the current parallactic angle. From the geometry of the
+/// local horizontal frame (x north, y east, z up): the star s = (cos h cos A, cos h sin A, sin h),
+/// the celestial pole p = (cos lat, 0, sin lat); east e = s x p / |s x p| (towards increasing RA),
+/// north n = e x s (towards the pole along the hour circle); d az = d . (-sin A, cos A, 0) / cos h,
+/// d alt = d . (-sin h cos A, -sin h sin A, cos h). The rotation by the parallactic angle, without
+/// its sign conventions. Columns: east, north. ConfigError at the pole or the zenith (singular).
+struct SkyOffsetFrame {
+  Eigen::Matrix2d jacobian;  ///< (d az, d alt) = jacobian * (east, north), rad per rad
+  double dec_rad = 0;        ///< the declination of (az, alt): a rate in RA moves the sky by cos dec
+};
+SkyOffsetFrame sky_offset_frame(double az_rad, double alt_rad, double latitude_rad);
 
 }  // namespace lmt::astro

@@ -40,6 +40,8 @@ ControllerStatus decode(const lmt_ControllerStatus& s) {
   v.track_id = s.track_id;
   v.pointing_model_id = s.pointing_model_id;
   v.pointing_model = str_or_empty(s.pointing_model);
+  v.guide_arcsec[0] = s.guide_arcsec[0];
+  v.guide_arcsec[1] = s.guide_arcsec[1];
   return v;
 }
 

@@ -33,6 +33,7 @@ struct ControllerStatus {
   std::uint64_t track_id = 0;
   std::int64_t pointing_model_id = 0;  ///< the PointingModelState the axis controller slews with
   std::string pointing_model;          ///< its name
+  double guide_arcsec[2] = {0, 0};     ///< the guiding on the sky: east, north
 };
 
 /// The plant's AxisState (what a client shows of it).

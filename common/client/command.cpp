@@ -47,6 +47,10 @@ const char* const kUsage =
     "  reset                                   clear a fault or estop, hold  (lmt-axis-controller)\n"
     "  park / unpark                           go to the park position and stay / leave it (lmt-axis-controller)\n"
     "  offset --daz ARCSEC --dalt ARCSEC       pointing offset while tracking (0 0 clears) (lmt-axis-controller)\n"
+    "  guide north|south|east|west MS [--rate R]  a guide pulse on the sky while tracking, R times\n"
+    "                                          sidereal (0, 1] (default 0.5)  (lmt-axis-controller)\n"
+    "  jog north|south|east|west MS [--rate R]  manual motion on the sky while tracking, R in (0, 64]\n"
+    "                                          (default 8), 0 ms stops it    (lmt-axis-controller)\n"
     "  controller tida-pbc|idc|nbc-stsm        switch the control law        (lmt-axis-controller)\n"
     "  gains NAME JSON                         set a law's gains, JSON object (lmt-axis-controller)\n"
     "  wait on-target                          wait until ControllerStatus.on_target (without --timeout:\n"
@@ -71,7 +75,7 @@ const std::vector<std::string>& operator_command_names() {
   static const std::vector<std::string> names = {"track",  "slew",   "stop",       "estop", "reset",
                                                  "park",   "unpark", "offset",     "controller",
                                                  "gains",  "mirror-focal-length", "mirror-stop",
-                                                 "pointing-load", "pointing-sync"};
+                                                 "pointing-load", "pointing-sync", "guide", "jog"};
   return names;
 }
 
@@ -124,7 +128,8 @@ std::vector<CommandLine::Flag> all_flags() {
           {"daz", "ARCSEC", "offset: azimuth"},
           {"dalt", "ARCSEC", "offset: altitude"},
           {"out", "FILE", "pointing add: the observations' CSV (appended; made with its header)"},
-          {"sigma", "ARCSEC", "pointing add: the centring's uncertainty, (0, 3600] (default 1)"}};
+          {"sigma", "ARCSEC", "pointing add: the centring's uncertainty, (0, 3600] (default 1)"},
+          {"rate", "R", "guide, jog: times the sidereal rate (guide (0, 1], default 0.5; jog (0, 64], default 8)"}};
 }
 
 Options read_options(const CommandLine& cli) {
@@ -204,6 +209,10 @@ Plan make_plan(const CommandLine& cli) {
   else if (c == "wait") n_words = 2;
   else if (c == "mirror") n_words = words.size() >= 2 && words[1] == "focal-length" ? 3 : 2;
   else if (c == "offset") own_flags = {"daz", "dalt"};
+  else if (c == "guide" || c == "jog") {
+    n_words = 3;
+    own_flags = {"rate"};
+  }
   else if (c == "pointing") {
     const std::string what = words.size() >= 2 ? words[1] : "";
     n_words = what == "load" ? 3 : 2;
@@ -223,6 +232,7 @@ Plan make_plan(const CommandLine& cli) {
                        : c == "gains"    ? "a law and a JSON object: gains NAME JSON"
                        : c == "mirror"   ? "focal-length METRES, or stop"
                        : c == "pointing" ? "what to do: add, load MODEL.json or sync"
+                       : c == "guide" || c == "jog" ? "a direction and milliseconds: north|south|east|west MS"
                                          : "what to wait for: on-target";
     throw ConfigError("'" + c + "' needs " + what);
   }
@@ -258,6 +268,14 @@ Plan make_plan(const CommandLine& cli) {
     }
     plan.command = "pointing-add";
     plan.args = {{"out", *out}, {"sigma_arcsec", sigma}};
+  } else if (c == "guide" || c == "jog") {
+    const std::string& w = words[2];
+    char* end = nullptr;
+    const double ms = std::strtod(w.c_str(), &end);
+    if (w.empty() || end != w.c_str() + w.size() || !std::isfinite(ms))
+      throw ConfigError(c + ": '" + w + "' is not a number of milliseconds");
+    const std::optional<double> rate = cli.has("rate") ? std::optional<double>(strict_number(cli, "rate")) : std::nullopt;
+    plan = build::guide(c, words[1], ms, rate);  // the owner checks the direction and the ranges
   } else if (c == "offset") {
     if (!cli.has("daz") || !cli.has("dalt")) throw ConfigError("offset: needs --daz ARCSEC and --dalt ARCSEC");
     plan = build::offset(strict_number(cli, "daz"), strict_number(cli, "dalt"));
@@ -325,6 +343,13 @@ Plan track_radec(double ra_deg, double dec_deg, std::optional<double> duration_s
 Plan pointing_sync(double ra_deg, double dec_deg, astro::Frame frame) {
   Plan p = track_radec(ra_deg, dec_deg, std::nullopt, frame);
   p.command = "pointing-sync";
+  return p;
+}
+Plan guide(const std::string& name, const std::string& direction, double duration_ms, std::optional<double> rate) {
+  Plan p{name};
+  p.args["direction"] = direction;
+  p.args["duration_ms"] = finite(duration_ms, (name + ".duration_ms").c_str());
+  if (rate) p.args["rate"] = finite(*rate, (name + ".rate").c_str());
   return p;
 }
 Plan slew(double az_deg, double alt_deg) {

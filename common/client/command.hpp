@@ -62,6 +62,10 @@ Plan track_radec(double ra_deg, double dec_deg, std::optional<double> duration_s
                  astro::Frame frame = astro::Frame::icrs);
 /// `pointing-sync`: the mount points at these coordinates now (as track_radec's).
 Plan pointing_sync(double ra_deg, double dec_deg, astro::Frame frame = astro::Frame::icrs);
+/// `guide` or `jog` (`name`): north, south, east or west on the sky for duration_ms at `rate`
+/// times the sidereal rate (the owner's default without one).
+Plan guide(const std::string& name, const std::string& direction, double duration_ms,
+           std::optional<double> rate = std::nullopt);
 Plan slew(double az_deg, double alt_deg);
 Plan offset(double daz_arcsec, double dalt_arcsec);
 Plan mirror_focal_length(double focal_length_m);

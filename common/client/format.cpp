@@ -154,6 +154,7 @@ OJson status_json(const Snapshot& m, const std::string& mount_id) {
   j["parked"] = s.parked;
   j["estop"] = s.estop;
   j["offset_arcsec"] = {s.offset_arcsec[0], s.offset_arcsec[1]};
+  j["guide_arcsec"] = {s.guide_arcsec[0], s.guide_arcsec[1]};
   // The planned motion under way: seconds until it is expected done (null: none planned).
   j["eta_s"] = s.eta_s >= 0 ? OJson(std::round(s.eta_s * 10) / 10) : OJson(nullptr);
   j["motion_command"] = s.motion_command;
@@ -298,6 +299,8 @@ std::string status_text(const Snapshot& m, const std::string& mount_id) {
   if (s.parked) appendf(o, "  parked: motion commands refused until 'unpark'\n");
   if (s.offset_arcsec[0] != 0 || s.offset_arcsec[1] != 0)
     appendf(o, "  pointing offset: az %.3f\", alt %.3f\"\n", s.offset_arcsec[0], s.offset_arcsec[1]);
+  if (s.guide_arcsec[0] != 0 || s.guide_arcsec[1] != 0)
+    appendf(o, "  guiding on the sky: east %.3f\", north %.3f\"\n", s.guide_arcsec[0], s.guide_arcsec[1]);
   if (s.mode == bus::kModeFault) appendf(o, "  FAULT mode: %s\n", fault_code_name(s.fault_code));
   if (s.fault) appendf(o, "  FAULT (controller): %s\n", s.fault_reason.c_str());
   if (a && a->fault) appendf(o, "  FAULT (plant, %s): %s\n", fault_code_name(a->fault_code), a->fault_reason.c_str());

@@ -86,6 +86,19 @@ SlewArgs parse_slew(const Json& args, const model::MountLimits& limits) {
   return s;
 }
 
+GuideArgs parse_guide(const Json& args, const std::string& name) {
+  const bool jog = name == "jog";
+  ObjectReader r(args, name);
+  GuideArgs g;
+  const std::string d = r.one_of("direction", {"north", "south", "east", "west"});
+  g.direction = d == "north" ? SkyDirection::north : d == "south" ? SkyDirection::south
+                : d == "east"  ? SkyDirection::east  : SkyDirection::west;
+  g.rate = r.has("rate") ? r.number("rate", Range{0.0, jog ? 64.0 : 1.0, true, false}) : (jog ? 8.0 : 0.5);
+  g.duration_s = r.number("duration_ms", Range::closed(0.0, 10000.0)) / 1000.0;
+  r.finish();
+  return g;
+}
+
 OffsetArgs parse_offset(const Json& args, const model::MountLimits& limits) {
   ObjectReader r(args, "offset");
   const double lim = limits.max_offset_arcsec;

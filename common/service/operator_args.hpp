@@ -51,6 +51,20 @@ struct OffsetArgs {
 };
 OffsetArgs parse_offset(const Json& args, const model::MountLimits& limits);
 
+/// `guide` and `jog`: a correction on the sky while tracking, north (Dec+), south, east (RA+) or
+/// west, at `rate` times the sidereal rate (15.041"/s of RA) for `duration_ms`; 0 ms ends the one
+/// under way on that axis. `guide` (INDI's TIMED_GUIDE, PHD2): rate in (0, 1] (default 0.5), at
+/// most 10 s; `jog` (manual motion, INDI's TELESCOPE_MOTION): rate in (0, 64], at most 10 s, ended
+/// earlier by a release (0 ms) or at max_offset_arcsec.
+enum class SkyDirection { north, south, east, west };
+struct GuideArgs {
+  SkyDirection direction = SkyDirection::north;
+  double rate = 0.5;       ///< times the sidereal rate
+  double duration_s = 0;   ///< 0: end the correction under way on that axis
+};
+GuideArgs parse_guide(const Json& args, const std::string& name);
+constexpr double kSiderealArcsecPerS = 15.041067;  ///< 15" x 1.00273781 (sidereal / solar) of RA per second
+
 /// `controller`: one of the laws' names.
 std::string parse_controller(const Json& args);
 

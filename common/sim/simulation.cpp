@@ -120,6 +120,7 @@ supervisor::SupervisorConfig supervisor_config(const Environment& env, const Sce
   c.telescope = env.telescope;
   c.controllers = scenario ? controllers_for(*scenario, env) : env.controllers;  // a scenario's gain design
   c.pointing_model = env.site.pointing_model;  // slews given on the sky go through it
+  c.latitude_deg = env.site.latitude_deg;      // guide / jog: RA/Dec to az/alt
   if (scenario) {
     if (scenario->controller) c.controllers.initial = *scenario->controller;
     c.step_s = scenario->step_s;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <numbers>
 
+#include "astro/sky.hpp"
 #include "service/operator_args.hpp"
 #include "util/log.hpp"
 
@@ -107,6 +108,8 @@ AxisSupervisor::AxisSupervisor(const SupervisorConfig& config, const model::Moun
   desk_.own("unpark", [this](const Json& a) { do_unpark(a); });
   desk_.own("controller", [this](const Json& a) { do_controller(a); });
   desk_.own("gains", [this](const Json& a) { do_gains(a); });
+  desk_.own_long("guide", [this](const std::string& id, const Json& a) { return do_guide(id, a, "guide"); });
+  desk_.own_long("jog", [this](const std::string& id, const Json& a) { return do_guide(id, a, "jog"); });
 }
 
 // ---- references -----------------------------------------------------------------------------
@@ -147,7 +150,9 @@ void AxisSupervisor::take_reference(const TrackSample& r) {
     }
     const bool resumed = !config_.direct_track && steps_ > 0 && track_.id() == 0 && started_by_restart_;
     track_.start(r);
-    offset_.setZero();  // an offset belongs to the track it was set on
+    offset_.setZero();  // an offset belongs to the track it was set on, and so does its guiding
+    end_corrections(AckState::superseded, "superseded by track " + std::to_string(r.track_id));
+    sky_offset_.setZero();
     target_ = r.target;
     logged_extrapolation_ = false;
     if (state_ == State::fault) rearm("track");
@@ -364,7 +369,9 @@ std::optional<control::Reference> AxisSupervisor::follow(const Measured& s) {
                           track_.id(), target_, Track::kReferenceTimeout_s));
         return begin_stop(s, State::reference_lost, "reference lost");
       }
-      const Eigen::Vector2d q = p->q + offset_;
+      advance_corrections(t_law(s));
+      Eigen::Vector2d guide_rate = Eigen::Vector2d::Zero();
+      const Eigen::Vector2d q = p->q + track_offset(p->q, &guide_rate);
       if (config_.limits && !limits_.contains(q)) {
         if (q[1] < limits_.lo()[1])
           event(Severity::warning, "target_set",
@@ -377,7 +384,7 @@ std::optional<control::Reference> AxisSupervisor::follow(const Measured& s) {
         track_.end();
         return begin_stop(s, State::holding, "the track left the soft limits");
       }
-      return control::Reference{q, p->qd, p->qdd};
+      return control::Reference{q, p->qd + guide_rate, p->qdd};
     }
     case State::acquiring:
       // The join is planned at the first state the track's reference covers.
@@ -422,7 +429,7 @@ std::optional<control::Reference> AxisSupervisor::follow_motion(const Measured& 
                         track_.id(), target_, Track::kReferenceTimeout_s));
       return begin_stop(s, State::reference_lost, "the track's reference ended during its acquisition");
     }
-    target->q += offset_;
+    target->q += track_offset(target->q);
   }
   const auto p = target ? motion_->plan.at(t, *target) : motion_->plan.at(t);
   if (t >= motion_->plan.end_s()) {
@@ -600,7 +607,7 @@ bool AxisSupervisor::start_acquire(const Measured& s) {
   const auto target = track_point(s);
   if (!target || !track_.known_ahead(tt)) return false;
   astro::ReferencePoint t = *target;
-  t.q += offset_;
+  t.q += track_offset(t.q);
   try {
     const motion::TargetBounds b = track_.bounds(config_.telescope.limits, tt);
     Eigen::Vector2d qd = s.x.qd, qdd = followed_acceleration(answered_enable_, r_, s.x.qd);
@@ -800,6 +807,85 @@ void AxisSupervisor::do_offset(const Json& args) {
   publish_status();
 }
 
+/// `guide` / `jog`: a correction on the sky at a rate for a time, on top of the track, turned into
+/// az/alt at every step at the mount's place (track_offset). COMPLETE when its time is over (a jog
+/// also when its sky offset reaches max_offset_arcsec), SUPERSEDED by the next one on the same sky
+/// axis or a new track, FAILED when tracking ends. A guide that would take the guiding beyond
+/// max_offset_arcsec is refused.
+double AxisSupervisor::do_guide(const std::string& id, const Json& args, const std::string& name) {
+  const service::GuideArgs g = service::parse_guide(args, name);
+  if (state_ != State::tracking)
+    throw ConfigError(name + ": only while tracking (mode " + mode_name(mode()) + "); start a track first");
+  const bool ew = g.direction == service::SkyDirection::east || g.direction == service::SkyDirection::west;
+  const double sign = g.direction == service::SkyDirection::north || g.direction == service::SkyDirection::east ? 1 : -1;
+  const astro::SkyOffsetFrame f = astro::sky_offset_frame(r_.q[0], r_.q[1], config_.latitude_deg * kRad);
+  // RA at `rate` times the sidereal rate moves the sky by cos(dec) of it.
+  const double rate = sign * g.rate * service::kSiderealArcsecPerS * kArcsec * (ew ? std::cos(f.dec_rad) : 1.0);
+  const double now = t_law(require_state());
+  advance_corrections(now);
+  const int axis = ew ? 0 : 1;
+  const double max = config_.telescope.limits.max_offset_arcsec * kArcsec;
+  if (name == "guide" && std::abs(sky_offset_[axis] + rate * g.duration_s) > max)
+    throw ConfigError(fmt::format("guide: the guiding {} would reach {:.1f} arcsec, beyond max_offset_arcsec {}; a new "
+                                  "track starts without it",
+                                  ew ? "east-west" : "north-south", (sky_offset_[axis] + rate * g.duration_s) / kArcsec,
+                                  format_number(config_.telescope.limits.max_offset_arcsec)));
+  if (auto& c = corrections_[axis]) {
+    desk_.ack(c->id, g.duration_s > 0 ? AckState::superseded : AckState::complete,
+              (g.duration_s > 0 ? "superseded by " : "ended by ") + name + " " + id);
+    c.reset();
+  }
+  corrections_[axis] = SkyCorrection{id, name, g.duration_s > 0 ? rate : 0.0, now + g.duration_s};
+  spdlog::info("{} {}: {} at {} x sidereal for {} s", name, id, args.value("direction", ""), format_number(g.rate),
+               format_number(g.duration_s));
+  return g.duration_s;
+}
+
+void AxisSupervisor::advance_corrections(double t_s) {
+  const double from = corrections_t_s_;
+  corrections_t_s_ = t_s;
+  const double max = config_.telescope.limits.max_offset_arcsec * kArcsec;
+  for (int i = 0; i < 2; ++i) {
+    auto& c = corrections_[static_cast<std::size_t>(i)];
+    if (!c) continue;
+    const double to = std::min(t_s, c->end_s);
+    if (to > from) sky_offset_[i] += c->rate_rad_s * (to - from);
+    if (std::abs(sky_offset_[i]) >= max) {  // a jog stops at the bound (a guide was refused before it)
+      sky_offset_[i] = std::copysign(max, sky_offset_[i]);
+      desk_.ack(c->id, AckState::complete, "stopped at max_offset_arcsec");
+      c.reset();
+    } else if (t_s >= c->end_s) {
+      desk_.ack(c->id, AckState::complete, "");
+      c.reset();
+    }
+  }
+}
+
+void AxisSupervisor::end_corrections(AckState state, const std::string& reason) {
+  for (auto& c : corrections_)
+    if (c) {
+      desk_.ack(c->id, state, reason);
+      c.reset();
+    }
+}
+
+Eigen::Vector2d AxisSupervisor::track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate) const {
+  const bool moving = corrections_[0] || corrections_[1];
+  if (sky_offset_.isZero() && !moving) return offset_;
+  try {
+    const Eigen::Matrix2d J = astro::sky_offset_frame(q[0], q[1], config_.latitude_deg * kRad).jacobian;
+    if (rate) {
+      Eigen::Vector2d v = Eigen::Vector2d::Zero();
+      for (int i = 0; i < 2; ++i)
+        if (const auto& c = corrections_[static_cast<std::size_t>(i)]; c && corrections_t_s_ < c->end_s) v[i] = c->rate_rad_s;
+      *rate = J * v;
+    }
+    return offset_ + J * sky_offset_;
+  } catch (const ConfigError&) {
+    return offset_;  // at the zenith or the pole (the keyhole refuses tracks there)
+  }
+}
+
 void AxisSupervisor::do_unpark(const Json& args) {
   service::parse_no_args(args, "unpark");
   if (state_ != State::parked)
@@ -827,6 +913,7 @@ void AxisSupervisor::enter(State s, const std::string& why) {
   // A slew command ends with the motion it started: COMPLETE is answered before this, so any
   // other change of state fails it.
   if (s != State::slewing && s != State::parking) end_slew_command(AckState::failed, "interrupted: " + why);
+  if (s != State::tracking) end_corrections(AckState::failed, "interrupted: " + why);
   if (s != state_) spdlog::info("state {} -> {} ({}): {}", state_name(state_), state_name(s), mode_name(mode_of(s)), why);
   else spdlog::info("state {}: {}", state_name(s), why);
   if (s != State::fault && s != State::estop) fault_code_ = FaultCode::none;
@@ -907,6 +994,7 @@ const Status& AxisSupervisor::status() {
   const bool on_track = state_ == State::acquiring || state_ == State::tracking || state_ == State::reference_lost;
   st.track_id = on_track ? track_.id() : 0;
   st.pointing_model_id = pointing_model_id_;
+  st.guide_arcsec = sky_offset_ / kArcsec;
   st.pointing_model = config_.pointing_model && !config_.pointing_model->empty() ? config_.pointing_model->name() : "none";
   return st;
 }

@@ -71,6 +71,7 @@
 // again; a slew, park, stop or hold slews again to where it was going. A scenario run (the
 // paper's experiment, `direct_track`) starts in tracking and drives the law straight onto the
 // track, without joins or re-planning.
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -142,6 +143,8 @@ struct Status {
   std::uint64_t track_id = 0;  ///< the track followed or being acquired (0: none)
   std::int64_t pointing_model_id = 0;  ///< the pointing model slews go through (set_pointing_model)
   std::string pointing_model;          ///< its name, or "none"
+  /// The guiding accumulated on this track (`guide`, `jog`), on the sky: east (RA+), north (Dec+).
+  Eigen::Vector2d guide_arcsec = Eigen::Vector2d::Zero();
 };
 
 /// What a track's command follows of a status (TrackAcks).
@@ -174,6 +177,8 @@ struct SupervisorConfig {
   /// The mount's pointing model (site.json's "pointing_model"): a slew's az/alt are on the sky and
   /// go through its forward map to axis angles; park and the soft limits are axis angles. Empty: none.
   std::shared_ptr<const astro::PointingModel> pointing_model;
+  /// The site's latitude (site.json): `guide` and `jog` turn RA/Dec into az/alt with it.
+  double latitude_deg = 0;
 };
 
 class AxisSupervisor {
@@ -279,6 +284,7 @@ class AxisSupervisor {
   void do_unpark(const Json& args);
   void do_controller(const Json& args);
   void do_gains(const Json& args);
+  double do_guide(const std::string& id, const Json& args, const std::string& name);
   const Measured& require_state() const;
   void require_movable(const std::string& what) const;
   /// az_deg, alt_deg: axis angles; `sky` names a slew's target on the sky (its status text) when
@@ -297,6 +303,15 @@ class AxisSupervisor {
   void rearm(const std::string& by);
   void event(Severity severity, const std::string& code, const std::string& text);
   void publish_status();
+
+  // guiding: corrections on the sky while tracking (guide, jog)
+  /// Integrates the corrections under way up to law time t_s; answers those that ended.
+  void advance_corrections(double t_s);
+  /// Ends every correction under way with `state` (the sky offset reached stays for the track).
+  void end_corrections(AckState state, const std::string& reason);
+  /// What the track's reference gets added at axis angles q: the offset and the guiding turned
+  /// into az/alt there (astro::sky_offset_frame); `rate`, if given, the corrections' az/alt rate.
+  Eigen::Vector2d track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate = nullptr) const;
 
   SupervisorConfig config_;
   std::int64_t pointing_model_id_ = 0;
@@ -318,6 +333,16 @@ class AxisSupervisor {
   std::optional<Motion> motion_;  ///< slewing, parking, stopping, reference_lost (its stop), acquiring once planned
   Eigen::Vector2d hold_ = Eigen::Vector2d::Zero();
   Eigen::Vector2d offset_ = Eigen::Vector2d::Zero();  ///< rad, added to the track's reference
+  /// A `guide` or `jog` under way on one sky axis (0: east-west, 1: north-south).
+  struct SkyCorrection {
+    std::string id;           ///< its command (long: COMPLETE at its end)
+    std::string name;         ///< guide or jog
+    double rate_rad_s = 0;    ///< on the sky, signed: east and north positive
+    double end_s = 0;         ///< law time
+  };
+  std::array<std::optional<SkyCorrection>, 2> corrections_;
+  Eigen::Vector2d sky_offset_ = Eigen::Vector2d::Zero();  ///< rad on the sky (east, north), this track's
+  double corrections_t_s_ = 0;  ///< the law time they are integrated to
   std::string target_;
   std::string slew_command_;  ///< the slew or park in progress (answered COMPLETE when it ends)
   std::optional<Measured> last_;

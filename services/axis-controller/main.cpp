@@ -201,6 +201,8 @@ class AxisControllerDaemon : public sv::Outputs {
     bus::put(st.motion_command, s.motion_command, "ControllerStatus.motion_command", bus::Oversize::truncate);
     st.track_id = s.track_id;
     st.pointing_model_id = s.pointing_model_id;
+    st.guide_arcsec[0] = s.guide_arcsec[0];
+    st.guide_arcsec[1] = s.guide_arcsec[1];
     bus::put(st.pointing_model, s.pointing_model, "ControllerStatus.pointing_model", bus::Oversize::truncate);
     status_writer_.write(st);
   }

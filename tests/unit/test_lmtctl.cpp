@@ -243,7 +243,7 @@ TEST(LmtctlFormat, StatusJsonHasTheDocumentedFieldsInOrderFromTheRightSamples) {
   for (auto it = j.begin(); it != j.end(); ++it) keys.push_back(it.key());
   const std::vector<std::string> documented = {
       "mount_id", "t_s",     "utc",    "mode",          "controller", "target",   "q_deg",
-      "qd_deg_s", "ref_deg", "err_arcsec", "on_target", "parked",     "estop",    "offset_arcsec",
+      "qd_deg_s", "ref_deg", "err_arcsec", "on_target", "parked",     "estop",    "offset_arcsec", "guide_arcsec",
       "eta_s",    "motion_command", "track_id",
       "fault",    "fault_reason", "fault_code", "loop", "braked",     "controller_steps", "switches", "status_utc",
       "status_age_s", "recording", "recorders", "recorders_evicted", "mirror", "mirror_age_s", "sky"};

@@ -163,3 +163,38 @@ TEST(Sky, TheReadoutsCodecKeepsEveryMember) {
   EXPECT_EQ(out.q_axis_deg[0], -190.25);
   EXPECT_EQ(out.q_axis_deg[1], 44.5);
 }
+
+// The sky offset frame (guide and jog): a small step in apparent Dec, and one in apparent RA of
+// eps / cos dec (the true equator of date: a guider's north), move ERFA's observed place by the
+// frame's jacobian times (0, eps) and (eps, 0), to 0.1 % of the step over the sky (no refraction;
+// aberration scales the step by about 1e-4).
+TEST(SkyOffsetFrame, IsErfasDisplacementOfAStepInRaAndDec) {
+  astro::Site site;  // the seed's site, no refraction
+  astro::ErfaObserver obs(site);
+  const TimeNs t = parse_utc_iso8601("2024-03-20T06:00:00Z");
+  const double eps = 10.0 / astro::kArcsecPerRad, deg = std::numbers::pi / 180;
+  int n = 0;
+  for (double ra = 0; ra < 360; ra += 20)
+    for (double dec = -60; dec <= 80; dec += 10) {
+      const astro::RaDec app = astro::jnow_from_icrs(astro::star_from_radec(ra, dec, "grid"), t);
+      const auto place = [&](double dra, double ddec) {
+        const astro::RaDec icrs = astro::icrs_from_jnow({app.ra_rad + dra, app.dec_rad + ddec}, t);
+        return obs.observe(astro::star_from_radec(icrs.ra_rad / deg, icrs.dec_rad / deg, "g"), t);
+      };
+      const astro::HorizontalPlace p = place(0, 0);
+      if (p.alt_rad < 10 * deg || p.alt_rad > 85 * deg) continue;
+      const astro::SkyOffsetFrame f = astro::sky_offset_frame(p.az_rad, p.alt_rad, site.latitude_deg * deg);
+      const auto moved = [&](double dra, double ddec) {
+        const astro::HorizontalPlace q = place(dra, ddec);
+        return Eigen::Vector2d(std::remainder(q.az_rad - p.az_rad, 2 * std::numbers::pi), q.alt_rad - p.alt_rad);
+      };
+      const Eigen::Vector2d north = moved(0, eps), east = moved(eps / std::cos(app.dec_rad), 0);
+      const auto on_sky = [&](const Eigen::Vector2d& d) { return std::hypot(d[0] * std::cos(p.alt_rad), d[1]); };
+      EXPECT_LT(on_sky(north - f.jacobian * Eigen::Vector2d(0, eps)), 1e-3 * eps) << ra << " " << dec;
+      EXPECT_LT(on_sky(east - f.jacobian * Eigen::Vector2d(eps, 0)), 1e-3 * eps) << ra << " " << dec;
+      EXPECT_NEAR(f.dec_rad, app.dec_rad, 0.01 * deg);  // diurnal aberration, no refraction
+      ++n;
+    }
+  EXPECT_GT(n, 40);
+  EXPECT_THROW(astro::sky_offset_frame(0.3, std::numbers::pi / 2, 0.3), ConfigError);
+}

@@ -11,6 +11,7 @@
 
 #include "plant/interlock.hpp"
 #include "sim/simulation.hpp"
+#include "astro/sky.hpp"
 #include "supervisor/axis_supervisor.hpp"
 
 using namespace lmt;
@@ -998,4 +999,77 @@ TEST(ModelAcks, AModelCommandCompletesWhenTheAxisControllerHasAdoptedItsModel) {
   const std::size_t n = r.acks.size();
   m.status(101);
   EXPECT_EQ(r.acks.size(), n);
+}
+
+// `guide` and `jog` (INDI's timed guide pulses and manual motion) while tracking: a pulse of N ms
+// at rate r moves the mount on the sky by r x 15.041"/s x N / 1000 (times cos dec in RA), turned
+// into az/alt at the mount's place (astro::sky_offset_frame); the followed reference carries it on
+// top of the track, and the mount settles on target there. Acks: IN_PROGRESS with the pulse's
+// duration, COMPLETE at its end; a jog stops at max_offset_arcsec; a release ends it; a stop fails
+// the one under way; refused when not tracking and beyond the ranges; a new track starts without it.
+TEST(Supervisor, AGuidePulseMovesTheMountOnTheSkyByRateTimesDurationAndEndsWithItsAck) {
+  Rig rig;
+  rig.run(0.01);
+  expect_refused(rig, "guide", {{"direction", "north"}, {"duration_ms", 100}}, "only while tracking");
+  const double t0 = rig.plant.t();
+  rig.new_track();
+  rig.feed_track(31, 40.5, 0.004, 0.002, 0, 40);
+  rig.run(4.0);
+  ASSERT_EQ(rig.sup.state(), State::tracking);
+  expect_refused(rig, "guide", {{"direction", "up"}, {"duration_ms", 100}}, "guide.direction");
+  expect_refused(rig, "guide", {{"direction", "north"}, {"duration_ms", 100}, {"rate", 2}}, "guide.rate");
+  expect_refused(rig, "guide", {{"direction", "north"}, {"duration_ms", 20000}}, "guide.duration_ms");
+  const auto track_q = [&] {
+    const double t = rig.plant.t() - t0;
+    return Eigen::Vector2d((31 + 0.004 * t) * kRad, (40.5 + 0.002 * t) * kRad);
+  };
+  auto acks = rig.command("guide", {{"direction", "north"}, {"duration_ms", 2000}, {"rate", 0.5}});
+  ASSERT_EQ(acks.size(), 2u);
+  EXPECT_EQ(acks[1].state, AckState::in_progress);
+  EXPECT_DOUBLE_EQ(acks[1].expected_duration_s, 2.0);
+  const std::string north = acks[0].command_id;
+  rig.run(1.0);
+  EXPECT_NEAR(rig.sup.status().guide_arcsec[1], 0.5 * 15.041067 * 1.0, 0.01);  // half way
+  rig.run(3.0);
+  EXPECT_EQ(rig.acks_of(north).back(), AckState::complete);
+  Status st = rig.sup.status();
+  EXPECT_NEAR(st.guide_arcsec[1], 0.5 * 15.041067 * 2.0, 1e-6);
+  EXPECT_EQ(st.guide_arcsec[0], 0.0);
+  EXPECT_TRUE(st.on_target);
+  const double lat = env().site.latitude_deg * kRad;
+  astro::SkyOffsetFrame f = astro::sky_offset_frame(st.ref[0], st.ref[1], lat);
+  const Eigen::Vector2d want = f.jacobian * Eigen::Vector2d(0, st.guide_arcsec[1] * kArcsec);
+  EXPECT_LT(((st.ref - track_q()) - want).cwiseAbs().maxCoeff() / kArcsec, 0.05)
+      << (st.ref - track_q()).transpose() / kArcsec << " vs " << want.transpose() / kArcsec;
+  // East at the full rate: RA moves by 15.041"/s, the sky by cos dec of it.
+  acks = rig.command("guide", {{"direction", "east"}, {"duration_ms", 1000}, {"rate", 1.0}});
+  rig.run(1.5);
+  st = rig.sup.status();
+  f = astro::sky_offset_frame(st.ref[0], st.ref[1], lat);
+  EXPECT_NEAR(st.guide_arcsec[0], 15.041067 * std::cos(f.dec_rad), 0.01);
+  EXPECT_EQ(rig.acks_of(acks[0].command_id).back(), AckState::complete);
+
+  // A jog at 64x stops at max_offset_arcsec (3600") with COMPLETE; a release ends one under way.
+  acks = rig.command("jog", {{"direction", "south"}, {"duration_ms", 10000}, {"rate", 64}});
+  rig.run(5.0);
+  EXPECT_EQ(rig.acks_of(acks[0].command_id).back(), AckState::complete);
+  EXPECT_NEAR(rig.sup.status().guide_arcsec[1], -3600.0, 1e-9);
+  acks = rig.command("jog", {{"direction", "north"}, {"duration_ms", 10000}, {"rate", 1}});
+  rig.run(0.5);
+  const auto release = rig.command("jog", {{"direction", "north"}, {"duration_ms", 0}});
+  EXPECT_EQ(rig.acks_of(acks[0].command_id).back(), AckState::complete);
+  rig.run(0.01);
+  EXPECT_EQ(rig.acks_of(release[0].command_id).back(), AckState::complete);
+  const double released_at = rig.sup.status().guide_arcsec[1];
+  rig.run(0.5);
+  EXPECT_EQ(rig.sup.status().guide_arcsec[1], released_at);
+  // A stop fails the pulse under way; a new track starts without the guiding.
+  acks = rig.command("guide", {{"direction", "west"}, {"duration_ms", 5000}});
+  rig.command("stop");
+  EXPECT_EQ(rig.acks_of(acks[0].command_id).back(), AckState::failed);
+  rig.run(3.0);
+  rig.new_track();
+  rig.feed_track(31.2, 40.6, 0.004, 0.002, 0, 20);
+  rig.run(0.01);
+  EXPECT_TRUE(rig.sup.status().guide_arcsec.isZero());
 }
