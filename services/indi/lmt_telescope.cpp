@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "client/format.hpp"
+#include "mirror/spin_control.hpp"
 #include "dds/dds.hpp"
 #include "dds/security.hpp"
 #include "service/notify.hpp"
@@ -37,6 +38,14 @@ constexpr int kNumLaws = 6;  // control::controller_names(), in order
 const char* const kLaws[kNumLaws] = {"tida-pbc", "idc", "nbc-stsm", "tida-pbc-i", "idc-i", "nbc-stsm-d"};
 const char* const kLawElements[kNumLaws] = {"TIDA_PBC", "IDC", "NBC_STSM", "TIDA_PBC_I", "IDC_I", "NBC_STSM_D"};
 const char* const kLmtTab = "LMT";
+/// TELESCOPE_SLEW_RATE's four rates as multiples of the sidereal rate (`jog`'s rate, at most 64).
+constexpr double kJogRates[4] = {1, 8, 32, 64};
+/// A manual motion ends when released, or after this long (the jog's bound).
+constexpr double kJogTimeoutMs = 10000;
+/// A client's GEOGRAPHIC_COORD within this of the stack's site is its site (KStars's city list
+/// gives arcminutes: 0.0167 deg; 0.02 deg is 2.2 km of latitude), in latitude, longitude and height.
+constexpr double kSiteToleranceDeg = 0.02;
+constexpr double kSiteToleranceM = 500;
 const char* const kMirrorTab = "Mirror";
 
 std::string env_or(const char* name, const char* fallback) {
@@ -59,9 +68,10 @@ LmtTelescope::LmtTelescope() {
   setVersion(1, 0);
   setTelescopeConnection(CONNECTION_NONE);
   // SYNC: an index correction of the stack's pointing model (pointing-sync; see README).
+  // Four slew rates (Guide, Centering, Find, Max: kJogRates times sidereal) for manual motion.
   SetTelescopeCapability(TELESCOPE_CAN_GOTO | TELESCOPE_CAN_SYNC | TELESCOPE_CAN_ABORT | TELESCOPE_CAN_PARK |
                              TELESCOPE_HAS_TIME | TELESCOPE_HAS_LOCATION | TELESCOPE_CAN_CONTROL_TRACK,
-                         0);
+                         4);
   // stdout carries indiserver's XML: logs go to stderr (spdlog, Cyclone).
   try {
     setup_logging("indi_lmt_telescope", env_or("LMT_LOG_LEVEL", "info"));
@@ -89,6 +99,25 @@ bool LmtTelescope::initProperties() {
   } catch (const std::exception& e) {
     config_error_ = std::string("cannot read the stack's configuration in ") + cfg.string() + ": " + e.what() +
                     " (set LMT_CONFIG to the directory the daemons use)";
+    spdlog::error("{}", config_error_);
+  }
+  // Guiding: TELESCOPE_TIMED_GUIDE_NS/WE (INDI::GuiderInterface) and GUIDE_RATE, as indilib's
+  // telescope_simulator has them (0 to 1 times sidereal, 0.5 by default).
+  initGuiderProperties(getDeviceName(), MOTION_TAB);
+  IUFillNumber(&GuideRateN[0], "GUIDE_RATE_WE", "W/E Rate", "%g", 0, 1, 0.1, 0.5);
+  IUFillNumber(&GuideRateN[1], "GUIDE_RATE_NS", "N/S Rate", "%g", 0, 1, 0.1, 0.5);
+  IUFillNumberVector(&GuideRateNP, GuideRateN, 2, getDeviceName(), "GUIDE_RATE", "Guiding Rate", MOTION_TAB, IP_RW, 0,
+                     IPS_IDLE);
+  setDriverInterface(getDriverInterface() | GUIDER_INTERFACE);
+  // TELESCOPE_INFO: the liquid mirror's aperture and focal length (mirror.json); the focal length
+  // follows MirrorStatus once the mirror spins. There is no separate guide scope.
+  try {
+    const mirror::MirrorParams m = mirror::MirrorConfig::load(cfg / "mirror.json").params;
+    ScopeParametersN[0].value = ScopeParametersN[2].value = m.diameter_m * 1000;
+    ScopeParametersN[1].value = ScopeParametersN[3].value = m.focal_length_m * 1000;
+  } catch (const std::exception& e) {
+    if (config_error_.empty())
+      config_error_ = std::string("cannot read the stack's mirror.json in ") + cfg.string() + ": " + e.what();
     spdlog::error("{}", config_error_);
   }
   // The site and the time come from the stack, never from a snooped GPS.
@@ -181,11 +210,17 @@ bool LmtTelescope::updateProperties() {
     for (auto* p : switches) defineProperty(p);
     for (auto* p : texts) defineProperty(p);
     defineProperty(&MirrorReadyLP);
+    defineProperty(&GuideNSNP);
+    defineProperty(&GuideWENP);
+    defineProperty(&GuideRateNP);
   } else {
     for (auto* p : numbers) deleteProperty(p->name);
     for (auto* p : switches) deleteProperty(p->name);
     for (auto* p : texts) deleteProperty(p->name);
     deleteProperty(MirrorReadyLP.name);
+    deleteProperty(GuideNSNP.name);
+    deleteProperty(GuideWENP.name);
+    deleteProperty(GuideRateNP.name);
     last_sent_.clear();
   }
   return true;
@@ -332,6 +367,42 @@ void LmtTelescope::sync(const astro::RaDec& jnow) {
             jnow.dec_rad / kDeg, icrs.ra_rad / kDeg, icrs.dec_rad / kDeg);
 }
 
+// Guiding and manual motion: corrections on the sky while the stack tracks (`guide`, `jog`: the
+// supervisor turns RA/Dec into az/alt at the mount's place). A guide pulse is Busy until its
+// COMPLETE (GuideComplete), a jog lasts until released or kJogTimeoutMs.
+IPState LmtTelescope::pulse(Purpose purpose, const char* direction, double ms, double rate, const char* property) {
+  const bool jog = purpose == Purpose::JogNS || purpose == Purpose::JogWE || purpose == Purpose::JogStop;
+  if (!send(purpose, [&] { return client::build::guide(jog ? "jog" : "guide", direction, ms, rate); }, property))
+    return IPS_ALERT;
+  spdlog::info("{} {} {} ms at {} x sidereal", jog ? "jog" : "guide", direction, ms, rate);
+  return IPS_BUSY;
+}
+
+IPState LmtTelescope::GuideNorth(uint32_t ms) {
+  return pulse(Purpose::GuideNS, "north", ms, GuideRateN[1].value, "TELESCOPE_TIMED_GUIDE_NS");
+}
+IPState LmtTelescope::GuideSouth(uint32_t ms) {
+  return pulse(Purpose::GuideNS, "south", ms, GuideRateN[1].value, "TELESCOPE_TIMED_GUIDE_NS");
+}
+IPState LmtTelescope::GuideEast(uint32_t ms) {
+  return pulse(Purpose::GuideWE, "east", ms, GuideRateN[0].value, "TELESCOPE_TIMED_GUIDE_WE");
+}
+IPState LmtTelescope::GuideWest(uint32_t ms) {
+  return pulse(Purpose::GuideWE, "west", ms, GuideRateN[0].value, "TELESCOPE_TIMED_GUIDE_WE");
+}
+
+bool LmtTelescope::MoveNS(INDI_DIR_NS dir, TelescopeMotionCommand command) {
+  const int i = std::max(0, IUFindOnSwitchIndex(&SlewRateSP));
+  return pulse(command == MOTION_START ? Purpose::JogNS : Purpose::JogStop, dir == DIRECTION_NORTH ? "north" : "south", command == MOTION_START ? kJogTimeoutMs : 0,
+               kJogRates[std::min(i, 3)], "TELESCOPE_MOTION_NS") == IPS_BUSY;
+}
+
+bool LmtTelescope::MoveWE(INDI_DIR_WE dir, TelescopeMotionCommand command) {
+  const int i = std::max(0, IUFindOnSwitchIndex(&SlewRateSP));
+  return pulse(command == MOTION_START ? Purpose::JogWE : Purpose::JogStop, dir == DIRECTION_WEST ? "west" : "east", command == MOTION_START ? kJogTimeoutMs : 0,
+               kJogRates[std::min(i, 3)], "TELESCOPE_MOTION_WE") == IPS_BUSY;
+}
+
 bool LmtTelescope::Abort() {
   supersede_motion();
   goto_.reset();
@@ -450,25 +521,61 @@ bool LmtTelescope::ISNewNumber(const char* dev, const char* name, double values[
     return true;
   }
   if (prop == LocationNP.name) {
-    // The site is the mount's (the stack's site.json). A client that sends the same site (KStars
-    // does on connect) is answered Ok; another one is refused.
+    // The site is the mount's (the stack's site.json). A client that sends it (KStars does on
+    // connect, from its city list, to about an arcminute) is answered Ok within kSiteTolerance;
+    // another one is refused. Either way the message says which site the stack uses.
     double want[3] = {LocationN[0].value, LocationN[1].value, LocationN[2].value};
     for (int i = 0; i < n; ++i)
       if (INumber* e = IUFindNumber(&LocationNP, names[i])) want[e - LocationN] = values[i];
-    const bool same = std::abs(want[0] - LocationN[0].value) < 1e-6 &&
-                      std::abs(std::remainder(want[1] - LocationN[1].value, 360.0)) < 1e-6 &&
-                      std::abs(want[2] - LocationN[2].value) < 1.0;
+    const double dlat = std::abs(want[0] - LocationN[0].value);
+    const double dlon = std::abs(std::remainder(want[1] - LocationN[1].value, 360.0));
+    const double dh = std::abs(want[2] - LocationN[2].value);
+    const bool same = dlat <= kSiteToleranceDeg && dlon <= kSiteToleranceDeg && dh <= kSiteToleranceM;
     if (same) {
       LocationNP.s = IPS_OK;
-      IDSetNumber(&LocationNP, nullptr);
+      IDSetNumber(&LocationNP,
+                  "The client's site is within %.2f deg and %.0f m of the stack's (%s: lat %.6f, long %.6f E, elev "
+                  "%.0f m, site.json), which the stack uses.",
+                  kSiteToleranceDeg, kSiteToleranceM, site_.name.c_str(), LocationN[0].value, LocationN[1].value,
+                  LocationN[2].value);
       return true;
     }
     LOGF_ERROR("GEOGRAPHIC_COORD is the mount's site (%s: lat %.6f, long %.6f E, elev %.0f m, from the stack's "
-               "site.json); a client cannot move it; nothing changed.",
-               site_.name.c_str(), LocationN[0].value, LocationN[1].value, LocationN[2].value);
+               "site.json), which the stack uses; the client's is %.4f deg, %.4f deg and %.0f m away, beyond the "
+               "%.2f deg / %.0f m a client's site may differ by; a client cannot move it; nothing changed.",
+               site_.name.c_str(), LocationN[0].value, LocationN[1].value, LocationN[2].value, dlat, dlon, dh,
+               kSiteToleranceDeg, kSiteToleranceM);
     LocationNP.s = IPS_ALERT;
     IDSetNumber(&LocationNP, nullptr);
     return false;
+  }
+  if (prop == GuideRateNP.name) {
+    if (auto bad = bad_values(GuideRateNP, values, names, n)) {
+      refuse(GuideRateNP, *bad);
+      return false;
+    }
+    IUUpdateNumber(&GuideRateNP, values, names, n);
+    GuideRateNP.s = IPS_OK;
+    IDSetNumber(&GuideRateNP, nullptr);
+    return true;
+  }
+  if (prop == GuideNSNP.name || prop == GuideWENP.name) {
+    processGuiderProperties(name, values, names, n);
+    return true;
+  }
+  if (prop == ScopeParametersNP.name) {
+    // The LMT's optics are the stack's (mirror.json, the mirror's focal length): the same values
+    // are answered Ok, others refused.
+    for (int i = 0; i < n; ++i)
+      if (INumber* e = IUFindNumber(&ScopeParametersNP, names[i]); e && std::abs(values[i] - e->value) > 0.5) {
+        refuse(ScopeParametersNP, std::string("TELESCOPE_INFO.") + e->name + " is the LMT's own (" +
+                                      format_number(e->value) + " mm: the liquid mirror, mirror.json and its spin); a "
+                                      "client cannot change it");
+        return false;
+      }
+    ScopeParametersNP.s = IPS_OK;
+    IDSetNumber(&ScopeParametersNP, nullptr);
+    return true;
   }
   if (prop == ParkPositionNP.name) {
     refuse(ParkPositionNP, "TELESCOPE_PARK_POSITION is the stack's (telescope.json limits.park), not a client's");
@@ -722,7 +829,10 @@ void LmtTelescope::handle_ack(const bus::CommandAck& a) {
   pending_.erase(it);
   const bool ok = st == bus::kAckComplete;
   const std::string reason = a.reason.empty() ? "no reason given" : a.reason;
-  if (!ok && p.superseded) {
+  // A guide pulse or a jog replaced by the next one on its axis is how guiding goes, not an error.
+  const bool pulse = p.purpose == Purpose::GuideNS || p.purpose == Purpose::GuideWE || p.purpose == Purpose::JogNS ||
+                     p.purpose == Purpose::JogWE;
+  if (!ok && (p.superseded || (pulse && st == bus::kAckSuperseded))) {
     spdlog::info("{} ended {} after a newer command: {}", p.name, client::ack_name(st), reason);
     if (p.purpose == Purpose::Horizontal) HorizontalNP.s = IPS_IDLE;
     return;
@@ -748,6 +858,32 @@ void LmtTelescope::handle_ack(const bus::CommandAck& a) {
       break;
     case Purpose::StopAtTarget:
       break;
+    case Purpose::JogStop:
+      break;
+    case Purpose::GuideNS:
+    case Purpose::GuideWE: {
+      const INDI_EQ_AXIS axis = p.purpose == Purpose::GuideNS ? AXIS_DE : AXIS_RA;
+      if (ok) {
+        GuideComplete(axis);
+      } else {
+        INumberVectorProperty& g = p.purpose == Purpose::GuideNS ? GuideNSNP : GuideWENP;
+        g.np[0].value = g.np[1].value = 0;
+        g.s = IPS_ALERT;
+        IDSetNumber(&g, nullptr);
+      }
+      break;
+    }
+    case Purpose::JogNS:
+    case Purpose::JogWE: {
+      // Its end (released, the timeout, the offset bound) or its refusal: the switch off.
+      ISwitchVectorProperty& m = p.purpose == Purpose::JogNS ? MovementNSSP : MovementWESP;
+      if (!ok || a.reason.rfind("ended by", 0) != 0) {
+        IUResetSwitch(&m);
+        m.s = ok ? IPS_IDLE : IPS_ALERT;
+        IDSetSwitch(&m, nullptr);
+      }
+      break;
+    }
     case Purpose::Sync:
       EqNP.s = done;
       if (ok) LOG_INFO("Synced: the pointing model's index terms now put the mount where the client said.");
@@ -985,6 +1121,11 @@ void LmtTelescope::update_readouts() {
     publish(MirrorReadyLP);
     if (MirrorTargetNP.s != IPS_BUSY && m.focal_target > 0) MirrorTargetN[0].value = m.focal_target;
     publish(MirrorTargetNP);
+    // TELESCOPE_INFO's focal length is the spinning mirror's (eq. 82), once it is known.
+    if (m.focal_length > 0 && std::abs(ScopeParametersN[1].value - m.focal_length * 1000) > 1) {
+      ScopeParametersN[1].value = ScopeParametersN[3].value = m.focal_length * 1000;
+      IDSetNumber(&ScopeParametersNP, nullptr);
+    }
     publish(MirrorStopSP);
   }
 

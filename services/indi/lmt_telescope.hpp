@@ -3,6 +3,7 @@
 // of the stack like lmtctl: OperatorCommands built by common/client, acks and status through
 // StackLink, read only in ReadScopeStatus() (the poll). How INDI's properties map onto the
 // stack's commands and states: services/indi/README.md.
+#include <indiguiderinterface.h>
 #include <inditelescope.h>
 
 #include <map>
@@ -18,7 +19,7 @@
 
 namespace lmt::indi {
 
-class LmtTelescope : public INDI::Telescope {
+class LmtTelescope : public INDI::Telescope, public INDI::GuiderInterface {
  public:
   LmtTelescope();
 
@@ -37,11 +38,19 @@ class LmtTelescope : public INDI::Telescope {
   bool Abort() override;
   bool updateLocation(double latitude, double longitude, double elevation) override;
   bool updateTime(ln_date* utc, double utc_offset) override;
+  // Manual motion (TELESCOPE_MOTION_NS/WE at TELESCOPE_SLEW_RATE): `jog`.
+  bool MoveNS(INDI_DIR_NS dir, TelescopeMotionCommand command) override;
+  bool MoveWE(INDI_DIR_WE dir, TelescopeMotionCommand command) override;
+  // Guiding (TELESCOPE_TIMED_GUIDE_NS/WE at GUIDE_RATE): `guide`.
+  IPState GuideNorth(uint32_t ms) override;
+  IPState GuideSouth(uint32_t ms) override;
+  IPState GuideEast(uint32_t ms) override;
+  IPState GuideWest(uint32_t ms) override;
 
  private:
   /// What a command sent was for: how its acks change the properties.
   enum class Purpose { Goto, Horizontal, StopAtTarget, Abort, Park, Unpark, TrackOff, Law, Estop, Reset, Offset,
-                       MirrorFocus, MirrorStop, Sync };
+                       MirrorFocus, MirrorStop, Sync, GuideNS, GuideWE, JogNS, JogWE, JogStop };
   struct Pending {
     Purpose purpose;
     std::string name;  ///< the OperatorCommand's name
@@ -64,6 +73,8 @@ class LmtTelescope : public INDI::Telescope {
   void update_readouts();
   void start_track(const astro::RaDec& jnow, bool keep_tracking);
   void sync(const astro::RaDec& jnow);
+  /// A guide pulse (`guide`) or a jog (`jog`; 0 ms: its release) on the sky.
+  IPState pulse(Purpose purpose, const char* direction, double ms, double rate, const char* property);
   void supersede_motion();
 
   // Properties.
@@ -95,6 +106,8 @@ class LmtTelescope : public INDI::Telescope {
 
   ITextVectorProperty BusTP;
   IText BusT[2]{};
+  INumber GuideRateN[2];
+  INumberVectorProperty GuideRateNP;  ///< GUIDE_RATE: WE, NS in multiples of the sidereal rate
   INumberVectorProperty HorizontalNP;
   INumber HorizontalN[2];
   ISwitchVectorProperty LawSP;

@@ -109,6 +109,11 @@ void operator_command(const std::string& text) {
       break;
     }
     case 2: {
+      for (const char* name : {"guide", "jog"}) try {
+          const auto g = service::parse_guide(args, name);
+          if (!(g.rate > 0 && g.rate <= 64 && g.duration_s >= 0 && g.duration_s <= 10)) finding(name, "a rate or duration out");
+        } catch (const ConfigError&) {
+        }
       const auto o = service::parse_offset(args, limits);
       if (!(std::abs(o.daz_arcsec) <= limits.max_offset_arcsec && std::abs(o.dalt_arcsec) <= limits.max_offset_arcsec))
         finding("offset", "an accepted offset beyond max_offset_arcsec");

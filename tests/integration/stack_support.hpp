@@ -64,6 +64,7 @@ class Observer {
     std::string pointing_model;       ///< the model the axis controller slews with
     std::int64_t pointing_model_id = 0;
     std::uint64_t track_id = 0;
+    Eigen::Vector2d guide_arcsec = Eigen::Vector2d::Zero();  ///< east, north on the sky
   };
   /// The extremes of the plant's states seen since the last call (rad, rad/s).
   struct Extremes {
@@ -185,6 +186,7 @@ class Observer {
         last_.pointing_model = s.pointing_model;
         last_.pointing_model_id = s.pointing_model_id;
         last_.track_id = s.track_id;
+        last_.guide_arcsec = {s.guide_arcsec[0], s.guide_arcsec[1]};
         max_err_ = std::max({max_err_, std::abs(s.err_arcsec[0]), std::abs(s.err_arcsec[1])});
       });
       events_reader_.take_each([this](const lmt_Event& e) {

@@ -516,6 +516,16 @@ TEST_F(Indi, AGotoBelowTheHorizonIsAlertWithTheStacksReasonAndNothingMoves) {
   EXPECT_TRUE(eval_wait("\"LMT.TIME_UTC._STATE\"==1", 5)) << "the stack's own time is accepted";
   const auto site = getprop("LMT.GEOGRAPHIC_COORD.*");
   EXPECT_NEAR(number(site, "LMT.GEOGRAPHIC_COORD.LAT"), env().site.latitude_deg, 1e-6);
+  // KStars's own site for the place (its city list: to about an arcminute) is within the tolerance:
+  // Ok, and the message says which site the stack uses.
+  char near_site[200];
+  std::snprintf(near_site, sizeof near_site, "LMT.GEOGRAPHIC_COORD.LAT;LONG;ELEV=%.6f;%.6f;%.1f",
+                env().site.latitude_deg + 0.0150, std::fmod(env().site.longitude_deg + 360.0, 360.0) - 0.0120,
+                env().site.height_m + 120);
+  setprop("-n", near_site);
+  EXPECT_TRUE(eval_wait("\"LMT.GEOGRAPHIC_COORD._STATE\"==1", 5)) << state_of("GEOGRAPHIC_COORD");
+  EXPECT_TRUE(sniff().wait_message("which the stack uses", mark, 5)) << sniff().messages(mark);
+  EXPECT_NEAR(number(getprop("LMT.GEOGRAPHIC_COORD.*"), "LMT.GEOGRAPHIC_COORD.LAT"), env().site.latitude_deg, 1e-6);
 
   std::this_thread::sleep_for(std::chrono::milliseconds(1000));
   const auto after = obs().last();
@@ -523,6 +533,82 @@ TEST_F(Indi, AGotoBelowTheHorizonIsAlertWithTheStacksReasonAndNothingMoves) {
   std::printf("moved %.4f arcsec; mode %s -> %s\n", moved, before.mode.c_str(), after.mode.c_str());
   EXPECT_LT(moved, 1.0);
   EXPECT_EQ(after.mode, before.mode);
+}
+
+// Guiding as PHD2 and Ekos do it (INDI::GuiderInterface), and manual motion, while tracking a star:
+// a TIMED_GUIDE pulse of N ms at GUIDE_RATE r moves EQUATORIAL_EOD_COORD by r x 15.041"/s x N/1000
+// (of RA for W/E: on the sky times cos dec), in INDI's directions (north Dec+, east RA+), to 0.1"
+// once settled; the property is Busy, then Idle at the stack's COMPLETE (GuideComplete). TELESCOPE_MOTION_NS at the Guide slew rate (1x)
+// moves north while pressed and stops when released. TELESCOPE_INFO is the mirror's (mirror.json).
+TEST_F(Indi, GuidePulsesMoveTheSkyPositionByRateTimesDurationAndManualMotionStopsWhenReleased) {
+  const auto info = getprop("LMT.TELESCOPE_INFO.*");
+  EXPECT_EQ(number(info, "LMT.TELESCOPE_INFO.TELESCOPE_APERTURE"), 500.0);
+  EXPECT_EQ(number(info, "LMT.TELESCOPE_INFO.TELESCOPE_FOCAL_LENGTH"), 1000.0);
+  const std::string name = star_up_now(35, 70);
+  ASSERT_FALSE(name.empty());
+  const astro::Star& star = env().catalogue.find(name);
+  setprop("-s", "LMT.ON_COORD_SET.TRACK=On");
+  setprop("-n", eod_spec(astro::jnow_from_icrs(star, Clock::wall_now())));
+  ASSERT_TRUE(eval_wait("\"LMT.EQUATORIAL_EOD_COORD._STATE\"==1", 60)) << state_of("EQUATORIAL_EOD_COORD");
+  ASSERT_TRUE(obs().wait([](const Observer::Last& x) { return x.mode == "TRACKING" && x.on_target; }, 10));
+  // The reported place, settled: the mean of three reads 0.25 s apart (the driver polls at 5 Hz).
+  // Both elements named, so that indi_getprop returns once it has them (a wildcard waits for -t).
+  const auto settled = [&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    double ra = 0, dec = 0;
+    for (int i = 0; i < 3; ++i) {
+      const auto r = sh("timeout 10 indi_getprop" + port_flag() +
+                            " -t 3 'LMT.EQUATORIAL_EOD_COORD.RA' 'LMT.EQUATORIAL_EOD_COORD.DEC'",
+                        g->st->dir());
+      std::map<std::string, std::string> e;
+      std::istringstream in(r.out);
+      for (std::string line; std::getline(in, line);)
+        if (const auto eq = line.find('='); eq != std::string::npos) e[line.substr(0, eq)] = line.substr(eq + 1);
+      ra += number(e, "LMT.EQUATORIAL_EOD_COORD.RA") * 15 * 3600 / 3;  // arcsec of RA
+      dec += number(e, "LMT.EQUATORIAL_EOD_COORD.DEC") * 3600 / 3;
+      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    }
+    return Eigen::Vector2d(ra, dec);
+  };
+  setprop("-n", "LMT.GUIDE_RATE.GUIDE_RATE_WE;GUIDE_RATE_NS=0.5;0.5");
+  const Eigen::Vector2d p0 = settled();
+  const std::size_t mark = sniff().mark();
+  setprop("-n", "LMT.TELESCOPE_TIMED_GUIDE_NS.TIMED_GUIDE_N;TIMED_GUIDE_S=2000;0");
+  ASSERT_TRUE(sniff().wait_message("IN_PROGRESS by lmt-axis-controller", mark, 10)) << sniff().messages(mark);
+  ASSERT_TRUE(eval_wait("\"LMT.TELESCOPE_TIMED_GUIDE_NS._STATE\"==0", 15)) << state_of("TELESCOPE_TIMED_GUIDE_NS")
+                                                                            << sniff().messages(mark);
+  const auto seq = sniff().states_ending("TELESCOPE_TIMED_GUIDE_NS", mark, "Idle");
+  EXPECT_NE(std::find(seq.begin(), seq.end(), "Busy"), seq.end());
+  const Eigen::Vector2d p1 = settled();
+  const std::size_t mark_we = sniff().mark();
+  setprop("-n", "LMT.TELESCOPE_TIMED_GUIDE_WE.TIMED_GUIDE_W;TIMED_GUIDE_E=0;1000");
+  ASSERT_TRUE(sniff().wait_message("IN_PROGRESS by lmt-axis-controller", mark_we, 10)) << sniff().messages(mark_we);
+  ASSERT_TRUE(eval_wait("\"LMT.TELESCOPE_TIMED_GUIDE_WE._STATE\"==0", 15)) << state_of("TELESCOPE_TIMED_GUIDE_WE");
+  const Eigen::Vector2d p2 = settled();
+  const double want_n = 0.5 * 15.041067 * 2.0, want_e = 0.5 * 15.041067 * 1.0;  // arcsec of Dec, of RA
+  const double ra_drift = std::remainder(p1[0] - p0[0], 360.0 * 3600);
+  std::printf("guide north 2000 ms at 0.5: Dec +%.3f\" (want %.3f), RA %+.3f\"; east 1000 ms at 0.5: RA %+.3f\" "
+              "(want %.3f), Dec %+.3f\"\n",
+              p1[1] - p0[1], want_n, ra_drift, std::remainder(p2[0] - p1[0], 360.0 * 3600), want_e, p2[1] - p1[1]);
+  EXPECT_NEAR(p1[1] - p0[1], want_n, 0.1);
+  EXPECT_NEAR(ra_drift * std::cos(star.dec_rad), 0.0, 0.1);
+  EXPECT_NEAR(std::remainder(p2[0] - p1[0], 360.0 * 3600) * std::cos(star.dec_rad), want_e * std::cos(star.dec_rad), 0.1);
+  EXPECT_NEAR(p2[1] - p1[1], 0.0, 0.1);
+  EXPECT_NEAR(obs().last().guide_arcsec[1], want_n, 0.01);
+
+  // Manual motion north at the Guide rate (1x): moves while pressed, stops when released.
+  setprop("-s", "LMT.TELESCOPE_SLEW_RATE.1x=On");
+  setprop("-s", "LMT.TELESCOPE_MOTION_NS.MOTION_NORTH=On");
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  setprop("-s", "LMT.TELESCOPE_MOTION_NS.MOTION_NORTH=Off");
+  ASSERT_TRUE(eval_wait("\"LMT.TELESCOPE_MOTION_NS._STATE\"==0", 10)) << state_of("TELESCOPE_MOTION_NS");
+  const Eigen::Vector2d p3 = settled();
+  const Eigen::Vector2d p4 = settled();
+  std::printf("jog north at 1x for ~1.5 s: Dec +%.2f\"; after the release %+.3f\" in the next 2.25 s\n", p3[1] - p2[1],
+              p4[1] - p3[1]);
+  EXPECT_GT(p3[1] - p2[1], 5.0);
+  EXPECT_NEAR(p4[1] - p3[1], 0.0, 0.1);
+  EXPECT_EQ(obs().last().mode, "TRACKING");
 }
 
 TEST_F(Indi, TheLawSwitchesAndAnEmergencyStopAlertsUntilReset) {

@@ -772,3 +772,29 @@ TEST(LmtctlPointing, LoadSendsTheModelsContentAndSyncTakesATargetAsTrackDoes) {
   fs::remove_all(dir);
 }
 }  // namespace
+
+namespace {
+// lmtctl guide / jog: DIRECTION MS [--rate R] as the owner reads them; a word that is not a number
+// of milliseconds is refused here, the direction and the ranges by the owner.
+TEST(LmtctlGuide, AGuidePulseAndAJogAreADirectionMillisecondsAndARate) {
+  Plan g = parse_invocation({"guide", "north", "2000", "--rate", "0.5"}).plan;
+  EXPECT_EQ(g.command, "guide");
+  EXPECT_EQ(g.args.dump(), R"({"direction":"north","duration_ms":2000.0,"rate":0.5})");
+  Plan j = parse_invocation({"jog", "west", "0"}).plan;
+  EXPECT_EQ(j.command, "jog");
+  EXPECT_EQ(j.args.dump(), R"({"direction":"west","duration_ms":0.0})");
+  EXPECT_EQ(owner_hint("guide"), "lmt-axis-controller");
+  for (const auto& [words, why] : std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"guide", "north"}, "'guide' needs a direction and milliseconds"},
+           {{"guide", "north", "2s"}, "guide: '2s' is not a number of milliseconds"},
+           {{"jog", "up", "100", "--rate", "x"}, "--rate: 'x' is not a number"},
+           {{"guide", "north", "100", "--star", "Vega"}, "--star is not a flag of 'guide'"}}) {
+    try {
+      parse_invocation(words);
+      ADD_FAILURE() << why;
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+  }
+}
+}  // namespace
