@@ -86,7 +86,7 @@ if(NOT LMT_SANITIZE)
   add_executable(test_stack integration/test_stack.cpp)
   target_link_libraries(test_stack PRIVATE lmt_simulation lmt_service lmt_weather GTest::gtest_main)
   target_compile_definitions(test_stack PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-  add_dependencies(test_stack lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmtctl lmt-weather lmt-telemetry)
+  add_dependencies(test_stack lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmtctl lmt-weather lmt-telemetry lmt-report)
   gtest_discover_tests(test_stack PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 
   # DDS Security (issue 14, domains 20-39): the secured stack, refusals, expiry, restarts; Event

@@ -3,6 +3,9 @@
 #include <lmt.h>
 
 #include <algorithm>
+#include <cctype>
+
+#include <fmt/format.h>
 #include <cmath>
 #include <map>
 #include <numbers>
@@ -384,19 +387,107 @@ void Record::read_tracks(const RecordOptions& o) {
   if (tracks_.empty())
     throw TelemetryError(path_.string() + ": no track of mount '" + mount_id_ +
                          "' with two or more TrackReference samples: there is no reference to measure against");
-  if (o.track_id) {
-    const auto it = std::find_if(tracks_.begin(), tracks_.end(), [&](const auto& t) { return t.id == *o.track_id; });
-    if (it == tracks_.end()) {
-      std::vector<std::string> ids;
-      for (const auto& t : tracks_) ids.push_back(std::to_string(t.id));
-      throw ConfigError("--track: no track " + std::to_string(*o.track_id) + " in " + path_.string() +
-                        " (tracks: " + quoted_list(ids) + ")");
-    }
-    selected_ = static_cast<std::size_t>(it - tracks_.begin());
+  std::stable_sort(tracks_.begin(), tracks_.end(), [](const auto& a, const auto& b) { return a.t0_ns < b.t0_ns; });
+  const auto lower = [](std::string s) {
+    for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+  };
+  const auto end_of = [](const RecordedTrack& t) { return t.t0_ns + seconds_to_ns(t.reference.samples().back().t_s); };
+  std::optional<std::size_t> chosen;
+  std::string asked;
+  for (std::size_t i = 0; i < tracks_.size(); ++i) {
+    const RecordedTrack& t = tracks_[i];
+    const bool match = o.track_id   ? t.id == *o.track_id
+                       : o.track_target ? lower(t.target) == lower(*o.track_target)
+                       : o.track_utc    ? t.t0_ns <= *o.track_utc && *o.track_utc <= end_of(t)
+                                        : false;
+    if (match && (!chosen || t.reference.samples().size() >= tracks_[*chosen].reference.samples().size())) chosen = i;
+  }
+  if (o.track_id) asked = "no track " + std::to_string(*o.track_id);
+  if (o.track_target) asked = "no track of '" + *o.track_target + "'";
+  if (o.track_utc) asked = "no track under way at " + format_utc_iso8601(*o.track_utc, 3);
+  if (!asked.empty()) {
+    if (!chosen)
+      throw ConfigError("--track: " + asked + " in " + path_.string() + "; its tracks (--track ID, TARGET or a UTC "
+                        "instant):\n" + describe_tracks());
+    selected_ = *chosen;
   } else {
     for (std::size_t i = 1; i < tracks_.size(); ++i)
       if (tracks_[i].reference.samples().size() >= tracks_[selected_].reference.samples().size()) selected_ = i;
   }
+}
+
+std::string Record::describe_tracks() const {
+  std::string s;
+  for (const auto& t : tracks_)
+    s += fmt::format("  id {} '{}' from {} for {:.1f} s{}\n", t.id, t.target, format_utc_iso8601(t.t0_ns, 1),
+                     t.reference.samples().back().t_s, t.ended ? "" : " (its end not in the record)");
+  return s;
+}
+
+Json TrackSummary::to_json() const {
+  Json j{{"id", id},
+         {"target", target},
+         {"start_utc", format_utc_iso8601(t0_ns, 3)},
+         {"end_utc", format_utc_iso8601(end_ns, 3)},
+         {"duration_s", static_cast<double>(end_ns - t0_ns) * 1e-9},
+         {"samples", samples},
+         {"ended", ended},
+         {"acquire_s", acquire_s ? Json(*acquire_s) : Json(nullptr)},
+         {"statuses_after_acquisition", statuses}};
+  j["on_target_fraction"] = statuses > 0 ? Json(static_cast<double>(on_target) / static_cast<double>(statuses)) : Json(nullptr);
+  j["on_sky_rms_arcsec"] = statuses > 0 ? Json(on_sky_rms_arcsec) : Json(nullptr);
+  j["on_sky_max_arcsec"] = statuses > 0 ? Json(on_sky_max_arcsec) : Json(nullptr);
+  return j;
+}
+
+std::vector<TrackSummary> Record::track_summaries() const {
+  struct Row {
+    TimeNs t_ns;
+    int mode;
+    bool on_target;
+    std::uint64_t track_id;
+    double e_az, e_alt, alt;
+  };
+  std::vector<Row> rows;
+  Statement s = db_->prepare(
+      "SELECT t_ns, mode, on_target, track_id, err_arcsec_0, err_arcsec_1, q_1 FROM ControllerStatus WHERE mount_id = ? "
+      "ORDER BY t_ns");
+  bind_text(s, 1, mount_id_);
+  bool named = false;  // the rows name their track (the daemons'); a batch record's do not
+  while (s.step()) {
+    auto* p = s.get();
+    rows.push_back({integer(p, 0), static_cast<int>(integer(p, 1)), integer(p, 2) != 0,
+                    static_cast<std::uint64_t>(integer(p, 3)), real(p, 4), real(p, 5), real(p, 6)});
+    named = named || rows.back().track_id != 0;
+  }
+  std::vector<TrackSummary> out;
+  for (const auto& t : tracks_) {
+    TrackSummary m;
+    m.id = t.id;
+    m.target = t.target;
+    m.t0_ns = t.t0_ns;
+    m.end_ns = t.t0_ns + seconds_to_ns(t.reference.samples().back().t_s);
+    m.samples = t.reference.samples().size();
+    m.ended = t.ended;
+    double sum2 = 0;
+    for (const Row& r : rows) {
+      const bool on_it = named ? r.track_id == t.id : r.t_ns >= m.t0_ns && r.t_ns <= m.end_ns;
+      if (!on_it) continue;
+      if (!m.acquire_s) {
+        if (r.on_target && r.mode == lmt_MODE_TRACKING) m.acquire_s = static_cast<double>(r.t_ns - m.t0_ns) * 1e-9;
+        else continue;
+      }
+      ++m.statuses;
+      m.on_target += r.on_target ? 1 : 0;
+      const double e = std::hypot(r.e_az * std::cos(r.alt), r.e_alt);
+      sum2 += e * e;
+      m.on_sky_max_arcsec = std::max(m.on_sky_max_arcsec, e);
+    }
+    if (m.statuses > 0) m.on_sky_rms_arcsec = std::sqrt(sum2 / static_cast<double>(m.statuses));
+    out.push_back(std::move(m));
+  }
+  return out;
 }
 
 void Record::read_statuses() {

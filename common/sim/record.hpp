@@ -88,6 +88,26 @@ struct RecordOptions {
   std::optional<double> steady_from_s;    ///< replaces the scenario's metrics.steady_from_s
   std::optional<std::string> mount_id;    ///< default: the only mount in AxisState
   std::optional<std::uint64_t> track_id;  ///< default: the track with the most samples
+  /// Or the track of this target (case-insensitive; of several, the longest) ...
+  std::optional<std::string> track_target;
+  /// ... or the track under way at this instant (its start to its last sample).
+  std::optional<TimeNs> track_utc;
+};
+
+/// One track of the night as the mount followed it, from ControllerStatus: when it was on target
+/// first, how much of the time after that it stayed there, and the error on the sky.
+struct TrackSummary {
+  std::uint64_t id = 0;
+  std::string target;
+  TimeNs t0_ns = 0, end_ns = 0;  ///< its start and its last sample
+  std::size_t samples = 0;
+  bool ended = false;
+  /// Seconds from its start to the first ControllerStatus on target on it (none: never on target).
+  std::optional<double> acquire_s;
+  long statuses = 0;         ///< ControllerStatus rows on it after the acquisition
+  long on_target = 0;        ///< of those, on target
+  double on_sky_rms_arcsec = 0, on_sky_max_arcsec = 0;  ///< sqrt((e_az cos alt)^2 + e_alt^2) over those
+  Json to_json() const;
 };
 
 /// One track of TrackReference samples, as lmt-axis-controller appends them.
@@ -191,6 +211,11 @@ class Record {
   std::optional<bool> complete() const;
   const std::vector<RecordedTrack>& tracks() const { return tracks_; }
   const RecordedTrack& track() const { return tracks_[selected_]; }
+  /// Every track, "id N 'target' from UTC for S s", one per line: what --track may name.
+  std::string describe_tracks() const;
+  /// Every track of the record, in order of its start (ControllerStatus rows naming its
+  /// track_id; a batch record's, which name none, by time).
+  std::vector<TrackSummary> track_summaries() const;
   const std::vector<StatusRow>& statuses() const { return statuses_; }
   /// Law switches over the whole record.
   const std::vector<LawSwitch>& switches() const { return switches_; }

@@ -7,7 +7,9 @@
 //                 against the reference (Figs. 7-8), tracking errors (9-10), torques (11-12),
 //                 the disturbance window (13-14), the mirror's rate and focal error; law
 //                 switches are marked on every time plot;
-//   report.md     the figures and the metrics beside the paper's Table 2;
+//   report.md     the figures and the metrics beside the paper's Table 2, and every track of the
+//                 record (time to acquire, on-target fraction, on-sky error);
+//   tracks.json   that table of every track;
 //   data/         the decimated series the figures are drawn from, the gnuplot script and its log.
 // Long runs are decimated for plotting only (an envelope of at most --max-points points per
 // curve); the metrics see every step.
@@ -125,13 +127,31 @@ std::string num(double x) {
 }
 
 /// What every time plot marks: the law switches (dashed vertical lines, labelled with the new
-/// law) and the disturbance (a shaded band), inside [x0, x1].
+/// law), the Events (dotted lines labelled with their code: red an error, orange-brown a warning,
+/// grey information; at most kMaxEventMarks) and the disturbance (a shaded band), inside [x0, x1],
+/// each at its true instant on the track's time axis.
 struct Markers {
+  static constexpr std::size_t kMaxEventMarks = 30;
   std::vector<std::pair<double, std::string>> switches;  // t_s, new law
+  struct EventMark {
+    double t_s;
+    std::string code;
+    int severity;
+  };
+  std::vector<EventMark> events;
   std::optional<std::pair<double, double>> disturbance;
 
   std::string commands(double x0, double x1) const {
     std::ostringstream g;
+    std::size_t marked = 0;
+    for (const auto& e : events) {
+      if (e.t_s < x0 || e.t_s > x1 || ++marked > kMaxEventMarks) continue;
+      const char* colour = e.severity >= 2 ? "red" : e.severity == 1 ? "sienna" : "gray50";
+      g << "set arrow from " << num(e.t_s) << ", graph 0 to " << num(e.t_s) << ", graph 1 nohead dashtype 3 linecolor rgb '"
+        << colour << "' back\n";
+      g << "set label " << gp_quote(e.code) << " at " << num(e.t_s) << ", graph 0.04 rotate by 90 left offset character "
+        << "-0.3, 0 font ',7' textcolor rgb '" << colour << "' front\n";
+    }
     for (const auto& [t, law] : switches) {
       if (t < x0 || t > x1) continue;
       g << "set arrow from " << num(t) << ", graph 0 to " << num(t)
@@ -197,7 +217,10 @@ int main(int argc, char** argv) {
                     "metrics configuration (settling band, steady part, disturbance) from this "
                     "scenario instead of the record's _meta scenario"},
                    {"mount-id", "ID", "the mount to report (default: the only one in the record)"},
-                   {"track", "ID", "the TrackReference track_id to measure against (default: the longest track)"},
+                   {"track", "ID|TARGET|UTC",
+                    "the track the figures and metrics measure: its track_id, its target (of several, the longest) "
+                    "or an ISO-8601 UTC instant inside it (default: the longest track); every track is listed in "
+                    "tracks.json and report.md either way"},
                    {"steady-from", "S",
                     "the steady part starts at t >= max(settling time, S) s (default: the "
                     "scenario's metrics.steady_from_s, else 30)"},
@@ -220,7 +243,15 @@ int main(int argc, char** argv) {
       sim::Scenario::from_json(*options.scenario, options.scenario_context);  // its errors name the flag
     }
     if (const auto m = cli.str("mount-id")) options.mount_id = *m;
-    if (cli.has("track")) options.track_id = static_cast<std::uint64_t>(cli.integer("track", 0, INT64_MAX, 0));
+    if (const auto t = cli.str("track")) {
+      if (t->empty()) throw ConfigError("--track: empty; give a track id, a target or a UTC instant");
+      if (std::all_of(t->begin(), t->end(), [](char c) { return c >= '0' && c <= '9'; }))
+        options.track_id = static_cast<std::uint64_t>(cli.integer("track", 0, INT64_MAX, 0));
+      else if (t->size() >= 10 && (*t)[4] == '-' && (*t)[7] == '-')  // a date: an instant, or an error naming it
+        options.track_utc = parse_utc_iso8601(*t);
+      else
+        options.track_target = *t;
+    }
     max_points = cli.integer("max-points", 1000, 1'000'000, 20000);
     if (cli.has("steady-from")) options.steady_from_s = cli.number("steady-from", Range::non_negative(), 0.0);
     setup_logging("lmt-report", cli.str("log-level", "info"));
@@ -266,6 +297,8 @@ int main(int argc, char** argv) {
     const sim::Scenario& sc = r.scenario();
     Markers markers;
     for (const auto& sw : r.switches()) markers.switches.push_back({r.track_time(sw.t_ns), sw.to});
+    for (const auto& e : r.events())
+      if (e.t_ns > 0) markers.events.push_back({r.track_time(e.t_ns), e.code, e.severity});
     if (sc.metrics.disturbance_on_s)
       markers.disturbance = {{*sc.metrics.disturbance_on_s, *sc.metrics.disturbance_off_s}};
 
@@ -514,8 +547,13 @@ int main(int argc, char** argv) {
        << format_number(sc.metrics.settling_fraction * 100, 3) << " %, steady part t >= max(settling, "
        << format_number(sc.metrics.steady_from_s, 4) << " s) |\n";
     md << "| law | " << law << "; " << r.switches().size() << " switch(es)";
-    for (const auto& sw : r.switches())
-      md << "; " << sw.from << " → " << sw.to << " at t = " << format_number(r.track_time(sw.t_ns), 6) << " s";
+    for (const auto& sw : r.switches()) {
+      // At its UTC; on this track's time axis only when it falls inside the track.
+      const double ts = r.track_time(sw.t_ns);
+      md << "; " << sw.from << " → " << sw.to << " at " << utc(sw.t_ns)
+         << (ts >= 0 && ts <= track.reference.samples().back().t_s ? " (t = " + format_number(ts, 6) + " s)"
+                                                                     : std::string(" (outside this track)"));
+    }
     md << " |\n\n";
 
     md << "## Table 2\n\nComputed over every step by lmt-sim's metrics code (`metrics.json` is the entry of "
@@ -576,6 +614,33 @@ int main(int argc, char** argv) {
       md << "| depth of focus (± µm) | " << fmt_opt(m["depth_of_focus_um"]) << " |\n";
       md << "| largest \\|voltage\\| (V) | " << fmt_opt(m["max_abs_voltage_v"]) << " |\n\n";
     }
+    // Every track of the record, as the night went: when each was on target first, how much of the
+    // time after that it stayed there, and its error on the sky (ControllerStatus).
+    {
+      const auto summaries = r.track_summaries();
+      Json tracks = Json::array();
+      for (const auto& t : summaries) tracks.push_back(t.to_json());
+      std::ofstream f(out / "tracks.json");
+      f << Json{{"tracks", tracks}}.dump(2) << "\n";
+      f.close();
+      if (!f) throw std::runtime_error("error writing " + (out / "tracks.json").string());
+      md << "## Tracks\n\nEvery track of the record (tracks.json); the one measured above is marked. Time to "
+            "acquire: from the track's start to the first ControllerStatus on target on it; on target and the error "
+            "on the sky, sqrt((e_az cos alt)^2 + e_alt^2): over its statuses after that. `--track ID`, `--track "
+            "TARGET` or `--track UTC` measures another.\n\n| | id | target | start (UTC) | duration (s) | time to "
+            "acquire (s) | on target | on-sky RMS (\") | on-sky max (\") |\n|---|---|---|---|---|---|---|---|---|\n";
+      for (const auto& t : summaries) {
+        const bool frac = t.statuses > 0;
+        md << "| " << (t.id == track.id ? "**measured**" : "") << " | " << t.id << " | " << t.target << " | "
+           << utc(t.t0_ns) << " | " << format_number(static_cast<double>(t.end_ns - t.t0_ns) * 1e-9, 4) << " | "
+           << (t.acquire_s ? format_number(*t.acquire_s, 4) : std::string("never on target")) << " | "
+           << (frac ? fmt::format("{:.1f} %", 100.0 * static_cast<double>(t.on_target) / static_cast<double>(t.statuses))
+                    : std::string("-"))
+           << " | " << (frac ? format_number(t.on_sky_rms_arcsec, 3) : "-") << " | "
+           << (frac ? format_number(t.on_sky_max_arcsec, 3) : "-") << " |\n";
+      }
+      md << "\n";
+    }
     if (const auto events = r.events(); !events.empty()) {
       constexpr std::size_t kMaxEvents = 100;
       static const char* severities[] = {"info", "warning", "error"};
@@ -593,7 +658,9 @@ int main(int argc, char** argv) {
       }
       md << "\n";
     }
-    md << "## Figures\n\nLaw switches are dashed orange lines, the disturbance a shaded band. Long runs are "
+    md << "## Figures\n\nLaw switches are dashed orange lines, Events dotted lines with their code (red an error, "
+          "brown a warning, grey information), the disturbance a shaded band; the time axes are seconds from the "
+          "track's start, " << utc(track.t0_ns) << ". Long runs are "
           "decimated for plotting to an envelope (minimum and maximum of each bucket of steps), at most "
        << max_points << " points per curve; the metrics use every step. SVG versions beside each PNG.\n\n";
     for (const auto& f : figs)

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -44,6 +45,13 @@ struct CommandResult {
   int status = -1;
   std::string out, err;
 };
+
+/// Runs a shell command line in `dir` (its stdout and stderr through files there).
+inline CommandResult sh(const std::string& cmd, const fs::path& dir) {
+  const fs::path out = dir / "sh.out", err = dir / "sh.err";
+  const int rc = std::system((cmd + " > " + out.string() + " 2> " + err.string()).c_str());
+  return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, read_file(out), read_file(err)};
+}
 
 /// Forks and execs argv[0] (a path, or a name looked up in PATH) with its stdout and stderr
 /// appended to `log`; the child dies with the test (PR_SET_PDEATHSIG). `in_child` runs in the

@@ -28,13 +28,6 @@ const char* const kLockstepRate = "2000";
 constexpr double kArcsec = kRad / 3600;
 const Eigen::Vector2d kParkDeg{20.0, 60.0};
 
-/// Runs a shell command line; its stdout.
-CommandResult sh(const std::string& cmd, const fs::path& dir) {
-  const fs::path out = dir / "sh.out", err = dir / "sh.err";
-  const int rc = std::system((cmd + " > " + out.string() + " 2> " + err.string()).c_str());
-  return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, read_file(out), read_file(err)};
-}
-
 /// Everything an INDI client receives from the server, as text (a thread reads the socket).
 class Sniffer {
  public:

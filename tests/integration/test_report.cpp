@@ -251,8 +251,29 @@ TEST(Report, LawSwitchesOfARunAreFoundCountedAndMarked) {
   const Result r = run("lmt-report", "--db " + db.string() + " --out " + (dir / "rep").string());
   ASSERT_EQ(r.status, 0) << r.output;
   const std::string md = lmt::testing::read_file(dir / "rep" / "report.md");
-  EXPECT_NE(md.find("idc → nbc-stsm at t = 8 s"), std::string::npos) << md;
-  EXPECT_NE(md.find("nbc-stsm → tida-pbc at t = 14 s"), std::string::npos) << md;
+  // At their UTC, and on the track's axis inside it (the scenario starts 2023-03-02T04:00:00Z).
+  EXPECT_NE(md.find("idc → nbc-stsm at 2023-03-02T04:00:08.000Z (t = 8 s)"), std::string::npos) << md;
+  EXPECT_NE(md.find("nbc-stsm → tida-pbc at 2023-03-02T04:00:14.000Z (t = 14 s)"), std::string::npos) << md;
+  // Its one track in tracks.json and report.md's table: acquired from rest within the run's
+  // settling, on target most of the rest; --track by target or by an instant inside it.
+  const Json tracks = load_json_file(dir / "rep" / "tracks.json")["tracks"];
+  ASSERT_EQ(tracks.size(), 1u) << tracks.dump();
+  EXPECT_EQ(tracks[0]["target"], "Regulus");
+  EXPECT_EQ(tracks[0]["start_utc"], "2023-03-02T04:00:00.000Z");
+  ASSERT_TRUE(tracks[0]["acquire_s"].is_number()) << tracks.dump();
+  EXPECT_LT(tracks[0]["acquire_s"].get<double>(), 10.0);
+  EXPECT_GT(tracks[0]["on_target_fraction"].get<double>(), 0.5);
+  EXPECT_NE(md.find("## Tracks"), std::string::npos);
+  EXPECT_NE(md.find("| **measured** | 1677729600000000000 | Regulus | 2023-03-02T04:00:00.000Z |"), std::string::npos) << md;
+  for (const char* spec : {"regulus", "2023-03-02T04:00:05Z"}) {
+    const Result t = run("lmt-report", "--db " + db.string() + " --out " + (dir / "rep2").string() + " --track " + spec);
+    EXPECT_EQ(t.status, 0) << spec << ": " << t.output;
+  }
+  const Result vega = run("lmt-report", "--db " + db.string() + " --out " + (dir / "rep3").string() + " --track Vega");
+  EXPECT_EQ(vega.status, 2);
+  EXPECT_NE(vega.output.find("--track: no track of 'Vega'"), std::string::npos) << vega.output;
+  EXPECT_NE(vega.output.find("id 1677729600000000000 'Regulus' from 2023-03-02T04:00:00.0Z for 20.1 s"), std::string::npos)
+      << vega.output;
   // Every time plot marks both switches: a dashed line and the new law's name.
   const std::string gp = lmt::testing::read_file(dir / "rep" / "data" / "figures.gp");
   for (const char* f : kTimeFigures) {

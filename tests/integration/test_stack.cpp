@@ -749,7 +749,8 @@ TEST(Ephemeris, APointingModelInSiteJsonShiftsTheTrackReferenceByItsPrediction) 
 //   * a sync 60" north of the star: IA and IE change, the mount stays on the star (its axis
 //     angles the old model's forward map, < 1.5"), and the sky readout reads the synced place;
 //   * the record holds the three models in force (site.json's, the load, the sync) and the
-//     ControllerStatus rows naming the loaded one.
+//     ControllerStatus rows naming the loaded one; lmt-report lists its three tracks by target and
+//     UTC, each acquired and on target, the second with the offset's steps in its on-sky error.
 TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnIndexCorrection) {
   constexpr int kDomain = 190;
   const std::string name = star_up_now(35, 70);
@@ -863,6 +864,32 @@ TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnInd
   EXPECT_EQ(query_int(db, "SELECT COUNT(*) FROM PointingModelState WHERE name = 'night 1' AND source LIKE 'pointing-load %'"), 1);
   EXPECT_EQ(query_int(db, "SELECT COUNT(*) FROM PointingModelState WHERE name LIKE 'night 1 +sync %' AND source LIKE 'pointing-sync %'"), 1);
   EXPECT_GT(query_int(db, "SELECT COUNT(*) FROM ControllerStatus WHERE pointing_model = 'night 1'"), 0);
+
+  // The night report of that record: every track by target and UTC (the star's, restarted with
+  // the loaded model, then the synced place's), each acquired and on target, its on-sky error.
+  const CommandResult rep = sh(bin("lmt-report").string() + " --db " + db.string() + " --out " +
+                                   (st.dir() / "report").string(),
+                               st.dir());
+  ASSERT_EQ(rep.status, 0) << rep.out << rep.err;
+  const Json tracks = load_json_file(st.dir() / "report" / "tracks.json")["tracks"];
+  ASSERT_EQ(tracks.size(), 3u) << tracks.dump(2);
+  EXPECT_EQ(tracks[0]["target"], name);
+  EXPECT_EQ(tracks[1]["target"], name);
+  EXPECT_EQ(tracks[2]["target"].get<std::string>().rfind("RA ", 0), 0u) << tracks.dump(2);
+  for (const auto& t : tracks) {
+    EXPECT_TRUE(t["acquire_s"].is_number()) << t.dump();
+    EXPECT_GT(t["on_target_fraction"].get<double>(), 0.5) << t.dump();
+  }
+  EXPECT_LT(tracks[0]["on_sky_rms_arcsec"].get<double>(), 1.0) << tracks[0].dump();
+  EXPECT_LT(tracks[2]["on_sky_rms_arcsec"].get<double>(), 1.0) << tracks[2].dump();
+  // The second carried the 5" offset and its removal: the steps show in its error.
+  EXPECT_GT(tracks[1]["on_sky_max_arcsec"].get<double>(), 2.0) << tracks[1].dump();
+  std::printf("night report: %s\n", tracks.dump().c_str());
+  const CommandResult by_target = sh(bin("lmt-report").string() + " --db " + db.string() + " --out " +
+                                         (st.dir() / "report2").string() + " --track '" +
+                                         tracks[2]["target"].get<std::string>() + "'",
+                                     st.dir());
+  EXPECT_EQ(by_target.status, 0) << by_target.out;
 }
 
 // ---- the weather (issue 27 item 2) -----------------------------------------------------------------
