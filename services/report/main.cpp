@@ -140,6 +140,7 @@ struct Markers {
   };
   std::vector<EventMark> events;
   std::optional<std::pair<double, double>> disturbance;
+  double t0_unix_s = 0;  ///< the track's start, s since the Unix epoch: the top axis in UTC (0: none)
 
   std::string commands(double x0, double x1) const {
     std::ostringstream g;
@@ -189,8 +190,13 @@ std::string time_panel(const Markers& m, double x0, double x1, const std::string
   std::ostringstream g;
   g << m.clear() << m.commands(x0, x1);
   g << "set title " << gp_quote(title) << "\n";
-  g << "set xlabel 't (s)'\nset ylabel " << gp_quote(ylabel) << "\n";
+  g << "set xlabel 't (s from the track''s start)'\nset ylabel " << gp_quote(ylabel) << "\n";
   g << "set xrange [" << num(x0) << ":" << num(x1 > x0 ? x1 : x0 + 1) << "]\n";
+  if (m.t0_unix_s > 0)  // the same span in UTC on the top axis
+    g << "set x2data time\nset timefmt '%s'\nset format x2 '%H:%M:%S'\nset x2range ['"
+      << fmt::format("{:.3f}", m.t0_unix_s + x0) << "':'" << fmt::format("{:.3f}", m.t0_unix_s + (x1 > x0 ? x1 : x0 + 1))
+      << "']\nset x2tics\nset xtics nomirror\n"
+      << "set x2label 'UTC'\n";
   g << (log_y ? "set logscale y\nset format y '%.0e'\n" : "unset logscale y\nset format y '%g'\n");
   g << "plot " << plots << "\n";
   return g.str();
@@ -299,6 +305,7 @@ int main(int argc, char** argv) {
     for (const auto& sw : r.switches()) markers.switches.push_back({r.track_time(sw.t_ns), sw.to});
     for (const auto& e : r.events())
       if (e.t_ns > 0) markers.events.push_back({r.track_time(e.t_ns), e.code, e.severity});
+    markers.t0_unix_s = static_cast<double>(track.t0_ns) * 1e-9;
     if (sc.metrics.disturbance_on_s)
       markers.disturbance = {{*sc.metrics.disturbance_on_s, *sc.metrics.disturbance_off_s}};
 
@@ -394,7 +401,8 @@ int main(int argc, char** argv) {
     std::vector<Figure> figs;
     {
       std::ostringstream g;
-      g << "set title 'The star''s path in the sky: reference and mount (Fig. 6)'\n"
+      g << "unset x2tics\nunset x2label\nset xtics mirror\n"
+        << "set title 'The star''s path in the sky: reference and mount (Fig. 6)'\n"
         << "set xlabel 'azimuth axis q1 (deg, unwrapped)'\nset ylabel 'altitude q2 (deg)'\n"
         << "plot " << sky << " using 2:3 with lines linewidth 3 title 'reference', " << sky
         << " using ($1 >= " << num(s1) << " ? $4 : NaN):5 with lines title 'q (mount), t >= " << format_number(s1, 4)
@@ -660,7 +668,7 @@ int main(int argc, char** argv) {
     }
     md << "## Figures\n\nLaw switches are dashed orange lines, Events dotted lines with their code (red an error, "
           "brown a warning, grey information), the disturbance a shaded band; the time axes are seconds from the "
-          "track's start, " << utc(track.t0_ns) << ". Long runs are "
+          "track's start, " << utc(track.t0_ns) << ", with UTC on the top axis. Long runs are "
           "decimated for plotting to an envelope (minimum and maximum of each bucket of steps), at most "
        << max_points << " points per curve; the metrics use every step. SVG versions beside each PNG.\n\n";
     for (const auto& f : figs)
