@@ -885,6 +885,17 @@ TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnInd
   // The second carried the 5" offset and its removal: the steps show in its error.
   EXPECT_GT(tracks[1]["on_sky_max_arcsec"].get<double>(), 2.0) << tracks[1].dump();
   std::printf("night report: %s\n", tracks.dump().c_str());
+  // The longest one is measured at the top; each other one has its own report, linked from the table.
+  const std::string md = read_file(st.dir() / "report" / "report.md");
+  int own = 0;
+  for (const auto& t : tracks) {
+    const std::string id = std::to_string(t["id"].get<std::uint64_t>());
+    if (!fs::exists(st.dir() / "report" / "tracks" / id / "report.md")) continue;
+    ++own;
+    EXPECT_NE(md.find("[report](tracks/" + id + "/report.md)"), std::string::npos) << id;
+    EXPECT_TRUE(fs::exists(st.dir() / "report" / "tracks" / id / "metrics.json")) << id;
+  }
+  EXPECT_EQ(own, 2);
   const CommandResult by_target = sh(bin("lmt-report").string() + " --db " + db.string() + " --out " +
                                          (st.dir() / "report2").string() + " --track '" +
                                          tracks[2]["target"].get<std::string>() + "'",
