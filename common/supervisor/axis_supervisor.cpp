@@ -821,6 +821,18 @@ double AxisSupervisor::do_guide(const std::string& id, const Json& args, const s
   const astro::SkyOffsetFrame f = astro::sky_offset_frame(r_.q[0], r_.q[1], config_.latitude_deg * kRad);
   // RA at `rate` times the sidereal rate moves the sky by cos(dec) of it.
   const double rate = sign * g.rate * service::kSiderealArcsecPerS * kArcsec * (ew ? std::cos(f.dec_rad) : 1.0);
+  // Its rate on the axes here (1 / cos alt in azimuth): at most a tenth of the slew limit per axis,
+  // a velocity step the law takes without nearing the drive's envelope (jog at 64x sidereal is
+  // 0.27 deg/s on the sky; towards the zenith its azimuth rate grows past that bound).
+  const Eigen::Vector2d axis_rate = f.jacobian.col(ew ? 0 : 1) * rate;
+  for (int i = 0; i < 2; ++i) {
+    const double bound = kMaxCorrectionFraction * config_.telescope.limits.v_max_deg_s[i] * kRad;
+    if (std::abs(axis_rate[i]) > bound)
+      throw ConfigError(fmt::format("{}: {} x sidereal {} is {:.3f} deg/s of {} here, beyond the {:.3f} deg/s a "
+                                    "correction may take (a tenth of v_max_deg_s); use a slower rate",
+                                    name, format_number(g.rate), args.value("direction", ""),
+                                    std::abs(axis_rate[i]) / kRad, i == 0 ? "azimuth" : "altitude", bound / kRad));
+  }
   const double now = t_law(require_state());
   advance_corrections(now);
   const int axis = ew ? 0 : 1;

@@ -285,6 +285,8 @@ class AxisSupervisor {
   void do_controller(const Json& args);
   void do_gains(const Json& args);
   double do_guide(const std::string& id, const Json& args, const std::string& name);
+  /// A guide's or jog's rate on either axis is at most this share of v_max_deg_s.
+  static constexpr double kMaxCorrectionFraction = 0.1;
   const Measured& require_state() const;
   void require_movable(const std::string& what) const;
   /// az_deg, alt_deg: axis angles; `sky` names a slew's target on the sky (its status text) when

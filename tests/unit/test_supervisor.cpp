@@ -1073,3 +1073,20 @@ TEST(Supervisor, AGuidePulseMovesTheMountOnTheSkyByRateTimesDurationAndEndsWithI
   rig.run(0.01);
   EXPECT_TRUE(rig.sup.status().guide_arcsec.isZero());
 }
+
+// A correction's rate on the axes is bounded (a tenth of v_max): near the zenith a jog east at 64x
+// sidereal needs 1 / cos(alt) of it in azimuth and is refused, naming the rate; a slower one is not.
+TEST(Supervisor, AJogTooFastForTheAxesHereIsRefusedNamingItsRate) {
+  Rig rig({{30 * kRad, 80 * kRad}, {0, 0}});
+  rig.run(0.01);
+  rig.new_track();
+  rig.feed_track(30, 80, 0.002, 0.0, 0, 40);
+  rig.run(3.0);
+  ASSERT_EQ(rig.sup.state(), State::tracking);
+  expect_refused(rig, "jog", {{"direction", "east"}, {"duration_ms", 1000}, {"rate", 64}}, "deg/s of azimuth here");
+  const auto ok = rig.command("jog", {{"direction", "east"}, {"duration_ms", 500}, {"rate", 4}});
+  EXPECT_EQ(ok.back().state, AckState::in_progress);
+  rig.run(1.0);
+  EXPECT_EQ(rig.acks_of(ok[0].command_id).back(), AckState::complete);
+  EXPECT_FALSE(rig.interlock.fault().latched());
+}
