@@ -1054,6 +1054,8 @@ TEST(Supervisor, AGuidePulseMovesTheMountOnTheSkyByRateTimesDurationAndEndsWithI
   rig.run(5.0);
   EXPECT_EQ(rig.acks_of(acks[0].command_id).back(), AckState::complete);
   EXPECT_NEAR(rig.sup.status().guide_arcsec[1], -3600.0, 1e-9);
+  EXPECT_FALSE(rig.interlock.fault().latched()) << rig.interlock.fault().reason;  // the velocity steps trip nothing
+  EXPECT_EQ(rig.sup.state(), State::tracking);
   acks = rig.command("jog", {{"direction", "north"}, {"duration_ms", 10000}, {"rate", 1}});
   rig.run(0.5);
   const auto release = rig.command("jog", {{"direction", "north"}, {"duration_ms", 0}});
