@@ -645,8 +645,8 @@ TEST(CommandDesk, SeenIdsAreBoundedByCount) {
   EXPECT_TRUE(r.desk.remembers(std::to_string(CommandDesk::kRememberedIds)));
 }
 
-// Random operator command sequences, with tracks coming and going: the mount never leaves the
-// soft limits, |tau| <= u_max at every step, an estop has the axes braked at the next step, and
+// Random operator command sequences (guide and jog among them), with tracks coming and going: the
+// mount never leaves the soft limits, |tau| <= u_max at every step, an estop has the axes braked at the next step, and
 // every command ends with exactly one final acknowledgement (long ones by the end of the run).
 TEST(SupervisorProperty, RandomCommandSequencesStayInsideTheLimits) {
   const auto& lim = env().telescope.limits;
@@ -656,7 +656,7 @@ TEST(SupervisorProperty, RandomCommandSequencesStayInsideTheLimits) {
     Rig rig({{std::uniform_real_distribution<double>(-200, 200)(rng) * kRad,
               std::uniform_real_distribution<double>(10, 80)(rng) * kRad},
              {0, 0}});
-    std::uniform_int_distribution<int> pick(0, 11);
+    std::uniform_int_distribution<int> pick(0, 13);
     std::uniform_real_distribution<double> az(-30, 390), alt(-20, 110), off(-4000, 4000), when(0.05, 4.0);
     const std::vector<std::string> laws{"tida-pbc", "idc", "nbc-stsm"};
     rig.step();
@@ -672,6 +672,14 @@ TEST(SupervisorProperty, RandomCommandSequencesStayInsideTheLimits) {
         case 7: rig.command("offset", {{"daz_arcsec", off(rng)}, {"dalt_arcsec", off(rng)}}); break;
         case 8: rig.command("controller", {{"controller", laws[rng() % 3]}}); break;
         case 9: rig.command("gains", {{"controller", "idc"}, {"gains", {{"omega_rad_s", {az(rng) / 50, 3}}}}}); break;
+        case 10:  // guide and jog: any direction, duration and rate, in range or not
+        case 11: {
+          static const char* dirs[] = {"north", "south", "east", "west", "up"};
+          rig.command(c % 2 ? "guide" : "jog", {{"direction", dirs[rng() % 5]},
+                                                {"duration_ms", std::uniform_real_distribution<double>(-100, 12000)(rng)},
+                                                {"rate", std::uniform_real_distribution<double>(-1, 70)(rng)}});
+          break;
+        }
         default: {  // a track from where the mount points, drifting
           const Eigen::Vector2d q = rig.plant.true_state().q;
           rig.new_track();
