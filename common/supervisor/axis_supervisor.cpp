@@ -370,6 +370,7 @@ std::optional<control::Reference> AxisSupervisor::follow(const Measured& s) {
         return begin_stop(s, State::reference_lost, "reference lost");
       }
       advance_corrections(t_law(s));
+      guard_corrections(p->q, config_.step_s);
       Eigen::Vector2d guide_rate = Eigen::Vector2d::Zero();
       const Eigen::Vector2d q = p->q + track_offset(p->q, &guide_rate);
       if (config_.limits && !limits_.contains(q)) {
@@ -879,6 +880,43 @@ void AxisSupervisor::end_corrections(AckState state, const std::string& reason) 
       desk_.ack(c->id, state, reason);
       c.reset();
     }
+}
+
+void AxisSupervisor::guard_corrections(const Eigen::Vector2d& q, double h_s) {
+  if (sky_offset_.isZero() && !corrections_[0] && !corrections_[1]) {
+    frame_.reset();
+    return;
+  }
+  std::optional<Eigen::Matrix2d> J;
+  try {
+    J = astro::sky_offset_frame(q[0], q[1], config_.latitude_deg * kRad).jacobian;
+  } catch (const ConfigError&) {
+  }
+  std::string why;
+  if (!J) {
+    why = "the mount is at the zenith or the pole, where RA/Dec has no az/alt direction";
+  } else if (frame_) {
+    const Eigen::Vector2d swing = (*J - *frame_) * sky_offset_ / h_s;
+    for (int i = 0; i < 2 && why.empty(); ++i)
+      if (std::abs(swing[i]) > kMaxCorrectionFraction * config_.telescope.limits.v_max_deg_s[i] * kRad)
+        why = fmt::format("here the guiding's {} would change at {:.3f} deg/s by itself (the field turns fast near "
+                          "the zenith), beyond a tenth of v_max_deg_s",
+                          i == 0 ? "azimuth" : "altitude", std::abs(swing[i]) / kRad);
+  }
+  if (why.empty()) {
+    frame_ = J;
+    return;
+  }
+  const Eigen::Matrix2d last = frame_ ? *frame_ : Eigen::Matrix2d::Zero();
+  offset_ += last * sky_offset_;  // where the axes are now, kept
+  event(Severity::warning, "guide_folded",
+        fmt::format("{}: the guiding ({:.1f}, {:.1f} arcsec east, north) is kept as a fixed az/alt offset of "
+                    "({:.1f}, {:.1f}) arcsec from now on; guide and jog end",
+                    why, sky_offset_[0] / kArcsec, sky_offset_[1] / kArcsec, (last * sky_offset_)[0] / kArcsec,
+                    (last * sky_offset_)[1] / kArcsec));
+  sky_offset_.setZero();
+  frame_.reset();
+  end_corrections(AckState::failed, why);
 }
 
 Eigen::Vector2d AxisSupervisor::track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate) const {

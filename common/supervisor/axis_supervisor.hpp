@@ -314,6 +314,11 @@ class AxisSupervisor {
   /// What the track's reference gets added at axis angles q: the offset and the guiding turned
   /// into az/alt there (astro::sky_offset_frame); `rate`, if given, the corrections' az/alt rate.
   Eigen::Vector2d track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate = nullptr) const;
+  /// Each tracking step, before track_offset: where turning the guiding into az/alt would itself
+  /// move the axes faster than kMaxCorrectionFraction of v_max (the frame's 1 / cos alt swinging
+  /// near the zenith), or the frame is singular, the guiding is kept as a fixed az/alt offset from
+  /// then on (folded into offset_, an Event guide_folded) and the corrections under way FAIL.
+  void guard_corrections(const Eigen::Vector2d& q, double h_s);
 
   SupervisorConfig config_;
   std::int64_t pointing_model_id_ = 0;
@@ -345,6 +350,7 @@ class AxisSupervisor {
   std::array<std::optional<SkyCorrection>, 2> corrections_;
   Eigen::Vector2d sky_offset_ = Eigen::Vector2d::Zero();  ///< rad on the sky (east, north), this track's
   double corrections_t_s_ = 0;  ///< the law time they are integrated to
+  std::optional<Eigen::Matrix2d> frame_;  ///< the sky-to-axis frame at the last step (guard_corrections)
   std::string target_;
   std::string slew_command_;  ///< the slew or park in progress (answered COMPLETE when it ends)
   std::optional<Measured> last_;

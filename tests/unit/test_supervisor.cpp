@@ -1100,3 +1100,27 @@ TEST(Supervisor, AJogTooFastForTheAxesHereIsRefusedNamingItsRate) {
   EXPECT_EQ(rig.acks_of(ok[0].command_id).back(), AckState::complete);
   EXPECT_FALSE(rig.interlock.fault().latched());
 }
+
+// Guiding carried towards the zenith: the frame's 1 / cos alt makes the az/alt of a fixed sky
+// offset swing faster and faster; before it would need a tenth of v_max by itself, the guiding is
+// kept as a fixed az/alt offset (an Event guide_folded), the pulse under way FAILS, and the drive
+// trips nothing.
+TEST(Supervisor, GuidingCarriedTowardsTheZenithIsFoldedIntoAFixedOffsetBeforeItSwings) {
+  Rig rig({{180 * kRad, 85 * kRad}, {0, 0}});
+  rig.run(0.01);
+  rig.new_track();
+  rig.feed_track(180, 85, 0.0, 0.3, 0, 16);
+  rig.run(3.0);
+  ASSERT_EQ(rig.sup.state(), State::tracking);
+  const auto acks = rig.command("guide", {{"direction", "east"}, {"duration_ms", 10000}, {"rate", 1}});
+  ASSERT_EQ(acks.back().state, AckState::in_progress);
+  rig.run(12.0);
+  EXPECT_TRUE(rig.has_event("guide_folded"));
+  EXPECT_EQ(rig.acks_of(acks[0].command_id).back(), AckState::failed);
+  EXPECT_TRUE(rig.sup.status().guide_arcsec.isZero());
+  EXPECT_NE(rig.sup.status().offset_arcsec[0], 0.0);  // kept in az/alt
+  EXPECT_FALSE(rig.interlock.fault().latched()) << rig.interlock.fault().reason;
+  EXPECT_FALSE(rig.has_event("illegal_transition"));
+  for (const auto& e : rig.events)
+    if (e.code == "guide_folded") std::printf("%s\n", e.text.c_str());
+}
