@@ -1,5 +1,6 @@
 #include "supervisor/track_acks.hpp"
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <cmath>
@@ -59,10 +60,20 @@ void TrackAcks::status(const TrackProgress& p) {
   finish(AckState::failed, "the track ended before the mount was on target (stopped, or it could not be joined)");
 }
 
-void ModelAcks::started(const std::string& id, std::int64_t model_id) {
+void ModelAcks::started(const std::string& id, std::int64_t model_id, std::int64_t now_ns) {
   if (id_) desk_.ack(*id_, AckState::superseded, "superseded by pointing model command " + id);
   id_ = id;
   model_id_ = model_id;
+  started_ns_ = now_ns;
+}
+
+void ModelAcks::check(std::int64_t now_ns) {
+  if (!id_ || now_ns - started_ns_ < kAdoptTimeoutNs) return;
+  desk_.ack(*std::exchange(id_, std::nullopt), AckState::failed,
+            fmt::format("the axis controller has not adopted pointing model {} within {} s: is lmt-axis-controller "
+                        "running? (it says why it refuses one in an ERROR Event pointing_model_refused); lmt-ephemeris's "
+                        "tracks use the model already, its slews do once it adopts it",
+                        model_id_, kAdoptTimeoutNs / 1'000'000'000));
 }
 
 void ModelAcks::status(std::int64_t pointing_model_id) {

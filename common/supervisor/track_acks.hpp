@@ -67,15 +67,20 @@ class TrackAcks {
 /// model's id, or SUPERSEDED by a later model.
 class ModelAcks {
  public:
+  /// Not adopted within this long (monotonic): FAILED, saying what to look at.
+  static constexpr std::int64_t kAdoptTimeoutNs = 10'000'000'000;
   explicit ModelAcks(CommandDesk& desk) : desk_(desk) {}
-  void started(const std::string& id, std::int64_t model_id);
+  void started(const std::string& id, std::int64_t model_id, std::int64_t now_ns);
   /// ControllerStatus.pointing_model_id, each status in order.
   void status(std::int64_t pointing_model_id);
+  /// Fails the open command once kAdoptTimeoutNs has passed (`now_ns` monotonic).
+  void check(std::int64_t now_ns);
 
  private:
   CommandDesk& desk_;
   std::optional<std::string> id_;
   std::int64_t model_id_ = 0;
+  std::int64_t started_ns_ = 0;
 };
 
 }  // namespace lmt::supervisor

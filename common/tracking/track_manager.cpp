@@ -411,7 +411,8 @@ void TrackManager::set_atmosphere(double pressure_hpa, double temperature_c, dou
 }
 
 std::optional<std::uint64_t> TrackManager::set_pointing_model(std::shared_ptr<const astro::PointingModel> model,
-                                                              TimeNs now, const std::optional<astro::Star>& retarget) {
+                                                              TimeNs now, const std::optional<astro::Star>& retarget,
+                                                              std::string* not_restarted) {
   places_.site.pointing_model = std::move(model);
   if (!track_ || !track_->streaming || !(now > 0) || now < track_->t0) return std::nullopt;
   const TimeNs end = track_->t0 + seconds_to_ns(track_->duration_s);
@@ -420,10 +421,27 @@ std::optional<std::uint64_t> TrackManager::set_pointing_model(std::shared_ptr<co
   const double remaining_s = static_cast<double>(end - now) * 1e-9;
   // The same turn of the cable wrap: the new stream's first azimuth (in [0, 2 pi)) moved by whole
   // turns to the one nearest the old track's last axis angle (published at most --horizon ahead).
+  const Place place = make_place(star, places_);
+  try {
+    check_keyhole(star, place.f, now, remaining_s);
+  } catch (const ConfigError& e) {
+    if (not_restarted) *not_restarted = e.what();
+    spdlog::warn("track {} not restarted with the new pointing model: {}", track_->id, e.what());
+    return std::nullopt;
+  }
+  // The turn is compared at the old track's last sample's instant (up to --horizon ahead).
+  // The new stream starts at its azimuth at now in [0, 2 pi) and is unwrapped from there, as
+  // ReferenceStream follows a branch: in steps of at most 10 s (under half a turn outside the
+  // keyhole) up to the old track's last sample, whose axis angle picks the turn.
   double az_offset = track_->az_offset_rad;
   if (track_->last_t_ns > 0) {
-    const double az0 = make_place(star, places_).f(now).az_rad;
-    az_offset = 2 * std::numbers::pi * std::round((track_->last_q1_rad - az0) / (2 * std::numbers::pi));
+    double az = place.f(now).az_rad;
+    for (TimeNs t = now; t < track_->last_t_ns;) {
+      const TimeNs next = std::min(track_->last_t_ns, t + 10 * kNsPerSecond);
+      az += std::remainder(place.f(next).az_rad - place.f(t).az_rad, 2 * std::numbers::pi);
+      t = next;
+    }
+    az_offset = 2 * std::numbers::pi * std::round((track_->last_q1_rad - az) / (2 * std::numbers::pi));
   }
   const std::string by = fmt::format("restarted from track {} with pointing model '{}'", track_->id,
                                      places_.site.pointing_model ? places_.site.pointing_model->name() : "none");

@@ -187,8 +187,12 @@ class TrackManager {
   /// old model, and the supervisor joins the new track from where the mount is. A track whose
   /// samples are all published (its last --horizon seconds, or it set) is not restarted. Returns
   /// the new track's id, or nothing when no track was restarted.
+  /// The restarted track is checked against the zenith keyhole again (the model or the sync may
+  /// move it by up to 1 deg); if it fails, the track is not restarted and keeps its samples with the
+  /// old model to its end, and `not_restarted` (if given) says why.
   std::optional<std::uint64_t> set_pointing_model(std::shared_ptr<const astro::PointingModel> model, TimeNs now,
-                                                  const std::optional<astro::Star>& retarget = std::nullopt);
+                                                  const std::optional<astro::Star>& retarget = std::nullopt,
+                                                  std::string* not_restarted = nullptr);
 
  private:
   void check_keyhole(const astro::Star& star, const astro::PlaceFunction& f, TimeNs t0, double duration_s) const;

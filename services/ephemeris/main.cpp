@@ -166,6 +166,7 @@ class EphemerisDaemon {
       take_sim_clock();
       take_status();
       watch_recorders();
+      model_acks_.check(Clock::monotonic_ns());
       take_weather();
       publish_sky();
       feed_timeline();
@@ -234,7 +235,8 @@ class EphemerisDaemon {
                      format_utc_iso8601(c.t_ns, 3), c.q[0] * kRadToDeg, c.parked ? ", parked" : "",
                      c.estop ? ", emergency stop latched" : "");
       tracks_.set_status({c.t_ns, c.q[0], c.parked, c.estop});
-      sky_q_ = {c.t_ns, c.q[0], c.q[1], static_cast<int>(c.mode), c.offset_arcsec[0], c.offset_arcsec[1], c.on_target};
+      sky_q_ = {c.t_ns,           c.q[0],           c.q[1],          static_cast<int>(c.mode), c.offset_arcsec[0],
+                c.offset_arcsec[1], c.on_target,    c.guide_arcsec[0], c.guide_arcsec[1]};
       model_acks_.status(c.pointing_model_id);
       track_acks_.status({c.t_ns, static_cast<int>(c.mode), c.track_id, c.eta_s, c.motion_command,
                           c.on_target, c.estop, static_cast<supervisor::FaultCode>(c.fault_code),
@@ -418,8 +420,9 @@ class EphemerisDaemon {
     const std::int64_t model_id = publish_model(std::move(st));  // refused: nothing has changed
     const tracking::Track* before = tracks_.current();
     const std::string was = before ? fmt::format("track {} '{}'", before->id, before->target) : std::string();
-    const auto restarted = tracks_.set_pointing_model(m, clock_.started() ? clock_.now() : 0, retarget);
-    model_acks_.started(id, model_id);
+    std::string not_restarted;
+    const auto restarted = tracks_.set_pointing_model(m, clock_.started() ? clock_.now() : 0, retarget, &not_restarted);
+    model_acks_.started(id, model_id, Clock::monotonic_ns());
     std::string text = fmt::format("pointing model {} '{}' ({} terms) in force, from {}", model_id,
                                    m ? m->name() : "none", m ? m->terms().size() : 0, source);
     if (restarted) {
@@ -429,7 +432,13 @@ class EphemerisDaemon {
       check_eop(*tracks_.current());
       publish_due(now());
     }
-    events_.info("pointing_model", text);
+    if (!not_restarted.empty()) {
+      text += "; the current track keeps its samples with the previous model: restarted with this one it would "
+              "not pass: " + not_restarted;
+      events_.warning("pointing_model", text);
+    } else {
+      events_.info("pointing_model", text);
+    }
     spdlog::info("{}", text);
     return text;
   }
@@ -437,6 +446,17 @@ class EphemerisDaemon {
   /// `pointing-load`: a MODEL.json's content, checked whole before anything changes.
   double do_pointing_load(const std::string& id, const Json& args) {
     auto m = std::make_shared<const astro::PointingModel>(service::parse_pointing_load(args));
+    // A track restarted with it starts without the operator's offset and the guiding, which belong
+    // to a track: refused while they are in force, rather than dropped without a word.
+    take_status();
+    if (sky_q_ && tracks_.current() && tracks_.current()->streaming &&
+        (sky_q_->offset_az_arcsec != 0 || sky_q_->offset_alt_arcsec != 0 || sky_q_->guide_east_arcsec != 0 ||
+         sky_q_->guide_north_arcsec != 0))
+      throw ConfigError(fmt::format("pointing-load: the current track carries an operator offset ({}, {}) arcsec "
+                                    "and guiding ({:.2f}, {:.2f}) arcsec, which the track restarted with the model "
+                                    "would drop: clear the offset ('offset' 0 0) or load between tracks",
+                                    sky_q_->offset_az_arcsec, sky_q_->offset_alt_arcsec, sky_q_->guide_east_arcsec,
+                                    sky_q_->guide_north_arcsec));
     adopt_model(id, m, "pointing-load " + id, std::nullopt);
     return 0;
   }
@@ -554,6 +574,7 @@ class EphemerisDaemon {
     int mode = 0;  ///< idl ControllerMode
     double offset_az_arcsec = 0, offset_alt_arcsec = 0;
     bool on_target = false;
+    double guide_east_arcsec = 0, guide_north_arcsec = 0;
   };
   std::optional<AxisAngles> sky_q_;  ///< the last ControllerStatus's instant and axis angles
   TimeNs sky_published_t_ = 0;

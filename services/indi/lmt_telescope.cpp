@@ -104,8 +104,9 @@ bool LmtTelescope::initProperties() {
   // Guiding: TELESCOPE_TIMED_GUIDE_NS/WE (INDI::GuiderInterface) and GUIDE_RATE, as indilib's
   // telescope_simulator has them (0 to 1 times sidereal, 0.5 by default).
   initGuiderProperties(getDeviceName(), MOTION_TAB);
-  IUFillNumber(&GuideRateN[0], "GUIDE_RATE_WE", "W/E Rate", "%g", 0, 1, 0.1, 0.5);
-  IUFillNumber(&GuideRateN[1], "GUIDE_RATE_NS", "N/S Rate", "%g", 0, 1, 0.1, 0.5);
+  // Rates above 0 (the stack's guide takes (0, 1]): 0 is refused with the range.
+  IUFillNumber(&GuideRateN[0], "GUIDE_RATE_WE", "W/E Rate", "%g", 0.01, 1, 0.1, 0.5);
+  IUFillNumber(&GuideRateN[1], "GUIDE_RATE_NS", "N/S Rate", "%g", 0.01, 1, 0.1, 0.5);
   IUFillNumberVector(&GuideRateNP, GuideRateN, 2, getDeviceName(), "GUIDE_RATE", "Guiding Rate", MOTION_TAB, IP_RW, 0,
                      IPS_IDLE);
   setDriverInterface(getDriverInterface() | GUIDER_INTERFACE);
@@ -360,7 +361,7 @@ void LmtTelescope::sync(const astro::RaDec& jnow) {
     publish(EqNP);
     return;
   }
-  if (goto_) goto_->jnow = jnow, goto_->icrs = icrs;  // the stack tracks the synced place from now
+  synced_ = GotoTarget{jnow, icrs};  // the goto's target once the stack has COMPLETEd the sync
   EqNP.s = IPS_BUSY;
   publish(EqNP);
   LOGF_INFO("Sync to JNow RA %.6f h Dec %.6f deg (ICRS %.6f / %.6f deg) sent.", jnow.ra_rad / kDeg / 15,
@@ -834,6 +835,19 @@ void LmtTelescope::handle_ack(const bus::CommandAck& a) {
                      p.purpose == Purpose::JogWE;
   if (!ok && (p.superseded || (pulse && st == bus::kAckSuperseded))) {
     spdlog::info("{} ended {} after a newer command: {}", p.name, client::ack_name(st), reason);
+    // Replaced by the next pulse or jog on its axis, that one answers the property; by anything
+    // else (a new track, a guide over a jog) this one's property ends here.
+    const bool same_kind = reason.rfind(std::string("superseded by ") + p.name + " ", 0) == 0;
+    if (pulse && !same_kind) {
+      if (p.purpose == Purpose::GuideNS || p.purpose == Purpose::GuideWE) {
+        GuideComplete(p.purpose == Purpose::GuideNS ? AXIS_DE : AXIS_RA);
+      } else {
+        ISwitchVectorProperty& m = p.purpose == Purpose::JogNS ? MovementNSSP : MovementWESP;
+        IUResetSwitch(&m);
+        m.s = IPS_IDLE;
+        IDSetSwitch(&m, nullptr);
+      }
+    }
     if (p.purpose == Purpose::Horizontal) HorizontalNP.s = IPS_IDLE;
     return;
   }
@@ -885,6 +899,9 @@ void LmtTelescope::handle_ack(const bus::CommandAck& a) {
       break;
     }
     case Purpose::Sync:
+      // The stack tracks the synced place from now (a current track restarted on it).
+      if (ok && goto_ && synced_) goto_->jnow = synced_->jnow, goto_->icrs = synced_->icrs;
+      synced_.reset();
       EqNP.s = done;
       if (ok) LOG_INFO("Synced: the pointing model's index terms now put the mount where the client said.");
       break;

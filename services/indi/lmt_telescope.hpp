@@ -64,6 +64,8 @@ class LmtTelescope : public INDI::Telescope, public INDI::GuiderInterface {
     bool stopping = false;  ///< SLEW: the stop on arrival was sent
   };
 
+  std::optional<GotoTarget> synced_;  ///< a SYNC sent, not yet answered
+
   // The stack's side.
   bool send(Purpose purpose, const std::function<client::Plan()>& make, const char* property);
   void handle_ack(const bus::CommandAck& a);

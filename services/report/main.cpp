@@ -709,7 +709,7 @@ int main(int argc, char** argv) {
         try {
           const sim::Record rt(db, o);
           write_report(rt, db, sub, max_points, false);
-        } catch (const ConfigError& e) {  // e.g. never TRACKING: said in its place, the night goes on
+        } catch (const std::exception& e) {  // e.g. never TRACKING: said in its place, the night goes on
           fs::create_directories(sub);
           std::ofstream(sub / "report.md") << "# Track " << t.id << " '" << t.target << "'\n\nNot measured: " << e.what()
                                            << "\n";

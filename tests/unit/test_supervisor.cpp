@@ -994,11 +994,11 @@ TEST(ModelAcks, AModelCommandCompletesWhenTheAxisControllerHasAdoptedItsModel) {
   r.desk.own_long("pointing-load", [](const std::string&, const Json&) { return 0.0; });
   ModelAcks m(r.desk);
   r.desk.handle("a", "A", "pointing-load", "{}");
-  m.started("a", 100);
+  m.started("a", 100, 0);
   m.status(99);
   EXPECT_EQ(r.to("A", "a").back(), AckState::in_progress);
   r.desk.handle("b", "A", "pointing-load", "{}");
-  m.started("b", 101);
+  m.started("b", 101, 0);
   EXPECT_EQ(r.to("A", "a").back(), AckState::superseded);
   m.status(100);  // the superseded model adopted on its way: nothing for b yet
   EXPECT_EQ(r.to("A", "b").back(), AckState::in_progress);
@@ -1007,6 +1007,17 @@ TEST(ModelAcks, AModelCommandCompletesWhenTheAxisControllerHasAdoptedItsModel) {
   const std::size_t n = r.acks.size();
   m.status(101);
   EXPECT_EQ(r.acks.size(), n);
+  // Never adopted: FAILED after kAdoptTimeoutNs, saying what to look at, once.
+  r.desk.handle("c", "A", "pointing-load", "{}");
+  m.started("c", 102, 1'000);
+  m.check(1'000 + ModelAcks::kAdoptTimeoutNs - 1);
+  EXPECT_EQ(r.to("A", "c").back(), AckState::in_progress);
+  m.check(1'000 + ModelAcks::kAdoptTimeoutNs);
+  EXPECT_EQ(r.to("A", "c").back(), AckState::failed);
+  EXPECT_NE(r.acks.back().reason.find("is lmt-axis-controller running?"), std::string::npos) << r.acks.back().reason;
+  m.check(1'000 + 2 * ModelAcks::kAdoptTimeoutNs);
+  m.status(102);
+  EXPECT_EQ(r.to("A", "c").size(), 3u);  // ACCEPTED, IN_PROGRESS, FAILED
 }
 
 // `guide` and `jog` (INDI's timed guide pulses and manual motion) while tracking: a pulse of N ms
