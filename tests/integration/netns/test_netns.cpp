@@ -72,10 +72,15 @@ class Topology {
     return r.status == 0;
   }
   /// tx + rx bytes of the host's eth0 so far.
-  std::uint64_t bytes(const std::string& host) const {
+  /// HOST's eth0: bytes sent and received.
+  std::pair<std::uint64_t, std::uint64_t> bytes_each(const std::string& host) const {
     const CommandResult r = topology({"stats", name_, host});
     unsigned long long tx = 0, rx = 0;
     std::sscanf(r.out.c_str(), "%llu %llu", &tx, &rx);
+    return {tx, rx};
+  }
+  std::uint64_t bytes(const std::string& host) const {
+    const auto [tx, rx] = bytes_each(host);
     return tx + rx;
   }
   /// Runs `f` on a thread inside `host`'s network namespace, with that host's Cyclone config: a
@@ -222,6 +227,7 @@ TEST(Netns, RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfTheControl
     std::string name;
     std::uint64_t steps = 0, misses = 0, overruns = 0;
     double p50 = 0, p99 = 0, max_err = 0, bytes_s = 0, lag_ms = 0;
+    double busier_bytes_s = 0;  ///< the busier direction's (the plant's states out: more than its commands in)
     std::size_t brakes = 0;
     TimeNs first_brake_t = 0;  ///< the AxisState stamp of the phase's first brake
     std::string mode_end;
@@ -241,12 +247,14 @@ TEST(Netns, RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfTheControl
     p.name = name;
     const TimeNs t0 = Clock::wall_now();
     const std::size_t brakes0 = obs->brake_events().size();
-    const std::uint64_t b0 = topo.bytes("drive");
+    const auto [tx0, rx0] = topo.bytes_each("drive");
     const auto a = state_at(t0, nullptr);
     obs->take_max_err();
     std::this_thread::sleep_until(std::chrono::steady_clock::now() +
                                   std::chrono::nanoseconds(t0 + 10'000'000'000 - Clock::wall_now()));
-    p.bytes_s = static_cast<double>(topo.bytes("drive") - b0) / 10.0;
+    const auto [tx1, rx1] = topo.bytes_each("drive");
+    p.bytes_s = static_cast<double>((tx1 - tx0) + (rx1 - rx0)) / 10.0;
+    p.busier_bytes_s = static_cast<double>(std::max(tx1 - tx0, rx1 - rx0)) / 10.0;
     const auto b = state_at(t0 + 10'000'000'000, &p.lag_ms);
     p.steps = b.seq - a.seq;
     p.overruns = b.overruns - a.overruns;
@@ -296,8 +304,10 @@ TEST(Netns, RealtimeAcrossHostsTracksThroughLossShapingAndAPartitionOfTheControl
   ASSERT_TRUE(topo.fault({"loss", "drive", "5"}));
   judged_phase("loss 5 %");
   ASSERT_TRUE(topo.fault({"loss", "drive", "0"}));
-  // The drive link shaped to 1.5x what it carried clean, with a queue of 8 packets' worth.
-  const long rate_bit_s = std::lround(clean.bytes_s * 8 * 1.5 / 2);  // both directions summed: per direction
+  // The drive link shaped to 1.5x what its busier direction carried clean (tbf shapes each
+  // direction; the plant's states out outweigh its commands in, so half the sum would leave the
+  // states too little, and a backlog past the writers' history), with a queue of 8 packets' worth.
+  const long rate_bit_s = std::lround(clean.busier_bytes_s * 8 * 1.5);
   ASSERT_TRUE(topo.fault({"shape", "drive", std::to_string(rate_bit_s) + "bit", "4kb", "8kb"}));
   judged_phase("shaped " + std::to_string(rate_bit_s / 1000) + " kbit/s");
   ASSERT_TRUE(topo.fault({"shape", "drive", "off"}));
