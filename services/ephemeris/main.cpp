@@ -555,19 +555,24 @@ class EphemerisDaemon {
   dds::Writer<lmt_TrackReference> reference_writer_;
   /// None when this identity's permissions grant no SkyReadout (a keystore issued before it):
   /// said once at the start; `deploy/pki.sh renew DIR ephemeris --only permissions` renews them.
-  std::optional<dds::Writer<lmt_SkyReadout>> sky_writer_ = make_sky_writer(bus_);
-  static std::optional<dds::Writer<lmt_SkyReadout>> make_sky_writer(const bus::Bus& bus) {
+  /// A writer this identity's permissions may not grant (a keystore issued before the topic):
+  /// none, said once at the start with what goes without it; `deploy/pki.sh renew DIR ephemeris
+  /// --only permissions` renews them.
+  template <class T>
+  static std::optional<dds::Writer<T>> optional_writer(const bus::Bus& bus, const dds::Topic<T>& topic,
+                                                       const dds::Qos& qos, const char* name, const char* without) {
     try {
-      return std::optional<dds::Writer<lmt_SkyReadout>>(std::in_place, bus.participant, bus.sky_readout(),
-                                                        dds::qos::sky_readout());
+      return std::optional<dds::Writer<T>>(std::in_place, bus.participant, topic, qos);
     } catch (const dds::DdsError& e) {
       if (e.code() != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
-      spdlog::warn("this identity's permissions grant no write on SkyReadout (a keystore from before it: "
-                   "deploy/pki.sh renew DIR ephemeris --only permissions renews them); the clients show no sky "
-                   "readout");
+      spdlog::warn("this identity's permissions grant no write on {} (a keystore from before it: deploy/pki.sh renew "
+                   "DIR ephemeris --only permissions renews them); {}",
+                   name, without);
       return std::nullopt;
     }
   }
+  std::optional<dds::Writer<lmt_SkyReadout>> sky_writer_ =
+      optional_writer(bus_, bus_.sky_readout(), dds::qos::sky_readout(), "SkyReadout", "the clients show no sky readout");
   struct AxisAngles {
     TimeNs t_ns = 0;
     double q1 = 0, q2 = 0;
@@ -596,21 +601,11 @@ class EphemerisDaemon {
   service::CommandPort commands_;
   supervisor::TrackAcks track_acks_{commands_.desk()};
   supervisor::ModelAcks model_acks_{commands_.desk()};
-  /// None when this identity's permissions grant no PointingModelState (an older keystore): then
-  /// pointing-load and pointing-sync are refused saying so.
-  std::optional<dds::Writer<lmt_PointingModelState>> model_writer_ = make_model_writer(bus_);
-  static std::optional<dds::Writer<lmt_PointingModelState>> make_model_writer(const bus::Bus& bus) {
-    try {
-      return std::optional<dds::Writer<lmt_PointingModelState>>(std::in_place, bus.participant, bus.pointing_model(),
-                                                                dds::qos::pointing_model());
-    } catch (const dds::DdsError& e) {
-      if (e.code() != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
-      spdlog::warn("this identity's permissions grant no write on PointingModelState (a keystore from before it: "
-                   "deploy/pki.sh renew DIR ephemeris --only permissions renews them); the axis controller's slews "
-                   "keep site.json's pointing model, and pointing-load / pointing-sync are refused");
-      return std::nullopt;
-    }
-  }
+  /// None with an older keystore: then pointing-load and pointing-sync are refused saying so.
+  std::optional<dds::Writer<lmt_PointingModelState>> model_writer_ =
+      optional_writer(bus_, bus_.pointing_model(), dds::qos::pointing_model(), "PointingModelState",
+                      "the axis controller's slews keep site.json's pointing model, and pointing-load / pointing-sync "
+                      "are refused");
   std::int64_t model_id_ = 0;  ///< the last PointingModelState published
   service::EventPort events_;
   dds::GuardCondition guard_;
