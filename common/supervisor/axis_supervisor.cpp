@@ -372,7 +372,7 @@ std::optional<control::Reference> AxisSupervisor::follow(const Measured& s) {
       advance_corrections(t_law(s));
       guard_corrections(p->q, config_.step_s);
       Eigen::Vector2d guide_rate = Eigen::Vector2d::Zero();
-      const Eigen::Vector2d q = p->q + track_offset(p->q, &guide_rate);
+      const Eigen::Vector2d q = p->q + track_offset(p->q, &guide_rate, frame_ ? &*frame_ : nullptr);
       if (config_.limits && !limits_.contains(q)) {
         if (q[1] < limits_.lo()[1])
           event(Severity::warning, "target_set",
@@ -919,11 +919,12 @@ void AxisSupervisor::guard_corrections(const Eigen::Vector2d& q, double h_s) {
   end_corrections(AckState::failed, why);
 }
 
-Eigen::Vector2d AxisSupervisor::track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate) const {
+Eigen::Vector2d AxisSupervisor::track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate,
+                                             const Eigen::Matrix2d* frame) const {
   const bool moving = corrections_[0] || corrections_[1];
   if (sky_offset_.isZero() && !moving) return offset_;
   try {
-    const Eigen::Matrix2d J = astro::sky_offset_frame(q[0], q[1], config_.latitude_deg * kRad).jacobian;
+    const Eigen::Matrix2d J = frame ? *frame : astro::sky_offset_frame(q[0], q[1], config_.latitude_deg * kRad).jacobian;
     if (rate) {
       Eigen::Vector2d v = Eigen::Vector2d::Zero();
       for (int i = 0; i < 2; ++i)

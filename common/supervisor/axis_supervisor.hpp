@@ -313,7 +313,9 @@ class AxisSupervisor {
   void end_corrections(AckState state, const std::string& reason);
   /// What the track's reference gets added at axis angles q: the offset and the guiding turned
   /// into az/alt there (astro::sky_offset_frame); `rate`, if given, the corrections' az/alt rate.
-  Eigen::Vector2d track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate = nullptr) const;
+  /// `frame`: the frame at q when the caller has it (guard_corrections' of this step), else computed.
+  Eigen::Vector2d track_offset(const Eigen::Vector2d& q, Eigen::Vector2d* rate = nullptr,
+                               const Eigen::Matrix2d* frame = nullptr) const;
   /// Each tracking step, before track_offset: where turning the guiding into az/alt would itself
   /// move the axes faster than kMaxCorrectionFraction of v_max (the frame's 1 / cos alt swinging
   /// near the zenith), or the frame is singular, the guiding is kept as a fixed az/alt offset from

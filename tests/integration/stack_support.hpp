@@ -234,14 +234,19 @@ inline std::string star_down_now() {
   return "";
 }
 
+/// A copy of deploy/config's four files in `cfg` (created): a test's own configuration to edit.
+inline std::filesystem::path copy_deploy_config(const std::filesystem::path& cfg) {
+  std::filesystem::create_directories(cfg);
+  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
+    std::filesystem::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  return cfg;
+}
+
 /// A copy of deploy/config in the test's directory with a quicker mirror than the prototype's
 /// (fluid spin-up lag 0.5 s instead of 5 s, acceleration limit 0.25 rad/s^2), so that a mirror
 /// test takes seconds; the shipped mirror's figures come from lmt-sim and test_mirror.
 inline std::filesystem::path quick_mirror_config(Stack& st) {
-  const auto cfg = st.dir() / "config";
-  std::filesystem::create_directories(cfg);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    std::filesystem::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  const auto cfg = copy_deploy_config(st.dir() / "config");
   Json m = load_json_file(cfg / "mirror.json");
   m["params"]["mirror"]["spin_up_time_constant_s"] = 0.5;
   m["params"]["limits"]["acceleration_max_rad_s2"] = 0.25;

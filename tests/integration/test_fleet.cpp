@@ -134,10 +134,7 @@ TEST(Fleet, TwoLockstepMountsEachReproduceLmtSimAndOneRecordReportsEither) {
 TEST(Fleet, TwoRealtimeMountsTrackTwoStarsAndACommandEstopOrFaultOnOneLeavesTheOther) {
   Stack st(82, "fleet-realtime");
   // lmt2 stands 3 deg east and 2 deg north of lmt1: its own config directory.
-  const fs::path cfg2 = st.dir() / "config-lmt2";
-  fs::create_directories(cfg2);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    fs::copy_file(default_deploy_dir() / "config" / f, cfg2 / f);
+  const fs::path cfg2 = copy_deploy_config(st.dir() / "config-lmt2");
   Json site = load_json_file(cfg2 / "site.json");
   site["name"] = "lmt2's site";
   site["longitude_deg"] = site["longitude_deg"].get<double>() + 3.0;

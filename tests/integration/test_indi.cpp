@@ -225,10 +225,7 @@ class Indi : public ::testing::Test {
     g->st = std::make_unique<Stack>(kDomain, "indi");
     // Faster slews than the shipped limits, and a park position of the test's (read by the driver
     // from the same configuration).
-    g->cfg = g->st->dir() / "config";
-    fs::create_directories(g->cfg);
-    for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-      fs::copy_file(default_deploy_dir() / "config" / f, g->cfg / f);
+    g->cfg = copy_deploy_config(g->st->dir() / "config");
     Json t = load_json_file(g->cfg / "telescope.json");
     t["limits"]["v_max_deg_s"] = {20.0, 20.0};
     t["limits"]["a_max_deg_s2"] = {20.0, 20.0};

@@ -689,10 +689,7 @@ TEST(Ephemeris, AnEopTableThatDoesNotCoverTheTrackIsSaidInOneWarnEventAndABadOne
 TEST(Ephemeris, APointingModelInSiteJsonShiftsTheTrackReferenceByItsPrediction) {
   constexpr int kDomain = 188;
   Stack st(kDomain, "pointing-model");
-  const auto cfg = st.dir() / "config";
-  fs::create_directories(cfg);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  const auto cfg = copy_deploy_config(st.dir() / "config");
   const Json model{{"name", "stack test"},
                    {"terms", {{"IA", 45.0}, {"IE", -30.0}, {"CA", 12.0}, {"AN", 15.0}, {"AW", -10.0}, {"TF", 20.0}}}};
   Json site = load_json_file(cfg / "site.json");
@@ -756,10 +753,7 @@ TEST(Ephemeris, APointingModelLoadedWhileTrackingRestartsTheTrackAndASyncIsAnInd
   const std::string name = star_up_now(35, 70);
   ASSERT_FALSE(name.empty());
   Stack st(kDomain, "pointing-load");
-  const auto cfg = st.dir() / "config";
-  fs::create_directories(cfg);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  const auto cfg = copy_deploy_config(st.dir() / "config");
   Json t = load_json_file(cfg / "telescope.json");
   t["limits"]["v_max_deg_s"] = {20.0, 20.0};
   t["limits"]["a_max_deg_s2"] = {20.0, 20.0};
@@ -917,10 +911,7 @@ TEST(Weather, AStationsPressureReachesTheReferenceAndAStaleOneFallsBackWithAnEve
   const std::string star = star_up_now();
   ASSERT_FALSE(star.empty()) << "no catalogue star between 35 and 70 deg now";
   Stack st(kDomain, "weather");
-  const auto cfg = st.dir() / "config";
-  fs::create_directories(cfg);
-  for (const char* f : {"telescope.json", "controllers.json", "site.json", "mirror.json"})
-    fs::copy_file(default_deploy_dir() / "config" / f, cfg / f);
+  const auto cfg = copy_deploy_config(st.dir() / "config");
   Json site = load_json_file(cfg / "site.json");
   ASSERT_TRUE(site.at("refraction").get<bool>()) << "the live stack refracts as shipped";
   site["weather_stale_s"] = 3.0;

@@ -670,12 +670,7 @@ TEST(LmtctlPointing, TheObservationIsTheReadoutsTargetAndAxisAnglesAndEachRefusa
            {{"pointing", "add"}, "pointing add: needs --out OBS.csv"},
            {{"pointing", "add", "--out", "o.csv", "--sigma", "0"}, "--sigma: 0 is outside (0, 3600]"},
            {{"pointing", "add", "--out", "o.csv", "--star", "Vega"}, "--star is not a flag of 'pointing'"}}) {
-    try {
-      parse_invocation(words);
-      ADD_FAILURE() << why;
-    } catch (const ConfigError& e) {
-      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
-    }
+    EXPECT_NE(refusal(words).find(why), std::string::npos) << refusal(words);
   }
   Snapshot m = tracking_snapshot();
   const auto refused = [&](const Snapshot& s) {
@@ -762,12 +757,7 @@ TEST(LmtctlPointing, LoadSendsTheModelsContentAndSyncTakesATargetAsTrackDoes) {
            {{"pointing", "sync", "--ra", "25h", "--dec", "0"}, "--ra"},
            {{"pointing", "sync", "--star", "Vega", "--duration", "5"}, "--duration is not a flag of 'pointing'"},
            {{"pointing", "load", "m.json", "--out", "x"}, "--out is not a flag of 'pointing'"}}) {
-    try {
-      parse_invocation(words);
-      ADD_FAILURE() << why;
-    } catch (const ConfigError& e) {
-      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
-    }
+    EXPECT_NE(refusal(words).find(why), std::string::npos) << refusal(words);
   }
   fs::remove_all(dir);
 }
@@ -789,12 +779,7 @@ TEST(LmtctlGuide, AGuidePulseAndAJogAreADirectionMillisecondsAndARate) {
            {{"guide", "north", "2s"}, "guide: '2s' is not a number of milliseconds"},
            {{"jog", "up", "100", "--rate", "x"}, "--rate: 'x' is not a number"},
            {{"guide", "north", "100", "--star", "Vega"}, "--star is not a flag of 'guide'"}}) {
-    try {
-      parse_invocation(words);
-      ADD_FAILURE() << why;
-    } catch (const ConfigError& e) {
-      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
-    }
+    EXPECT_NE(refusal(words).find(why), std::string::npos) << refusal(words);
   }
 }
 }  // namespace
