@@ -49,7 +49,7 @@ target_link_libraries(lmt_tracking PUBLIC lmt_astro lmt_operator)
 
 # client: lmtctl's command building and output formatting, the recorders' board and the
 # commands sent, over the bus's domain types (no DDS: unit-tested).
-add_library(lmt_client client/command.cpp client/format.cpp client/samples.cpp)
+add_library(lmt_client client/command.cpp client/format.cpp client/samples.cpp client/night_plan.cpp)
 target_link_libraries(lmt_client PUBLIC lmt_util lmt_astro)  # lmt_astro: --ra/--dec parsed by astro/coordinates
 # The clients' remote of the mounts on a domain (lmtctl, lmt-web, the INDI driver).
 add_library(lmt_remote client/mount_remote.cpp)
@@ -70,7 +70,7 @@ target_link_libraries(lmt_plausible PUBLIC lmt_model)
 
 # supervisor: the mount's supervisory state machine without transport (lmt-axis-controller
 # carries it on DDS, lmt-sim runs it in one process).
-add_library(lmt_supervisor supervisor/axis_supervisor.cpp supervisor/track.cpp supervisor/state_continuity.cpp
+add_library(lmt_supervisor supervisor/axis_supervisor.cpp supervisor/alarms.cpp supervisor/track.cpp supervisor/state_continuity.cpp
             supervisor/track_acks.cpp supervisor/transitions.cpp supervisor/plant_liveliness.cpp)
 target_link_libraries(lmt_supervisor PUBLIC lmt_commands lmt_control lmt_motion lmt_operator lmt_plausible)
 

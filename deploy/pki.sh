@@ -25,7 +25,7 @@ set -euo pipefail
 # chain"); an identity not named here writes nothing (observer).
 declare -A PUBLISH=(
   [plant]="AxisState MirrorState SimClock Event EventMark"
-  [axis-controller]="AxisCommand ControllerStatus CommandAck Event EventMark"
+  [axis-controller]="AxisCommand ControllerStatus CommandAck Event EventMark AlarmState"
   [ephemeris]="TrackReference SkyReadout PointingModelState CommandAck Event EventMark"
   [mirror-controller]="MirrorCommand MirrorStatus CommandAck Event EventMark"
   [telemetry]="RecorderHealth Event EventMark"
@@ -37,12 +37,12 @@ declare -A PUBLISH=(
 )
 DAEMON_IDENTITIES=(plant ephemeris axis-controller mirror-controller telemetry weather web indi)
 TOPICS=(AxisState AxisCommand TrackReference ControllerStatus OperatorCommand CommandAck SimClock MirrorState
-  MirrorCommand MirrorStatus Event EventMark RecorderHealth Weather SkyReadout PointingModelState)
+  MirrorCommand MirrorStatus Event EventMark RecorderHealth Weather SkyReadout PointingModelState PlanState AlarmState)
 # The 1 kHz loop's topics: their data protection is --streams, ENCRYPT by default (issue 22: signed
 # streams carried the mount's data in clear; the measured cost is in tests/bench/README.md,
 # bench_security); every other topic's data is encrypted.
 STREAMS=(AxisState AxisCommand MirrorState MirrorCommand SimClock)
-ROLE_PUBLISH_operator="OperatorCommand"
+ROLE_PUBLISH_operator="OperatorCommand PlanState"
 ROLE_PUBLISH_observer=""
 DOMAIN_MIN=0
 DOMAIN_MAX=230

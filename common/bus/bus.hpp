@@ -75,6 +75,8 @@ LMT_BUS_TOPIC(RecorderHealth);
 LMT_BUS_TOPIC(Weather);
 LMT_BUS_TOPIC(SkyReadout);
 LMT_BUS_TOPIC(PointingModelState);
+LMT_BUS_TOPIC(PlanState);
+LMT_BUS_TOPIC(AlarmState);
 #undef LMT_BUS_TOPIC
 
 /// One participant on `domain` and its topics, each created on first use (thread-safe) and
@@ -125,6 +127,8 @@ class Bus {
   const dds::Topic<lmt_Weather>& weather() const { return topic<lmt_Weather>(); }
   const dds::Topic<lmt_SkyReadout>& sky_readout() const { return topic<lmt_SkyReadout>(); }
   const dds::Topic<lmt_PointingModelState>& pointing_model() const { return topic<lmt_PointingModelState>(); }
+  const dds::Topic<lmt_PlanState>& plan_state() const { return topic<lmt_PlanState>(); }
+  const dds::Topic<lmt_AlarmState>& alarm_state() const { return topic<lmt_AlarmState>(); }
 
  private:
   template <class Make>

@@ -238,7 +238,78 @@ Event decode(const lmt_EventMark& m) {
 CommandAck decode(const lmt_CommandAck& a) {
   return CommandAck{str_or_empty(a.mount_id), str_or_empty(a.command_id), a.t_ns,
                     static_cast<int>(a.state), str_or_empty(a.owner),      str_or_empty(a.reason),
-                    a.expected_duration_s,     str_or_empty(a.sender)};
+                    a.expected_duration_s,     str_or_empty(a.sender),       str_or_empty(a.operator_name)};
+}
+
+static_assert(static_cast<int>(PlanRunState::aborted) == lmt_PLAN_ABORTED, "bus::PlanRunState follows idl");
+
+Alarm decode(const lmt_AlarmState& a) {
+  Alarm v;
+  v.mount_id = str_or_empty(a.mount_id);
+  v.source = str_or_empty(a.source);
+  v.code = str_or_empty(a.code);
+  v.t_ns = a.t_ns;
+  v.severity = static_cast<int>(a.severity);
+  v.active = a.active;
+  v.acknowledged = a.acknowledged;
+  v.acknowledged_by = str_or_empty(a.acknowledged_by);
+  v.acknowledged_t_ns = a.acknowledged_t_ns;
+  v.raised_t_ns = a.raised_t_ns;
+  v.count = a.count;
+  v.text = str_or_empty(a.text);
+  v.cleared_by = str_or_empty(a.cleared_by);
+  return v;
+}
+
+void encode(const Alarm& v, lmt_AlarmState& a) {
+  a = lmt_AlarmState{};
+  put(a.mount_id, v.mount_id, "AlarmState.mount_id", Oversize::truncate);
+  put(a.source, v.source, "AlarmState.source", Oversize::truncate);
+  put(a.code, v.code, "AlarmState.code", Oversize::truncate);
+  a.t_ns = v.t_ns;
+  a.severity = static_cast<lmt_EventSeverity>(v.severity);
+  a.active = v.active;
+  a.acknowledged = v.acknowledged;
+  put(a.acknowledged_by, v.acknowledged_by, "AlarmState.acknowledged_by", Oversize::truncate);
+  a.acknowledged_t_ns = v.acknowledged_t_ns;
+  a.raised_t_ns = v.raised_t_ns;
+  a.count = v.count;
+  put(a.text, v.text, "AlarmState.text", Oversize::truncate);
+  put(a.cleared_by, v.cleared_by, "AlarmState.cleared_by", Oversize::truncate);
+}
+
+PlanState decode(const lmt_PlanState& p) {
+  PlanState v;
+  v.mount_id = str_or_empty(p.mount_id);
+  v.t_ns = p.t_ns;
+  v.run_id = str_or_empty(p.run_id);
+  v.plan = str_or_empty(p.plan);
+  v.operator_name = str_or_empty(p.operator_name);
+  const int st = static_cast<int>(p.state);
+  v.state = st >= 0 && st <= lmt_PLAN_ABORTED ? static_cast<PlanRunState>(st) : PlanRunState::stopped;
+  v.step = p.step;
+  v.steps = p.steps;
+  v.step_text = str_or_empty(p.step_text);
+  v.step_ack = str_or_empty(p.step_ack);
+  v.eta_s = p.eta_s;
+  v.reason = str_or_empty(p.reason);
+  return v;
+}
+
+void encode(const PlanState& v, lmt_PlanState& p) {
+  p = lmt_PlanState{};
+  put(p.mount_id, v.mount_id, "PlanState.mount_id", Oversize::truncate);
+  p.t_ns = v.t_ns;
+  put(p.run_id, v.run_id, "PlanState.run_id", Oversize::truncate);
+  put(p.plan, v.plan, "PlanState.plan", Oversize::truncate);
+  put(p.operator_name, v.operator_name, "PlanState.operator_name", Oversize::truncate);
+  p.state = static_cast<lmt_PlanRunState>(v.state);
+  p.step = v.step;
+  p.steps = v.steps;
+  put(p.step_text, v.step_text, "PlanState.step_text", Oversize::truncate);
+  put(p.step_ack, v.step_ack, "PlanState.step_ack", Oversize::truncate);
+  p.eta_s = v.eta_s;
+  put(p.reason, v.reason, "PlanState.reason", Oversize::truncate);
 }
 
 }  // namespace lmt::bus

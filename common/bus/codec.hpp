@@ -19,6 +19,8 @@ PointingModelState decode(const lmt_PointingModelState& s);
 Event decode(const lmt_Event& e);
 Event decode(const lmt_EventMark& m);
 CommandAck decode(const lmt_CommandAck& a);
+PlanState decode(const lmt_PlanState& p);
+Alarm decode(const lmt_AlarmState& a);
 
 /// The writer's side, for the daemon's own text (a string beyond its bound is cut, bus::put's
 /// Oversize::truncate): lmt-telemetry publishes its health through it.
@@ -30,6 +32,10 @@ void encode(const SkyReadout& s, lmt_SkyReadout& out);
 /// lmt-ephemeris publishes the pointing model in force through it (a name or model beyond its
 /// bound is refused: ConfigError naming the field; a source is cut).
 void encode(const PointingModelState& m, lmt_PointingModelState& out);
+/// lmtctl plan publishes its progress through it (texts beyond their bound are cut).
+void encode(const PlanState& p, lmt_PlanState& out);
+/// lmt-axis-controller publishes its alarm list through it (texts beyond their bound are cut).
+void encode(const Alarm& a, lmt_AlarmState& out);
 
 /// A char* member of a sample as a string ("" for null).
 inline std::string str_or_empty(const char* s) { return s ? s : ""; }

@@ -134,6 +134,44 @@ struct CommandAck {
   std::string owner, reason;
   double expected_duration_s = 0;
   std::string sender;  ///< the GUID of the OperatorCommand writer the command came on
+  std::string operator_name;  ///< who the command named as its operator ("" : not named)
+};
+
+/// One alarm of a mount's list (AlarmState; supervisor/alarms.hpp).
+struct Alarm {
+  std::string mount_id, source, code;
+  TimeNs t_ns = 0;
+  int severity = kEventWarning;
+  bool active = true, acknowledged = false;
+  std::string acknowledged_by;
+  TimeNs acknowledged_t_ns = 0, raised_t_ns = 0;
+  std::uint32_t count = 0;
+  std::string text, cleared_by;
+};
+
+/// idl PlanRunState, in the same order.
+enum class PlanRunState { running, complete, stopped, aborted };
+/// RUNNING, COMPLETE, STOPPED, ABORTED.
+inline const char* plan_run_state_name(PlanRunState s) {
+  switch (s) {
+    case PlanRunState::running: return "RUNNING";
+    case PlanRunState::complete: return "COMPLETE";
+    case PlanRunState::stopped: return "STOPPED";
+    case PlanRunState::aborted: return "ABORTED";
+  }
+  return "?";
+}
+
+/// A night plan run by lmtctl plan (client/plan.hpp), as lmt-web shows it.
+struct PlanState {
+  std::string mount_id;
+  TimeNs t_ns = 0;
+  std::string run_id, plan, operator_name;
+  PlanRunState state = PlanRunState::running;
+  std::uint32_t step = 0, steps = 0;
+  std::string step_text, step_ack;
+  double eta_s = -1;  ///< s until the plan's expected end; < 0: not known
+  std::string reason;
 };
 
 }  // namespace lmt::bus

@@ -2,8 +2,14 @@
 
 #include "astro/coordinates.hpp"
 #include "astro/pointing_model.hpp"
+#include "client/night_plan.hpp"
+#include "util/log.hpp"
+
+#include <pwd.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
@@ -29,6 +35,8 @@ const char* const kUsage =
     "  --log-level L      trace, debug, info, warn, error, critical, off (default warn)\n"
     "  --keystore DIR     DDS Security: the keystore of deploy/pki.sh (default $LMT_KEYSTORE; none: plain DDS)\n"
     "  --identity NAME    DDS Security: who lmtctl is, e.g. operator or observer (default $LMT_IDENTITY)\n"
+    "  --operator NAME    who commands, named in every ack, log line and record (default the login\n"
+    "                     name); 1-64 of A-Z a-z 0-9 . _ @ -\n"
     "commands:\n"
     "  status [--watch] [--all]                ControllerStatus + latest AxisState and SimClock;\n"
     "                                          --watch: once per second until SIGINT/SIGTERM;\n"
@@ -68,6 +76,12 @@ const char* const kUsage =
     "  pointing sync --star NAME | --body NAME | --ra RA --dec DEC [--frame F]\n"
     "                                          the mount points there now: IA and IE of the model\n"
     "                                          change so that it does (lmt-ephemeris)\n"
+    "  ack-alarm SOURCE CODE                   acknowledge an alarm of the mount's list (lmt-web shows\n"
+    "                                          it; lmtctl --json status has it)  (lmt-axis-controller)\n"
+    "  plan FILE.json                          run a night plan: its commands in turn, at their t_s or\n"
+    "                                          \"after\" the previous one completes, with waits; stops\n"
+    "                                          on a refusal, a fault or an estop, saying where; SIGINT\n"
+    "                                          aborts it (the mount is left as it is). Shown by lmt-web\n"
     "exit status: 0 done; 1 internal error; 2 bad usage or command rejected/failed by its owner;\n"
     "  3 nothing within --timeout (no status, no owner, no answer, not on target); 130 interrupted\n";
 
@@ -75,7 +89,7 @@ const std::vector<std::string>& operator_command_names() {
   static const std::vector<std::string> names = {"track",  "slew",   "stop",       "estop", "reset",
                                                  "park",   "unpark", "offset",     "controller",
                                                  "gains",  "mirror-focal-length", "mirror-stop",
-                                                 "pointing-load", "pointing-sync", "guide", "jog"};
+                                                 "pointing-load", "pointing-sync", "guide", "jog", "ack_alarm"};
   return names;
 }
 
@@ -87,7 +101,7 @@ std::string owner_hint(const std::string& command) {
 namespace {
 
 const std::vector<std::string> kGlobalFlags = {"domain",    "mount-id", "json",     "timeout", "command-id",
-                                               "log-level", "keystore", "identity", "no-wait"};
+                                               "log-level", "keystore", "identity", "no-wait", "operator"};
 
 /// The whole word must be a finite number (JSON cannot carry NaN or infinity).
 double strict_number(const CommandLine& cli, const std::string& flag) {
@@ -115,6 +129,7 @@ std::vector<CommandLine::Flag> all_flags() {
           {"log-level", "L", "log level (default warn)"},
           {"keystore", "DIR", "DDS Security keystore"},
           {"identity", "NAME", "DDS Security identity"},
+          {"operator", "NAME", "who commands (default the login name)"},
           {"watch", "", "status: print once per second", false},
           {"all", "", "status: every mount on the domain, one row each", false},
           {"star", "NAME", "track: catalogue star"},
@@ -152,7 +167,38 @@ Options read_options(const CommandLine& cli) {
   o.log_level = cli.str("log-level", "warn");
   o.keystore = cli.str("keystore");
   o.identity = cli.str("identity");
+  if (auto name = cli.str("operator")) {
+    check_operator_name(*name, "--operator");
+    o.operator_name = *name;
+  } else {
+    o.operator_name = login_name();
+  }
   return o;
+}
+
+void check_operator_name(const std::string& name, const std::string& field) {
+  const bool ok = !name.empty() && name.size() <= 64 && std::all_of(name.begin(), name.end(), [](char ch) {
+    return std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '_' || ch == '@' || ch == '-';
+  });
+  if (!ok)
+    throw ConfigError(field + ": '" + bounded(name, 80) +
+                      "' is not an operator's name: 1 to 64 characters of A-Z a-z 0-9 . _ @ -");
+}
+
+std::string login_name() {
+  // The password database's name of the effective user (what `id -un` prints), else $LOGNAME or
+  // $USER; an unnamed user (a container's uid without an entry) is "uid<N>".
+  std::string name;
+  if (const passwd* pw = ::getpwuid(::geteuid()); pw != nullptr && pw->pw_name != nullptr) name = pw->pw_name;
+  for (const char* var : {"LOGNAME", "USER"})
+    if (name.empty())
+      if (const char* v = std::getenv(var)) name = v;
+  try {
+    check_operator_name(name, "login name");
+  } catch (const ConfigError&) {
+    name = "uid" + std::to_string(::geteuid());
+  }
+  return name;
 }
 
 namespace {
@@ -209,6 +255,8 @@ Plan make_plan(const CommandLine& cli) {
   else if (c == "wait") n_words = 2;
   else if (c == "mirror") n_words = words.size() >= 2 && words[1] == "focal-length" ? 3 : 2;
   else if (c == "offset") own_flags = {"daz", "dalt"};
+  else if (c == "plan") n_words = 2;
+  else if (c == "ack-alarm") n_words = 3;
   else if (c == "guide" || c == "jog") {
     n_words = 3;
     own_flags = {"rate"};
@@ -233,6 +281,8 @@ Plan make_plan(const CommandLine& cli) {
                        : c == "mirror"   ? "focal-length METRES, or stop"
                        : c == "pointing" ? "what to do: add, load MODEL.json or sync"
                        : c == "guide" || c == "jog" ? "a direction and milliseconds: north|south|east|west MS"
+                       : c == "plan" ? "the plan's file: plan FILE.json"
+                       : c == "ack-alarm" ? "the alarm's source and code: ack-alarm SOURCE CODE"
                                          : "what to wait for: on-target";
     throw ConfigError("'" + c + "' needs " + what);
   }
@@ -242,6 +292,12 @@ Plan make_plan(const CommandLine& cli) {
     plan.watch = cli.flag("watch");
     plan.all = c == "status" && cli.flag("all");
     if (plan.all && cli.has("mount-id")) throw ConfigError("status --all: every mount is shown; --mount-id does not apply");
+  } else if (c == "ack-alarm") {
+    plan = build::ack_alarm(words[1], words[2]);  // the owner checks that it is listed
+  } else if (c == "plan") {
+    NightPlan::load(words[1]);  // checked whole before anything is sent; lmtctl runs it from the file
+    plan.command = "night-plan";
+    plan.args = {{"file", words[1]}};
   } else if (c == "wait") {
     if (words[1] != "on-target") throw ConfigError("wait: '" + words[1] + "' is not one of: on-target");
   } else if (c == "track") {
@@ -373,6 +429,13 @@ Plan controller(const std::string& law) {
   if (law.empty()) throw ConfigError("controller: the law's name is empty");
   Plan p{"controller"};
   p.args["controller"] = law;
+  return p;
+}
+Plan ack_alarm(const std::string& source, const std::string& code) {
+  if (source.empty() || code.empty()) throw ConfigError("ack-alarm: needs the alarm's SOURCE and CODE");
+  Plan p{"ack_alarm"};
+  p.args["source"] = source;
+  p.args["code"] = code;
   return p;
 }
 Plan bare(const std::string& command) { return Plan{command}; }

@@ -39,7 +39,14 @@ struct Options {
   std::string log_level = "warn";
   std::optional<std::string> keystore;  ///< DDS Security (else LMT_KEYSTORE; neither: plain DDS)
   std::optional<std::string> identity;  ///< in the keystore (else LMT_IDENTITY)
+  std::string operator_name;  ///< --operator, else the login name: OperatorCommand.operator_name
 };
+
+/// An operator's name (lmtctl --operator, a web token's name): 1 to 64 characters of A-Z a-z 0-9
+/// . _ @ -; else ConfigError naming `field` and the form.
+void check_operator_name(const std::string& name, const std::string& field);
+/// The login name of the effective user (getpwuid, else $LOGNAME, $USER; else "uid<N>").
+std::string login_name();
 
 /// What to do, fully checked.
 struct Plan {
@@ -70,6 +77,8 @@ Plan slew(double az_deg, double alt_deg);
 Plan offset(double daz_arcsec, double dalt_arcsec);
 Plan mirror_focal_length(double focal_length_m);
 Plan controller(const std::string& law);
+/// `ack_alarm`: an operator acknowledges the alarm (source, code) of the mount's list.
+Plan ack_alarm(const std::string& source, const std::string& code);
 /// stop, estop, reset, park, unpark, mirror-stop: no arguments.
 Plan bare(const std::string& command);
 }  // namespace build

@@ -203,7 +203,25 @@ OJson status_json(const Snapshot& m, const std::string& mount_id) {
   // With a mirror: the age of its status; without: for how long none has been heard.
   j["mirror_age_s"] = std::round(m.mirror_age_s * 1000) / 1000;
   j["sky"] = m.sky ? sky_json(*m.sky, m.sky_age_s) : OJson(nullptr);
+  j["alarms"] = OJson::array();
+  for (const auto& a : m.alarms) j["alarms"].push_back(alarm_json(a));
   return j;
+}
+
+OJson alarm_json(const bus::Alarm& a) {
+  static const char* const kSeverity[] = {"INFO", "WARNING", "ERROR"};
+  return OJson{{"source", a.source},
+               {"code", a.code},
+               {"severity", a.severity >= 0 && a.severity <= 2 ? kSeverity[a.severity] : "?"},
+               {"state", a.active ? "ACTIVE" : "CLEARED"},
+               {"acknowledged", a.acknowledged},
+               {"acknowledged_by", a.acknowledged_by},
+               {"acknowledged_utc", a.acknowledged_t_ns > 0 ? format_utc_iso8601(a.acknowledged_t_ns, 3) : ""},
+               {"count", a.count},
+               {"text", a.text},
+               {"cleared_by", a.cleared_by},
+               {"raised_utc", a.raised_t_ns > 0 ? format_utc_iso8601(a.raised_t_ns, 3) : ""},
+               {"utc", a.t_ns > 0 ? format_utc_iso8601(a.t_ns, 3) : ""}};
 }
 
 const char* recorder_state_name(const bus::RecorderHealth& r) {
@@ -322,6 +340,11 @@ std::string status_text(const Snapshot& m, const std::string& mount_id) {
   if (m.recorders_evicted > 0)
     appendf(o, "  recorders: %llu names evicted from this client's bounded table (more recorders than it keeps: a flood?)\n",
             static_cast<unsigned long long>(m.recorders_evicted));
+  for (const auto& al : m.alarms)
+    appendf(o, "  alarm: %s %s %s %s%s, x%u: %s\n", al.active ? "ACTIVE" : "CLEARED",
+            al.severity >= 2 ? "ERROR" : "WARNING", al.source.c_str(), al.code.c_str(),
+            al.acknowledged ? (" (acknowledged by " + al.acknowledged_by + ")").c_str() : " (not acknowledged)",
+            static_cast<unsigned>(al.count), al.text.c_str());
   if (m.status_age_s > 2.0) appendf(o, "  (stale: last ControllerStatus %.1f s ago)\n", m.status_age_s);
   return o;
 }
@@ -440,9 +463,27 @@ std::string eta_text(const std::string& command, double eta_s) {
   return o;
 }
 
+OJson plan_json(const bus::PlanState& p, double heard_s_ago) {
+  const bool running = p.state == bus::PlanRunState::running;
+  return OJson{{"plan", p.plan},
+               {"run_id", p.run_id},
+               {"operator", p.operator_name},
+               {"state", bus::plan_run_state_name(p.state)},
+               {"step", p.step},
+               {"steps", p.steps},
+               {"step_text", p.step_text},
+               {"step_ack", p.step_ack},
+               {"eta_s", p.eta_s >= 0 && std::isfinite(p.eta_s) ? OJson(std::round(p.eta_s * 10) / 10) : OJson(nullptr)},
+               {"reason", p.reason},
+               {"utc", p.t_ns > 0 ? format_utc_iso8601(p.t_ns, 0) : ""},
+               {"heard_s_ago", std::round(heard_s_ago * 10) / 10},
+               {"lost", running && heard_s_ago > kPlanLost_s}};
+}
+
 std::string progress_line(const std::string& name, const std::string& id, const bus::CommandAck& a) {
   std::string o;
   appendf(o, "%s %s: %s by %s", name.c_str(), id.c_str(), ack_name(a.state), a.owner.c_str());
+  if (!a.operator_name.empty()) appendf(o, " for %s", a.operator_name.c_str());
   if (a.expected_duration_s > 0 && std::isfinite(a.expected_duration_s))
     appendf(o, ", %s", eta_text(name, a.expected_duration_s).c_str());
   if (!a.reason.empty()) appendf(o, ": %s", a.reason.c_str());
@@ -458,10 +499,13 @@ Outcome final_outcome(const std::string& name, const std::string& id, const bus:
     j["command"] = name;
     j["state"] = ack_name(a.state);
     j["owner"] = a.owner;
+    j["operator"] = a.operator_name;
     j["reason"] = a.reason;
     r.out = j.dump() + "\n";
   } else if (a.state == bus::kAckComplete) {
-    appendf(r.out, "%s %s: COMPLETE by %s\n", name.c_str(), id.c_str(), a.owner.c_str());
+    appendf(r.out, "%s %s: COMPLETE by %s", name.c_str(), id.c_str(), a.owner.c_str());
+    if (!a.operator_name.empty()) appendf(r.out, " for %s", a.operator_name.c_str());
+    r.out += "\n";
   }
   if (a.state == bus::kAckComplete) return r;
   appendf(r.err, "lmtctl: %s %s: %s by %s: %s\n", name.c_str(), id.c_str(), ack_name(a.state), a.owner.c_str(),

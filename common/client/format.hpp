@@ -48,7 +48,12 @@ struct Snapshot {
   std::uint64_t recorders_evicted = 0;  ///< names the client's bounded board let go (a flood of names)
   std::optional<bus::SkyReadout> sky;  ///< lmt-ephemeris's sky readout of the mount, when heard
   double sky_age_s = 0;                ///< since it arrived
+  std::vector<bus::Alarm> alarms;      ///< the mount's alarm list (AlarmState), newest first
 };
+
+/// One alarm as status_json's "alarms" lists it: source, code, severity, state (ACTIVE or
+/// CLEARED), acknowledged (and by whom, when), count, text, cleared_by, raised_utc, utc.
+OJson alarm_json(const bus::Alarm& a);
 
 /// The sky readout (SkyReadout, lmt-ephemeris) as status_json's "sky": ra_icrs_deg, dec_icrs_deg,
 /// ra_app_deg, dec_app_deg, ha_deg, lst_deg, airmass (null below the horizon), parallactic_deg,
@@ -103,6 +108,12 @@ std::string no_events_text(const Options& o);
 
 /// What an ETA means for a command, as "<what> in ~12.8 s" ("on target", "parked", "mirror READY").
 std::string eta_text(const std::string& command, double eta_s);
+/// A night plan's state as lmt-web serves it (GET /api/plan, the status stream's "plan"):
+/// {"plan", "run_id", "operator", "state", "step", "steps", "step_text", "step_ack", "eta_s",
+/// "reason", "heard_s_ago", "lost"}; "lost": RUNNING but not heard for over kPlanLost_s (its
+/// lmtctl is gone: the plan runs no more).
+OJson plan_json(const bus::PlanState& p, double heard_s_ago);
+inline constexpr double kPlanLost_s = 5.0;
 /// ACCEPTED / IN_PROGRESS, as text (nothing with --json): "track X: IN_PROGRESS by lmt-ephemeris,
 /// on target in ~12.8 s".
 std::string progress_line(const std::string& name, const std::string& id, const bus::CommandAck& a);

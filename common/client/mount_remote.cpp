@@ -17,6 +17,7 @@ MountRemote::MountRemote(const Config& c)
       mount_id_(c.mount_id),
       want_marks_(c.marks),
       prefix_(c.id_prefix),
+      operator_name_(c.operator_name),
       bus_(c.domain, false),
       mark_reader_(bus_.participant, bus_.event_mark(), dds::qos::event_marks()),
       stop_(bus_.participant),
@@ -29,6 +30,8 @@ MountRemote::MountRemote(const Config& c)
     clock_reader_.emplace(bus_.participant, bus_.sim_clock(), dds::qos::sim_clock());
     mirror_reader_.emplace(bus_.participant, bus_.mirror_status(), dds::qos::status());
     sky_reader_.emplace(bus_.participant, bus_.sky_readout(), dds::qos::sky_readout());
+    plan_reader_.emplace(bus_.participant, bus_.plan_state(), dds::qos::plan_state());
+    alarm_reader_.emplace(bus_.participant, bus_.alarm_state(), dds::qos::alarm_state());
     recorder_reader_.emplace(bus_.participant, bus_.recorder_health(), dds::qos::recorder_health());
     status_ready_.emplace(*status_reader_);
     mirror_ready_.emplace(*mirror_reader_);
@@ -48,6 +51,13 @@ MountRemote::MountRemote(const Config& c)
                  "with role operator may)";
     }
   }
+  if (c.plan_writer) {
+    try {
+      plan_writer_.emplace(bus_.participant, bus_.plan_state(), dds::qos::plan_state());
+    } catch (const dds::DdsError& e) {
+      if (e.code() != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
+    }
+  }
   if (event_reader_) {
     event_ready_.emplace(*event_reader_);
     waitset_.attach(*event_ready_, 3);
@@ -64,6 +74,7 @@ MountRemote::MountRemote(const Config& c)
 // lmtctl events, deleting its Event reader first, hung for ever behind a flood of EventMarks.
 MountRemote::~MountRemote() {
   mark_reader_.reset();
+  if (alarm_reader_) alarm_reader_->reset();
   if (recorder_reader_) recorder_reader_->reset();
   if (status_reader_) status_reader_->reset();
 }
@@ -109,6 +120,26 @@ MountRemote::Arrivals MountRemote::poll() {
       m->sky_rx_ns = now;
     }
   });
+  if (plan_reader_) plan_reader_->take_each([&](const lmt_PlanState& p) {
+    if (MountSeen* m = seen_for(bus::str_or_empty(p.mount_id), false)) {
+      m->plan = bus::decode(p);
+      m->plan_rx_ns = now;
+    }
+  });
+  if (alarm_reader_)
+    alarm_reader_->take_each(
+        [&](const lmt_AlarmState& s) {
+          MountSeen* m = seen_for(bus::str_or_empty(s.mount_id), false);
+          if (m == nullptr) return;
+          bus::Alarm a = bus::decode(s);
+          auto key = std::make_pair(a.source, a.code);
+          if (m->alarms.size() >= MountSeen::kMaxAlarmsShown && m->alarms.count(key) == 0) return;
+          m->alarms[std::move(key)] = std::move(a);
+        },
+        [&](const lmt_AlarmState& k) {  // left the list: cleared and acknowledged
+          if (MountSeen* m = seen_for(bus::str_or_empty(k.mount_id), false))
+            m->alarms.erase({bus::str_or_empty(k.source), bus::str_or_empty(k.code)});
+        });
   if (recorder_reader_)
     recorder_reader_->take_each([&](const lmt_RecorderHealth& h) { recorders_.update(bus::decode(h), now); });
   // Under DDS Security an Event or EventMark whose source is not its writer's identity's daemon
@@ -173,6 +204,15 @@ std::vector<std::pair<std::string, const MountSeen*>> MountRemote::mounts() cons
   return out;
 }
 
+namespace {
+std::vector<bus::Alarm> alarm_list(const MountSeen& m) {
+  std::vector<bus::Alarm> v;
+  for (const auto& [k, a] : m.alarms) v.push_back(a);
+  std::sort(v.begin(), v.end(), [](const bus::Alarm& a, const bus::Alarm& b) { return a.t_ns > b.t_ns; });
+  return v;
+}
+}  // namespace
+
 Snapshot MountRemote::snapshot(const MountSeen& m) const {
   const std::int64_t now = Clock::monotonic_ns();
   const std::int64_t system_now = m.clock ? m.clock->t_ns : Clock::wall_now();
@@ -187,7 +227,8 @@ Snapshot MountRemote::snapshot(const MountSeen& m) const {
           static_cast<double>(now - mirror_since) / 1e9,
           recorders_.evictions(),
           m.sky,
-          m.sky ? static_cast<double>(now - m.sky_rx_ns) / 1e9 : 0.0};
+          m.sky ? static_cast<double>(now - m.sky_rx_ns) / 1e9 : 0.0,
+          alarm_list(m)};
 }
 
 TimeNs MountRemote::now(const MountSeen& m) const {
@@ -217,7 +258,8 @@ bool MountRemote::owner_matched(const std::string& identity) const {
   return any(command_writer_->handle(), true) && any(ack_reader_->handle(), false);
 }
 
-SentCommand MountRemote::send(const Plan& plan, const std::string& mount_id, const std::optional<std::string>& command_id) {
+SentCommand MountRemote::send(const Plan& plan, const std::string& mount_id, const std::optional<std::string>& command_id,
+                              const std::optional<std::string>& operator_name) {
   if (!command_writer_) throw ConfigError(refusal_.value_or("this remote was made without commands"));
   const std::string mount = !mount_id.empty() ? mount_id : mount_id_.value_or("");
   const std::string id = command_id.value_or(new_command_id(prefix_));
@@ -227,11 +269,22 @@ SentCommand MountRemote::send(const Plan& plan, const std::string& mount_id, con
   cmd.t_ns = Clock::wall_now();
   bus::put(cmd.name, plan.command, "OperatorCommand.name");
   bus::put(cmd.args, plan.args.dump(), "OperatorCommand.args");
+  bus::put(cmd.operator_name, operator_name.value_or(operator_name_), "OperatorCommand.operator_name");
   SentCommand sent{mount, id, sender_};
   command_writer_->write(cmd);
   if (sent_.size() >= kMaxSent) sent_.erase(sent_.begin());
   sent_.push_back(sent);
   return sent;
+}
+
+bool MountRemote::publish_plan(bus::PlanState p) {
+  if (!plan_writer_) return false;
+  const MountSeen* m = mount(p.mount_id);
+  p.t_ns = m != nullptr ? now(*m) : Clock::wall_now();
+  lmt_PlanState s{};
+  bus::encode(p, s);
+  plan_writer_->write(s);
+  return true;
 }
 
 void MountRemote::forget(const std::string& command_id) {

@@ -8,6 +8,8 @@
 // a DDS thread: everything is taken in poll().
 #include <chrono>
 #include <cstdint>
+#include <map>
+#include <utility>
 #include <optional>
 #include <string>
 #include <vector>
@@ -28,6 +30,12 @@ struct MountSeen {
   std::optional<bus::SimClock> clock;
   std::optional<bus::MirrorStatus> mirror;
   std::optional<bus::SkyReadout> sky;
+  std::optional<bus::PlanState> plan;  ///< the latest night plan run on it (lmtctl plan)
+  std::int64_t plan_rx_ns = 0;
+  /// Its alarm list (AlarmState, by source and code), as its axis controller keeps it; at most
+  /// kMaxAlarmsShown (the board lists 64; the rest would be forged keys).
+  std::map<std::pair<std::string, std::string>, bus::Alarm> alarms;
+  static constexpr std::size_t kMaxAlarmsShown = 128;
   std::int64_t status_rx_ns = 0, first_status_rx_ns = 0, mirror_rx_ns = 0, clock_rx_ns = 0, sky_rx_ns = 0;
   std::size_t status_count = 0;  ///< ControllerStatus samples received
 };
@@ -40,7 +48,8 @@ class MountRemote {
     /// ControllerStatus arrived (at most kMaxMounts, the least recently heard evicted first); the
     /// other topics only fill in a mount already there, so their keys cannot evict one.
     std::optional<std::string> mount_id;
-    /// The status readers: ControllerStatus, AxisState, SimClock, MirrorStatus, RecorderHealth.
+    /// The status readers: ControllerStatus, AxisState, SimClock, MirrorStatus, SkyReadout,
+    /// PlanState, AlarmState, RecorderHealth.
     /// Without them a remote creates no reader it does not take (lmtctl events): a flood on a
     /// topic it does not need cannot reach it.
     bool status = true;
@@ -48,6 +57,11 @@ class MountRemote {
     bool marks = false;     ///< EventMarks in poll() (they always feed the recorders' board)
     bool commands = false;  ///< the CommandAck reader and the OperatorCommand writer
     std::string id_prefix;  ///< of the command ids sent (new_command_id)
+    /// Who the commands sent name as their operator (OperatorCommand.operator_name), unless
+    /// send() names another (lmt-web: each token's name).
+    std::string operator_name;
+    /// A PlanState writer (lmtctl plan): publish_plan().
+    bool plan_writer = false;
   };
   explicit MountRemote(const Config& c);
   ~MountRemote();
@@ -117,7 +131,16 @@ class MountRemote {
   /// Sends the plan to `mount_id` (the addressed mount when empty) as an OperatorCommand, its id
   /// `command_id` or a new one; its acks come in poll()'s answers until the final one. Throws
   /// ConfigError (a field too long) or DdsError.
-  SentCommand send(const Plan& plan, const std::string& mount_id = {}, const std::optional<std::string>& command_id = {});
+  SentCommand send(const Plan& plan, const std::string& mount_id = {}, const std::optional<std::string>& command_id = {},
+                   const std::optional<std::string>& operator_name = {});
+  /// Publishes a night plan's state (Config::plan_writer), t_ns stamped with the stack's now of
+  /// its mount. False when DDS Security grants this identity no write on PlanState (the plan
+  /// runs, unseen by the consoles).
+  bool publish_plan(bus::PlanState p);
+  /// Waits until the PlanStates written are acknowledged by every matched reader, at most `timeout`.
+  void flush_plan(std::chrono::nanoseconds timeout) {
+    if (plan_writer_) plan_writer_->wait_for_acks(timeout);
+  }
   /// Stops waiting for the acks of a command (its owner went away).
   void forget(const std::string& command_id);
   /// The GUID of an EventMark's writer (Mark::writer).
@@ -134,17 +157,21 @@ class MountRemote {
   const std::optional<std::string> mount_id_;
   const bool want_marks_;
   const std::string prefix_;
+  const std::string operator_name_;
   bus::Bus bus_;
   std::optional<dds::Reader<lmt_ControllerStatus>> status_reader_;
   std::optional<dds::Reader<lmt_AxisState>> axis_reader_;
   std::optional<dds::Reader<lmt_SimClock>> clock_reader_;
   std::optional<dds::Reader<lmt_MirrorStatus>> mirror_reader_;
   std::optional<dds::Reader<lmt_SkyReadout>> sky_reader_;
+  std::optional<dds::Reader<lmt_PlanState>> plan_reader_;
+  std::optional<dds::Reader<lmt_AlarmState>> alarm_reader_;
   std::optional<dds::Reader<lmt_RecorderHealth>> recorder_reader_;
   dds::Reader<lmt_EventMark> mark_reader_;
   std::optional<dds::Reader<lmt_Event>> event_reader_;
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< before the writer: discovered first
   std::optional<dds::Writer<lmt_OperatorCommand>> command_writer_;
+  std::optional<dds::Writer<lmt_PlanState>> plan_writer_;
   std::optional<std::string> refusal_;
   std::string sender_;  ///< command_writer_'s GUID, which the owners' acks name
   dds::GuardCondition stop_;

@@ -114,6 +114,10 @@ Qos sky_readout() { return status(); }
 
 Qos pointing_model() { return status(); }
 
+Qos plan_state() { return status(); }
+
+Qos alarm_state() { return durable_keep_last(1, kMaxAlarmInstances); }
+
 Qos command() {
   Qos q;
   dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
@@ -146,10 +150,12 @@ Qos topic(std::string_view name, bool realtime) {
   if (name == "Weather") return weather();
   if (name == "SkyReadout") return sky_readout();
   if (name == "PointingModelState") return pointing_model();
+  if (name == "PlanState") return plan_state();
+  if (name == "AlarmState") return alarm_state();
   throw ConfigError("topic '" + std::string(name) +
                     "': not a topic of idl/lmt.idl (AxisState, AxisCommand, TrackReference, ControllerStatus, "
                     "OperatorCommand, CommandAck, SimClock, MirrorState, MirrorCommand, MirrorStatus, Event, "
-                    "EventMark, RecorderHealth, Weather, SkyReadout, PointingModelState)");
+                    "EventMark, RecorderHealth, Weather, SkyReadout, PointingModelState, PlanState, AlarmState)");
 }
 
 Qos recording(std::string_view topic) {

@@ -18,6 +18,8 @@ namespace lmt::dds::qos {
 inline constexpr int kMaxMountInstances = 256;
 inline constexpr int kMaxRecorderInstances = 256;
 inline constexpr int kMaxMarkInstances = 8192;
+/// Alarms listed on a domain (supervisor::AlarmBoard keeps at most 64 per mount).
+inline constexpr int kMaxAlarmInstances = 1024;
 inline constexpr int kMaxWeatherInstances = 16;  ///< weather stations
 
 /// AxisState (and MirrorState): reliable, keep-last 1000 (1 s at 1 kHz: a reader, e.g. the
@@ -67,6 +69,12 @@ Qos sky_readout();
 /// PointingModelState: as status() (reliable, transient-local, keep-last 1 per mount): an axis
 /// controller that starts late, or restarts, adopts the model in force at once.
 Qos pointing_model();
+/// PlanState: as status() (reliable, transient-local, keep-last 1 per mount): a console opened
+/// mid-plan shows it at once.
+Qos plan_state();
+/// AlarmState: reliable, transient-local, keep-last 1 per alarm (mount, source, code), at most
+/// kMaxAlarmInstances: a console opened late lists the alarms at once.
+Qos alarm_state();
 /// OperatorCommand / CommandAck: reliable, keep-all bounded to 1000 samples.
 Qos command();
 /// SimClock: reliable, transient-local, keep-last 1; automatic liveliness with a 500 ms lease

@@ -154,13 +154,13 @@ void MirrorSupervisor::follow_command() {
   // Re-announced when READY moves by more than a second (a re-plan), not as the hold counts down.
   if (!announced_end_ || std::abs(t_ + eta - *announced_end_) > 1.0) {
     announced_end_ = t_ + eta;
-    acks_.push_back({*command_, "", supervisor::AckState::in_progress, "", eta});
+    acks_.push_back({*command_, "", supervisor::AckState::in_progress, "", eta, ""});
   }
 }
 
 void MirrorSupervisor::end_command(supervisor::AckState state, const std::string& reason) {
   if (!command_) return;
-  acks_.push_back({*std::exchange(command_, std::nullopt), "", state, reason, 0.0});
+  acks_.push_back({*std::exchange(command_, std::nullopt), "", state, reason, 0.0, ""});
   announced_end_.reset();
   spdlog::info("mirror command {}: {}{}{}", acks_.back().command_id, supervisor::ack_state_name(state),
                reason.empty() ? "" : ": ", reason);

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "bus/codec.hpp"
 #include "dds/security.hpp"
 #include "util/log.hpp"
 
@@ -50,6 +51,7 @@ void CommandPort::write(const supervisor::Ack& a) {
   m.expected_duration_s = a.expected_duration_s;
   bus::put(m.reason, a.reason, "CommandAck.reason", bus::Oversize::truncate);
   bus::put(m.sender, a.sender, "CommandAck.sender", bus::Oversize::truncate);
+  bus::put(m.operator_name, a.operator_name, "CommandAck.operator_name", bus::Oversize::truncate);
   writer_.write(m);
 }
 
@@ -59,7 +61,7 @@ void CommandPort::ack(const std::string& id, lmt_AckState state, const std::stri
 
 std::size_t CommandPort::poll() {
   struct Pending {
-    std::string id, sender, name, args;
+    std::string id, sender, name, args, operator_name;
   };
   std::vector<Pending> pending;
   reader_.take_each_with_info([&](const lmt_OperatorCommand& c, const dds_sample_info_t& info) {
@@ -72,7 +74,7 @@ std::size_t CommandPort::poll() {
       spdlog::warn("command '{}' ({}) refused: from {}, revoked", bounded(c.name, 64), bounded(id, 64),
                    writer_participant(reader_.handle(), info.publication_handle));
       write(supervisor::Ack{id, dds::writer_guid(reader_.handle(), info.publication_handle),
-                            supervisor::AckState::rejected, reason, 0});
+                            supervisor::AckState::rejected, reason, 0, bus::str_or_empty(c.operator_name)});
       return;
     }
     // The sender is its writer's GUID, as this reader knows it from discovery, and not a name the
@@ -80,14 +82,16 @@ std::size_t CommandPort::poll() {
     // writer's GUID is unique on the domain, assigned by its own participant, and -- secured --
     // derived from the certificate the participant authenticated with. The sender knows its
     // own writer's GUID (dds::guid_of), so it can tell its acks from any other's.
-    pending.push_back({c.command_id, dds::writer_guid(reader_.handle(), info.publication_handle), c.name, c.args});
+    pending.push_back({c.command_id, dds::writer_guid(reader_.handle(), info.publication_handle), c.name, c.args,
+                       bus::str_or_empty(c.operator_name)});
     // Cyclone 0.10 does not expose the sender's authenticated subject (README.md, DDS Security),
     // so the log names its writer's participant GUID and, secured, the identity whose
     // certificate that GUID derives from.
-    spdlog::info("command '{}' ({}) from {}, writer {}", pending.back().name, bounded(pending.back().id, 64),
+    spdlog::info("command '{}' ({}) by {} from {}, writer {}", pending.back().name, bounded(pending.back().id, 64),
+                 supervisor::CommandDesk::operator_label(pending.back().operator_name),
                  writer_participant(reader_.handle(), info.publication_handle), pending.back().sender);
   });
-  for (const auto& p : pending) desk_.handle(p.id, p.sender, p.name, p.args);
+  for (const auto& p : pending) desk_.handle(p.id, p.sender, p.name, p.args, p.operator_name);
   return pending.size();
 }
 

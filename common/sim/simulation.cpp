@@ -277,7 +277,7 @@ void ClosedLoop::feed_timeline() {
     const std::string args = c.args.dump();
     log_.plant_event(interlock_.operator_command(
         drive_action(c.name, args, env_, why), operator_label(c.name, c.id, supervisor::CommandDesk::kTimeline)));
-    desk_.handle(c.id, supervisor::CommandDesk::kTimeline, c.name, args);
+    desk_.handle(c.id, supervisor::CommandDesk::kTimeline, c.name, args, supervisor::CommandDesk::kTimeline);
   }
 }
 

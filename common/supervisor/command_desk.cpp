@@ -29,20 +29,24 @@ bool CommandDesk::owns(const std::string& name) const {
   return handlers_.count(name) != 0 || long_handlers_.count(name) != 0;
 }
 
-void CommandDesk::answer(const std::string& id, const std::string& sender, AckState state, const std::string& reason,
-                         double expected_s) {
-  sink_(Ack{id, sender, state, reason, expected_s});
+std::string CommandDesk::operator_label(const std::string& operator_name) {
+  return operator_name.empty() ? "(unnamed)" : bounded(operator_name, 64);
+}
+
+void CommandDesk::answer(const std::string& id, const std::string& sender, const std::string& operator_name,
+                         AckState state, const std::string& reason, double expected_s) {
+  sink_(Ack{id, sender, state, reason, expected_s, operator_name});
 }
 
 void CommandDesk::ack(const std::string& id, AckState state, const std::string& reason, double expected_s) {
-  std::string sender;
+  Open who;
   if (auto it = open_.find(id); it != open_.end()) {
-    sender = it->second;
+    who = it->second;
     if (is_final(state)) open_.erase(it);
   } else if (auto s = seen_.find(id); s != seen_.end()) {
-    sender = s->second.sender;
+    who = Open{s->second.sender, s->second.operator_name};
   }
-  answer(id, sender, state, reason, expected_s);
+  answer(id, who.sender, who.operator_name, state, reason, expected_s);
 }
 
 void CommandDesk::forget_old(TimeNs now) {
@@ -55,11 +59,12 @@ void CommandDesk::forget_old(TimeNs now) {
 }
 
 void CommandDesk::handle(const std::string& id, const std::string& sender, const std::string& name,
-                         const std::string& args_text) {
+                         const std::string& args_text, const std::string& operator_name) {
   if (!owns(name)) return;
   auto refuse = [&](const std::string& ack_id, const std::string& reason) {
-    answer(ack_id, sender, AckState::rejected, reason);
+    answer(ack_id, sender, operator_name, AckState::rejected, reason);
   };
+  const std::string by = operator_label(operator_name);
   if (id.empty()) {
     refuse(id, "command_id: empty; every command needs a unique id");
     return;
@@ -71,35 +76,41 @@ void CommandDesk::handle(const std::string& id, const std::string& sender, const
   const TimeNs now = clock_.now();
   forget_old(now);
   if (auto it = seen_.find(id); it != seen_.end() || open_.count(id) != 0) {
-    const std::string& first = it != seen_.end() ? it->second.sender : open_.at(id);
-    const char* by = first == sender ? "this sender" : "another sender";
-    refuse(id, fmt::format("command_id '{}' already used (by {}); send each command under a new id", id, by));
-    spdlog::warn("{} {}: rejected, command id already used by {}; sent again by {}", name, id, bounded(first, 64),
-                 bounded(sender, 64));
+    const std::string& first = it != seen_.end() ? it->second.sender : open_.at(id).sender;
+    const char* whose = first == sender ? "this sender" : "another sender";
+    refuse(id, fmt::format("command_id '{}' already used (by {}); send each command under a new id", id, whose));
+    spdlog::warn("{} {} by {}: rejected, command id already used by {}; sent again by {}", name, id, by,
+                 bounded(first, 64), bounded(sender, 64));
     return;
   }
-  seen_.emplace(id, Seen{sender, now});
+  seen_.emplace(id, Seen{sender, operator_name, now});
   seen_order_.push_back(id);
   forget_old(now);
   if (args_text.size() > kMaxArgsBytes) {
     refuse(id, fmt::format("{} arguments: {} bytes; allowed at most {}", name, args_text.size(), kMaxArgsBytes));
-    spdlog::warn("{} {}: rejected, {} bytes of arguments", name, id, args_text.size());
+    spdlog::warn("{} {} by {}: rejected, {} bytes of arguments", name, id, by, args_text.size());
     return;
   }
   auto ack = [&](AckState state, const std::string& reason, double expected_s = 0) {
-    answer(id, sender, state, reason, expected_s);
+    answer(id, sender, operator_name, state, reason, expected_s);
   };
+  // The handler may ask who commands (current_operator); it is "" again however the handler ends.
+  struct Current {
+    std::string& slot;
+    ~Current() { slot.clear(); }
+  } current{current_operator_};
+  current_operator_ = operator_name;
   try {
     const Json args = args_text.empty() ? Json::object() : parse_json_text(args_text, name + " arguments");
     if (!args.is_object()) throw ConfigError(name + " arguments: expected a JSON object");
     if (auto it = long_handlers_.find(name); it != long_handlers_.end()) {
-      open_.emplace(id, sender);  // its later answers go to its sender, however long it lasts
+      open_.emplace(id, Open{sender, operator_name});  // its later answers go to its sender, however long it lasts
       double expected_s = 0;
       try {
         expected_s = it->second(id, args);
       } catch (const std::exception& e) {
         if (open_.erase(id) == 0) {  // its owner gave it its final answer already (ack()): that one stands
-          spdlog::error("{} {} {}: failed after its final answer: {}", name, id, bounded(args_text),
+          spdlog::error("{} {} by {} {}: failed after its final answer: {}", name, id, by, bounded(args_text),
                         bounded(e.what(), 1000));
           return;
         }
@@ -110,19 +121,19 @@ void CommandDesk::handle(const std::string& id, const std::string& sender, const
       }
       ack(AckState::accepted, "", expected_s);
       ack(AckState::in_progress, "", expected_s);
-      spdlog::info("{} {} {}: in progress, expected {:.1f} s", name, id, bounded(args_text), expected_s);
+      spdlog::info("{} {} by {} {}: in progress, expected {:.1f} s", name, id, by, bounded(args_text), expected_s);
       return;
     }
     handlers_.at(name)(args);
     ack(AckState::accepted, "");
     ack(AckState::complete, "");
-    spdlog::info("{} {} {}: complete", name, id, bounded(args_text));
+    spdlog::info("{} {} by {} {}: complete", name, id, by, bounded(args_text));
   } catch (const ConfigError& e) {
     ack(AckState::rejected, e.what());
-    spdlog::warn("{} {} {}: rejected: {}", name, id, bounded(args_text), bounded(e.what(), 1000));
+    spdlog::warn("{} {} by {} {}: rejected: {}", name, id, by, bounded(args_text), bounded(e.what(), 1000));
   } catch (const std::exception& e) {
     ack(AckState::failed, e.what());
-    spdlog::error("{} {} {}: failed: {}", name, id, bounded(args_text), bounded(e.what(), 1000));
+    spdlog::error("{} {} by {} {}: failed: {}", name, id, by, bounded(args_text), bounded(e.what(), 1000));
   }
 }
 

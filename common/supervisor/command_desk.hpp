@@ -37,6 +37,7 @@ struct Ack {
   AckState state = AckState::accepted;
   std::string reason;           ///< for a person: what was wrong, what would work
   double expected_duration_s = 0;
+  std::string operator_name;    ///< the operator the command named (CommandAck.operator_name)
 };
 
 class CommandDesk {
@@ -70,24 +71,34 @@ class CommandDesk {
   /// Validates the id and the JSON text, then calls the command's handler and answers it, each
   /// ack to `sender` (the GUID of the command's writer, or kTimeline). A name this desk does not
   /// own is ignored (another daemon owns it).
+  /// `operator_name`: who the command names as its operator (OperatorCommand.operator_name),
+  /// echoed in every ack of it and named in its log lines; "" : not named.
   void handle(const std::string& id, const std::string& sender, const std::string& name,
-              const std::string& args_text);
+              const std::string& args_text, const std::string& operator_name = {});
   /// The later answer of a long command, to the sender of that command.
   void ack(const std::string& id, AckState state, const std::string& reason, double expected_s = 0);
 
   /// Whether `id` is still remembered (a command with it would be refused).
   bool remembers(const std::string& id) const { return seen_.count(id) != 0 || open_.count(id) != 0; }
   std::size_t remembered() const { return seen_.size(); }
+  /// The operator of the command whose handler runs now ("" outside a handler, or not named):
+  /// what a handler that records who did something (ack_alarm) names.
+  const std::string& current_operator() const { return current_operator_; }
+  /// How a log line names an operator: the name, or "(unnamed)".
+  static std::string operator_label(const std::string& operator_name);
 
  private:
   struct Seen {
-    std::string sender;
+    std::string sender, operator_name;
     TimeNs at = 0;
+  };
+  struct Open {
+    std::string sender, operator_name;
   };
   /// Forgets the ids beyond the count and older than the time bound.
   void forget_old(TimeNs now);
-  void answer(const std::string& id, const std::string& sender, AckState state, const std::string& reason,
-              double expected_s = 0);
+  void answer(const std::string& id, const std::string& sender, const std::string& operator_name, AckState state,
+              const std::string& reason, double expected_s = 0);
 
   AckSink sink_;
   const Clock& clock_;
@@ -95,9 +106,10 @@ class CommandDesk {
   std::map<std::string, LongHandler> long_handlers_;
   std::unordered_map<std::string, Seen> seen_;
   std::deque<std::string> seen_order_;  ///< the ids of seen_, oldest first
-  /// Long commands not finally answered yet: id -> sender. An owner has at most a few (a new
+  /// Long commands not finally answered yet: id -> its sender. An owner has at most a few (a new
   /// motion supersedes the last one, answered SUPERSEDED), so this stays small.
-  std::unordered_map<std::string, std::string> open_;
+  std::unordered_map<std::string, Open> open_;
+  std::string current_operator_;
 };
 
 }  // namespace lmt::supervisor

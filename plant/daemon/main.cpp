@@ -351,7 +351,9 @@ class PlantDaemon {
       const bool was_braked = interlock_.braked();
       report(interlock_.operator_command(
           action, sim::operator_label(c.name, c.command_id,
-                                      dds::writer_guid(operator_reader_.handle(), info.publication_handle))));
+                                      dds::writer_guid(operator_reader_.handle(), info.publication_handle) +
+                                          ", operator " +
+                                          supervisor::CommandDesk::operator_label(c.operator_name))));
       if (action == plant::OperatorAction::estop)
         spdlog::info("estop latency: command written -> drive braked {:.3f} ms (braked before: {})",
                      static_cast<double>(dds_time() - info.source_timestamp) * 1e-6, was_braked);

@@ -32,6 +32,7 @@
 #include "service/notify.hpp"
 #include "service/one_voice.hpp"
 #include "sim/simulation.hpp"
+#include "supervisor/alarms.hpp"
 #include "supervisor/axis_supervisor.hpp"
 #include "supervisor/state_continuity.hpp"
 
@@ -102,6 +103,9 @@ class AxisControllerDaemon : public sv::Outputs {
         status_writer_(bus_.participant, bus_.controller_status(), dds::qos::status()),
         model_reader_(bus_.participant, bus_.pointing_model(), dds::qos::pointing_model()),
         commands_(bus_, "lmt-axis-controller", o.mount_id, clock_),
+        event_reader_(bus_.participant, bus_.event(), dds::qos::events()),
+        alarm_writer_(optional_alarm_writer(bus_)),
+        alarms_(o.mount_id),
         supervisor_(sim::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),
         continuity_(model_, env_.telescope.limits, scenario_ ? scenario_->step_s : sv::SupervisorConfig{}.step_s,
                     encoder_noise(scenario_), !scenario_ || scenario_->limits),
@@ -124,6 +128,7 @@ class AxisControllerDaemon : public sv::Outputs {
     }
     if (scenario_ && !scenario_->limits)
       spdlog::warn("scenario '{}' runs without soft limits (\"limits\": false)", scenario_->name);
+    commands_.own("ack_alarm", [this](const Json& a) { do_ack_alarm(a); });
   }
 
   ~AxisControllerDaemon() override {
@@ -154,6 +159,7 @@ class AxisControllerDaemon : public sv::Outputs {
       take_inputs();
       answer_pending();  // lockstep: a state that waits for its reference
       supervisor_.plant_liveliness(state_voice_.voice_alive() ? 1 : 0, Clock::monotonic_ns());
+      take_alarms();
       notify_.alive();
     }
     answering_ = false;
@@ -252,7 +258,7 @@ class AxisControllerDaemon : public sv::Outputs {
     while (next_command_ < cmds.size() && cmds[next_command_].t_s <= static_cast<double>(s.seq) * scenario_->step_s) {
       const auto& c = cmds[next_command_++];
       if (commands_.desk().owns(c.name))
-        commands_.desk().handle(c.id, sv::CommandDesk::kTimeline, c.name, c.args.dump());
+        commands_.desk().handle(c.id, sv::CommandDesk::kTimeline, c.name, c.args.dump(), sv::CommandDesk::kTimeline);
       else if (c.name == "track" && lockstep_) awaited_track_ = AwaitedTrack{c.id, s.t_ns};
     }
   }
@@ -320,6 +326,56 @@ class AxisControllerDaemon : public sv::Outputs {
     while (!pending_.empty() && answer(pending_.front())) pending_.pop_front();
   }
 
+  // ---- the mount's alarm list (supervisor/alarms.hpp) ------------------------------------------
+
+  static std::optional<dds::Writer<lmt_AlarmState>> optional_alarm_writer(bus::Bus& bus) {
+    try {
+      return std::optional<dds::Writer<lmt_AlarmState>>(std::in_place, bus.participant, bus.alarm_state(),
+                                                        dds::qos::alarm_state());
+    } catch (const dds::DdsError& e) {
+      if (e.code() != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
+      spdlog::warn("this identity may not write AlarmState (a keystore older than the alarms): no alarm list");
+      return std::nullopt;
+    }
+  }
+
+  /// The Events of this mount, from every daemon (its own too), into the alarm list; every 100 ms
+  /// at most, on the control thread (never the 1 kHz answers).
+  void take_alarms() {
+    event_reader_.take_each([this](const lmt_Event& e) {
+      if (opts_.mount_id != e.mount_id) return;
+      publish_alarms(alarms_.event(bus::decode(e), clock_.now()));
+    });
+  }
+
+  void publish_alarms(const sv::AlarmBoard::Change& c) {
+    if (!alarm_writer_) return;
+    lmt_AlarmState s{};
+    for (const auto& a : c.changed) {
+      bus::encode(a, s);
+      alarm_writer_->write(s);
+    }
+    for (const auto& a : c.removed) {  // its last state, then gone
+      bus::encode(a, s);
+      alarm_writer_->write(s);
+      alarm_writer_->dispose(s);
+    }
+  }
+
+  /// ack_alarm {"source", "code"}: an operator acknowledges a listed alarm; an INFO Event
+  /// alarm_acknowledged names who, for the log and the record.
+  void do_ack_alarm(const Json& args) {
+    ObjectReader r(args, "ack_alarm");
+    const std::string source = r.string("source"), code = r.string("code");
+    r.finish();
+    if (source.size() > 64 || code.size() > 64) throw ConfigError("ack_alarm: source and code are 1 to 64 characters");
+    take_alarms();  // the Events up to now first
+    const std::string who = sv::CommandDesk::operator_label(commands_.desk().current_operator());
+    const auto c = alarms_.acknowledge(source, code, who, clock_.now());
+    publish_alarms(c);
+    events_.info("alarm_acknowledged", fmt::format("{} {} acknowledged by {}", source, code, who));
+  }
+
   void take_acks() {
     ack_reader_->take_each([this](const lmt_CommandAck& a) {
       if (awaited_track_ && awaited_track_->command_id == a.command_id &&
@@ -385,6 +441,9 @@ class AxisControllerDaemon : public sv::Outputs {
   dds::Writer<lmt_ControllerStatus> status_writer_;
   dds::Reader<lmt_PointingModelState> model_reader_;
   service::CommandPort commands_;
+  dds::Reader<lmt_Event> event_reader_;  ///< the mount's Events: its alarm list
+  std::optional<dds::Writer<lmt_AlarmState>> alarm_writer_;  ///< none: DDS Security grants none
+  sv::AlarmBoard alarms_;
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris
   sv::AxisSupervisor supervisor_;
   sv::StateContinuity continuity_;            ///< the followed AxisState against its own prediction

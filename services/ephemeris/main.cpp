@@ -358,7 +358,7 @@ class EphemerisDaemon {
       ++next_command_;
       if (!commands_.desk().owns(c.name)) continue;
       command_now_ = at;
-      commands_.desk().handle(c.id, supervisor::CommandDesk::kTimeline, c.name, c.args.dump());
+      commands_.desk().handle(c.id, supervisor::CommandDesk::kTimeline, c.name, c.args.dump(), supervisor::CommandDesk::kTimeline);
       command_now_.reset();
       publish_due(at);
     }

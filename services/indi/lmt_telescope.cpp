@@ -257,6 +257,7 @@ bool LmtTelescope::Connect() {
     c.events = true;
     c.commands = true;
     c.id_prefix = "indi-";
+    c.operator_name = "indi";  // who commands: INDI has no users of its own (the clients are its users)
     link_ = std::make_unique<client::MountRemote>(c);
   } catch (const std::exception& e) {
     LOGF_ERROR("cannot join DDS domain %ld: %s", domain, e.what());

@@ -15,6 +15,7 @@
 
 #include "client/format.hpp"
 #include "client/mount_remote.hpp"
+#include "client/night_plan.hpp"
 #include "client/pointing_obs.hpp"
 #include "client/samples.hpp"
 #include "dds/security.hpp"
@@ -52,8 +53,11 @@ std::atomic<dds_entity_t> g_stop_guard{0};  // what the signal thread triggers (
 client::MountRemote::Config remote_config(const Options& o, const Plan& plan) {
   client::MountRemote::Config c;
   c.domain = o.domain;
+  c.operator_name = o.operator_name;
   if (!(plan.command == "status" && plan.all)) c.mount_id = o.mount_id;
-  c.status = plan.command == "status" || plan.command == "wait" || plan.command == "pointing-add";
+  c.status = plan.command == "status" || plan.command == "wait" || plan.command == "pointing-add" ||
+             plan.command == "night-plan";
+  c.plan_writer = plan.command == "night-plan";
   c.events = plan.command == "events";
   c.marks = plan.command == "events";
   c.commands = plan.command != "status" && plan.command != "wait" && plan.command != "events" &&
@@ -314,9 +318,10 @@ int run_events(Context& ctx, bool watch) {
 // ------------------------------------------------------------------------------------------------
 // Commands
 
-int run_command(Context& ctx, const Plan& plan) {
+/// Waits until the owner of `name` reads our commands (kExitOk), else says why and returns the
+/// exit status.
+int match_owner(Context& ctx, const std::string& name) {
   const Options& o = ctx.opts;
-  const std::string& name = plan.command;
   client::MountRemote& r = ctx.remote;
   if (r.command_refusal()) {
     std::fprintf(stderr, "lmtctl: '%s' not permitted: %s\n", name.c_str(), r.command_refusal()->c_str());
@@ -374,6 +379,14 @@ int run_command(Context& ctx, const Plan& plan) {
   spdlog::debug("{} OperatorCommand reader(s), {} CommandAck writer(s) matched after {:.1f} ms", counts.first,
                 counts.second, static_cast<double>(Clock::monotonic_ns() - first_match) / 1e6);
   if (counts.second == 0) spdlog::warn("no CommandAck writer matched; sending anyway");
+  return kExitOk;
+}
+
+int run_command(Context& ctx, const Plan& plan) {
+  const Options& o = ctx.opts;
+  const std::string& name = plan.command;
+  client::MountRemote& r = ctx.remote;
+  if (const int e = match_owner(ctx, name); e != kExitOk) return e;
 
   // 3. Send.
   const client::SentCommand sent = r.send(plan, o.mount_id, o.command_id);
@@ -432,6 +445,89 @@ int run_command(Context& ctx, const Plan& plan) {
   }
 }
 
+// ------------------------------------------------------------------------------------------------
+// A night plan (client/night_plan.hpp): its steps sent in turn, each ack printed, its PlanState
+// published on every change and at 1 Hz.
+
+int run_night_plan(Context& ctx, const Plan& plan) {
+  const Options& o = ctx.opts;
+  client::MountRemote& r = ctx.remote;
+  client::NightPlan night = client::NightPlan::load(plan.args.at("file").get<std::string>());
+  // Every owner the plan needs reads our commands before the first step goes.
+  std::vector<std::string> owners;
+  for (const auto& s : night.steps)
+    if (s.name != "wait" && std::find(owners.begin(), owners.end(), client::owner_hint(s.name)) == owners.end()) {
+      owners.push_back(client::owner_hint(s.name));
+      if (const int e = match_owner(ctx, s.name); e != kExitOk) return e;
+    }
+  client::NightPlanRun run(std::move(night), o.mount_id, client::new_command_id("plan-"), o.operator_name);
+  const auto print = [&](const client::NightPlanRun::Action& a, std::int64_t now) {
+    for (const auto& line : a.lines) {
+      if (!o.json) {
+        out(line + "\n");
+        continue;
+      }
+      const bus::PlanState& s = run.state();
+      out(client::OJson{{"plan", s.plan}, {"run_id", s.run_id}, {"mount", s.mount_id}, {"operator", s.operator_name},
+                {"state", bus::plan_run_state_name(s.state)}, {"step", s.step}, {"steps", s.steps},
+                {"step_text", s.step_text}, {"step_ack", s.step_ack}, {"eta_s", run.eta_s(now)},
+                {"reason", s.reason}, {"line", line}}
+              .dump() + "\n");
+    }
+  };
+  bool told_unpublished = false;
+  std::int64_t published_ns = 0;
+  const auto publish = [&](std::int64_t now) {
+    bus::PlanState s = run.state();
+    s.eta_s = run.eta_s(now);
+    if (!r.publish_plan(s) && !told_unpublished) {
+      told_unpublished = true;
+      spdlog::warn("this identity may not write PlanState: the plan runs, but the consoles do not show it");
+    }
+    published_ns = now;
+  };
+  std::map<std::string, std::size_t> ids;  // the plan's command ids
+  const auto handle = [&](const client::NightPlanRun::Action& a, std::int64_t now) {
+    print(a, now);
+    if (a.changed) publish(now);
+    if (!a.send) return;
+    const client::NightPlanStep& step = run.plan().steps[*a.send];
+    client::Plan p;
+    p.command = step.name;
+    p.args = step.args;
+    try {
+      const client::SentCommand sent = r.send(p, o.mount_id);
+      run.sent(*a.send, sent.command_id, now);
+      ids[sent.command_id] = *a.send;
+      print({std::nullopt, {fmt::format("[{}/{}] {}: sent ({})", *a.send + 1, run.plan().steps.size(), step.text(),
+                                         sent.command_id)}, false},
+            now);
+    } catch (const std::exception& e) {
+      const auto f = run.fail(*a.send, e.what(), now);
+      print(f, now);
+      publish(now);
+    }
+  };
+  for (;;) {
+    const std::int64_t now = Clock::monotonic_ns();
+    const client::MountRemote::Arrivals in = r.poll();
+    for (const auto& [a, final] : in.answers) handle(run.ack(a, now), now);
+    if (in.status > 0 && r.me().status) handle(run.status(*r.me().status, now), now);
+    if (ctx.stopped() && !run.done()) handle(run.abort(now), now);
+    handle(run.tick(now), now);
+    if (run.done()) break;
+    if (now - published_ns >= kNsPerSecond) publish(now);
+    r.wait(now + 100 * kMs, std::chrono::milliseconds(100));
+  }
+  publish(Clock::monotonic_ns());
+  r.flush_plan(std::chrono::seconds(1));  // the plan's end reaches the consoles before lmtctl goes
+  switch (run.state().state) {
+    case bus::PlanRunState::complete: return kExitOk;
+    case bus::PlanRunState::aborted: return kExitInterrupted;
+    default: return kExitUsage;
+  }
+}
+
 }  // namespace
 
 int execute(const Plan& plan, const Options& o, service::ShutdownSignal& shutdown) {
@@ -441,6 +537,7 @@ int execute(const Plan& plan, const Options& o, service::ShutdownSignal& shutdow
   if (plan.command == "wait") return run_wait_on_target(ctx);
   if (plan.command == "events") return run_events(ctx, plan.watch);
   if (plan.command == "pointing-add") return run_pointing_add(ctx, plan);
+  if (plan.command == "night-plan") return run_night_plan(ctx, plan);
   return run_command(ctx, plan);
 }
 

@@ -22,7 +22,9 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <fstream>
+#include <iterator>
 #include <numbers>
 #include <span>
 #include <sstream>
@@ -141,7 +143,7 @@ struct Markers {
   };
   std::vector<EventMark> events;
   std::optional<std::pair<double, double>> disturbance;
-  double t0_unix_s = 0;  ///< the track's start, s since the Unix epoch: the top axis in UTC (0: none)
+  double t0_unix_s = 0;  ///< the track's start, s since the Unix epoch: the bottom axis in UTC (0: none: seconds)
 
   std::string commands(double x0, double x1) const {
     std::ostringstream g;
@@ -185,19 +187,47 @@ std::string fig_name(int n, const std::string& what) {
   return name;
 }
 
+/// The bottom axis in UTC: tics at round UTC instants (1 s to 2 h apart, at most 8 over the
+/// span), placed at their seconds on the track's time axis, which the data and the marks use;
+/// the seconds from the track's start on the top axis.
+std::string utc_axis(double t0_unix_s, double x0, double x1) {
+  static constexpr double kSteps[] = {1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 900, 1800, 3600, 7200};
+  double step = kSteps[std::size(kSteps) - 1];
+  for (const double s : kSteps)
+    if ((x1 - x0) / s <= 8) {
+      step = s;
+      break;
+    }
+  std::ostringstream g;
+  g << "set xtics (";
+  bool first = true;
+  for (double u = std::ceil((t0_unix_s + x0) / step) * step; u <= t0_unix_s + x1 + 1e-9; u += step) {
+    const std::time_t whole = static_cast<std::time_t>(std::floor(u));
+    std::tm tm{};
+    gmtime_r(&whole, &tm);
+    char label[16];
+    std::strftime(label, sizeof label, step >= 60 ? "%H:%M" : "%H:%M:%S", &tm);
+    g << (first ? "" : ", ") << "'" << label << "' " << num(u - t0_unix_s);
+    first = false;
+  }
+  g << ") nomirror\nset xlabel 'UTC'\n";
+  g << "set x2range [" << num(x0) << ":" << num(x1) << "]\nset x2tics\nset x2label 't (s from the track''s start)'\n";
+  return g.str();
+}
+
 /// One time panel: `plots` are gnuplot plot clauses over a data file.
 std::string time_panel(const Markers& m, double x0, double x1, const std::string& title, const std::string& ylabel,
                        const std::string& plots, bool log_y = false) {
   std::ostringstream g;
   g << m.clear() << m.commands(x0, x1);
   g << "set title " << gp_quote(title) << "\n";
-  g << "set xlabel 't (s from the track''s start)'\nset ylabel " << gp_quote(ylabel) << "\n";
-  g << "set xrange [" << num(x0) << ":" << num(x1 > x0 ? x1 : x0 + 1) << "]\n";
-  if (m.t0_unix_s > 0)  // the same span in UTC on the top axis
-    g << "set x2data time\nset timefmt '%s'\nset format x2 '%H:%M:%S'\nset x2range ['"
-      << fmt::format("{:.3f}", m.t0_unix_s + x0) << "':'" << fmt::format("{:.3f}", m.t0_unix_s + (x1 > x0 ? x1 : x0 + 1))
-      << "']\nset x2tics\nset xtics nomirror\n"
-      << "set x2label 'UTC'\n";
+  g << "set ylabel " << gp_quote(ylabel) << "\n";
+  const double hi = x1 > x0 ? x1 : x0 + 1;
+  g << "set xrange [" << num(x0) << ":" << num(hi) << "]\n";
+  if (m.t0_unix_s > 0)
+    g << utc_axis(m.t0_unix_s, x0, hi);
+  else
+    g << "set xtics mirror autofreq\nunset x2tics\nunset x2label\nset xlabel 't (s from the track''s start)'\n";
   g << (log_y ? "set logscale y\nset format y '%.0e'\n" : "unset logscale y\nset format y '%g'\n");
   g << "plot " << plots << "\n";
   return g.str();
@@ -336,7 +366,7 @@ void write_report(const sim::Record& r, const fs::path& db, const fs::path& out,
   std::vector<Figure> figs;
   {
     std::ostringstream g;
-    g << "unset x2tics\nunset x2label\nset xtics mirror\n"
+    g << "unset x2tics\nunset x2label\nset xtics mirror autofreq\n"
       << "set title 'The star''s path in the sky: reference and mount (Fig. 6)'\n"
       << "set xlabel 'azimuth axis q1 (deg, unwrapped)'\nset ylabel 'altitude q2 (deg)'\n"
       << "plot " << sky << " using 2:3 with lines linewidth 3 title 'reference', " << sky
@@ -607,8 +637,8 @@ void write_report(const sim::Record& r, const fs::path& db, const fs::path& out,
     md << "\n";
   }
   md << "## Figures\n\nLaw switches are dashed orange lines, Events dotted lines with their code (red an error, "
-        "brown a warning, grey information), the disturbance a shaded band; the time axes are seconds from the "
-        "track's start, " << utc(track.t0_ns) << ", with UTC on the top axis. Long runs are "
+        "brown a warning, grey information), the disturbance a shaded band; the time axes are in UTC, with the "
+        "seconds from the track's start (" << utc(track.t0_ns) << ") on the top axis. Long runs are "
         "decimated for plotting to an envelope (minimum and maximum of each bucket of steps), at most "
      << max_points << " points per curve; the metrics use every step. SVG versions beside each PNG.\n\n";
   for (const auto& f : figs)

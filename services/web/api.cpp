@@ -14,8 +14,13 @@
 #include <cstdio>
 #include <cstring>
 #include <numbers>
+#include <sstream>
 
+#include <spdlog/fmt/fmt.h>
+
+#include "client/command.hpp"
 #include "util/config.hpp"
+#include "util/log.hpp"
 
 namespace lmt::web {
 
@@ -121,7 +126,11 @@ bool token_equal(std::string_view a, std::string_view b) {
   return diff == 0;
 }
 
-std::string load_token(const std::string& path) {
+namespace {
+constexpr std::size_t kMaxFileBytes = 64 * 1024;  ///< 64 operators' lines are far less
+}  // namespace
+
+std::vector<WebOperator> load_operators(const std::string& path) {
   // Opened first, then checked through the descriptor: the mode is the mode of what is read.
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NOCTTY);
   if (fd < 0) throw ConfigError("--token-file: cannot read '" + path + "': " + std::strerror(errno));
@@ -129,9 +138,10 @@ std::string load_token(const std::string& path) {
   const bool stat_ok = ::fstat(fd, &st) == 0;
   std::string content;
   if (stat_ok && S_ISREG(st.st_mode) && (st.st_mode & 077) == 0) {
-    char buf[4096];  // the first line is all that is used; a token file is small
-    const ssize_t n = ::read(fd, buf, sizeof buf);
-    if (n > 0) content.assign(buf, static_cast<std::size_t>(n));
+    char buf[4096];
+    ssize_t n = 0;
+    while (content.size() <= kMaxFileBytes && (n = ::read(fd, buf, sizeof buf)) > 0)
+      content.append(buf, static_cast<std::size_t>(n));
   }
   ::close(fd);
   if (!stat_ok || !S_ISREG(st.st_mode)) throw ConfigError("--token-file: '" + path + "' is not a regular file");
@@ -142,9 +152,58 @@ std::string load_token(const std::string& path) {
                       ": group or others may read or change it, and the operator token must be private (as ssh requires of a "
                       "key); fix it with: chmod 600 '" + path + "' (and make new ones under umask 077)");
   }
-  const std::string token(trim(content.substr(0, content.find('\n'))));
-  if (token.size() < 16) throw ConfigError("--token-file: the token in '" + path + "' must be at least 16 characters");
-  return token;
+  if (content.size() > kMaxFileBytes)
+    throw ConfigError(fmt::format("--token-file: '{}' is larger than {} bytes", path, kMaxFileBytes));
+  const auto at = [&](std::size_t line) { return fmt::format("--token-file: '{}' line {}: ", path, line); };
+  std::vector<std::pair<std::size_t, std::vector<std::string>>> lines;  // (line number, its words)
+  std::size_t number = 0;
+  for (std::size_t pos = 0; pos <= content.size();) {
+    const std::size_t end = std::min(content.find('\n', pos), content.size());
+    const std::string_view line = trim(std::string_view(content).substr(pos, end - pos));
+    ++number;
+    pos = end + 1;
+    if (line.empty() || line.front() == '#') continue;
+    std::vector<std::string> words;
+    std::istringstream in{std::string(line)};
+    for (std::string w; in >> w;) words.push_back(w);
+    lines.emplace_back(number, std::move(words));
+  }
+  const auto check_token = [&](std::size_t line, const std::string& token) {
+    if (token.size() < 16)
+      throw ConfigError(at(line) + "the token must be at least 16 characters (it has " + std::to_string(token.size()) +
+                        ")");
+  };
+  std::vector<WebOperator> ops;
+  if (lines.size() == 1 && lines.front().second.size() == 1) {  // the one shared token of old
+    check_token(lines.front().first, lines.front().second.front());
+    ops.push_back({"operator", true, lines.front().second.front()});
+    return ops;
+  }
+  if (lines.empty()) throw ConfigError("--token-file: '" + path + "' names no operator (lines: NAME ROLE TOKEN)");
+  for (const auto& [line, words] : lines) {
+    if (words.size() != 3)
+      throw ConfigError(at(line) + fmt::format("{} words; each line is NAME ROLE TOKEN (ROLE operator or observer)",
+                                               words.size()));
+    client::check_operator_name(words[0], at(line) + "NAME");
+    if (words[1] != "operator" && words[1] != "observer")
+      throw ConfigError(at(line) + "ROLE '" + bounded(words[1], 32) + "': operator or observer");
+    check_token(line, words[2]);
+    for (const auto& o : ops) {
+      if (o.name == words[0]) throw ConfigError(at(line) + "NAME '" + words[0] + "' is named twice");
+      if (o.token == words[2]) throw ConfigError(at(line) + "this token is also " + o.name + "'s; each needs its own");
+    }
+    if (ops.size() == kMaxOperators)
+      throw ConfigError(fmt::format("--token-file: '{}': more than {} operators", path, kMaxOperators));
+    ops.push_back({words[0], words[1] == "operator", words[2]});
+  }
+  return ops;
+}
+
+const WebOperator* find_operator(const std::vector<WebOperator>& operators, std::string_view token) {
+  const WebOperator* found = nullptr;
+  for (const auto& o : operators)  // no early exit
+    if (token_equal(token, o.token)) found = &o;
+  return found;
 }
 
 namespace {

@@ -56,11 +56,27 @@ std::string check_mount_id(const std::string& id);
 std::optional<std::string> bearer_token(std::string_view header);
 /// a == b in time that depends on the lengths only, never on where they differ.
 bool token_equal(std::string_view a, std::string_view b);
-/// The token file's content: its first line without surrounding whitespace; ConfigError when
-/// the file cannot be read, is not a regular file, group or others may read or write it (mode &
-/// 077, as ssh refuses a private key: the message names the file, its mode and `chmod 600`), or
-/// the token is shorter than 16 characters.
-std::string load_token(const std::string& path);
+/// One person of the console: who (client::check_operator_name's form), whether their role may
+/// command (operator) or only look (observer), and their token.
+struct WebOperator {
+  std::string name;
+  bool may_command = false;
+  std::string token;
+};
+/// At most this many operators in a token file.
+inline constexpr std::size_t kMaxOperators = 64;
+/// The token file's operators. One per line, `NAME ROLE TOKEN` (ROLE `operator` or `observer`;
+/// TOKEN at least 16 characters without blanks; blank lines and lines starting with `#` are
+/// skipped); names and tokens unique; at most kMaxOperators. As before, a file of one token alone
+/// on its first line is one operator named "operator". ConfigError, naming the file, the line and
+/// what is allowed, when the file cannot be read, is not a regular file, group or others may read
+/// or write it (mode & 077, as ssh refuses a private key: the message names its mode and
+/// `chmod 600`), or a line is not of that form.
+std::vector<WebOperator> load_operators(const std::string& path);
+/// The operator whose token `token` is, nullptr for none. Every operator's token is compared, each
+/// in time that depends on the lengths only (token_equal), whichever matches: the time tells
+/// neither which one nor where a guess differed.
+const WebOperator* find_operator(const std::vector<WebOperator>& operators, std::string_view token);
 
 /// The Host header check against DNS rebinding (a page of another site whose name resolves to
 /// 127.0.0.1 sends its own name as Host). Allowed: 127.0.0.1, localhost, [::1] and the bind host,

@@ -56,7 +56,7 @@ void send_error(httplib::Response& res, const ApiError& e) { send_json(res, e.st
 struct Settings {
   int domain = 0;
   std::string default_mount;
-  std::optional<std::string> token;  ///< none: read-only
+  std::vector<WebOperator> operators;  ///< --token-file's; none: read-only
   double command_timeout_s = 5;
   double command_max_wait_s = 300;
   int max_stream_clients = 48;
@@ -91,6 +91,13 @@ class Console {
     svr.Get("/api/catalogue", [this](const auto&, auto& res) { res.set_content(catalogue_json_, "application/json"); });
     svr.Get("/api/sky", [this](const auto& req, auto& res) { sky(req, res); });
     svr.Post("/api/commands", [this](const auto& req, auto& res) { command(req, res); });
+    svr.Get("/api/plan", [this](const auto& req, auto& res) {
+      const std::string mount = mount_of(req);
+      if (!monitor_.status(mount)) throw unknown_mount(mount);
+      const auto p = monitor_.plan(mount);
+      send_json(res, 200, OJson{{"mount", mount}, {"plan", p ? *p : OJson(nullptr)}});
+    });
+    svr.Get("/api/whoami", [this](const auto& req, auto& res) { whoami(req, res); });
     svr.Get("/api/stream", [this](const auto&, auto& res) { stream(res); });
   }
 
@@ -101,7 +108,7 @@ class Console {
 
   void info(httplib::Response& res) const {
     send_json(res, 200,
-              OJson{{"read_only", !s_.token},
+              OJson{{"read_only", s_.operators.empty()},
                     {"domain", s_.domain},
                     {"default_mount", s_.default_mount},
                     {"mounts", monitor_.mounts()},
@@ -173,20 +180,31 @@ class Console {
     send_json(res, 200, j);
   }
 
-  void authorise(const httplib::Request& req) const {
-    if (!s_.token)
+  /// Who a request is: 401 without a token or with one of nobody in --token-file, 403 on a
+  /// read-only console or when `command` and the token's role may not command.
+  const WebOperator& authorise(const httplib::Request& req, bool command) const {
+    if (s_.operators.empty())
       throw ApiError(403, "token", "read-only: this lmt-web was started without --token-file; no commands");
     if (!req.has_header("Authorization"))
-      throw ApiError(401, "token", "token: commands need the operator token (Authorization: Bearer TOKEN)");
+      throw ApiError(401, "token", "token: commands need an operator's token (Authorization: Bearer TOKEN)");
     const auto t = bearer_token(req.get_header_value("Authorization"));
-    if (!t || !token_equal(*t, *s_.token)) throw ApiError(403, "token", "token: not the operator token");
+    const WebOperator* who = t ? find_operator(s_.operators, *t) : nullptr;
+    if (who == nullptr) throw ApiError(401, "token", "token: not a token of this console's --token-file");
+    if (command && !who->may_command)
+      throw ApiError(403, "token", "token: '" + who->name + "' is an observer; only an operator's token commands");
+    return *who;
+  }
+
+  void whoami(const httplib::Request& req, httplib::Response& res) const {
+    const WebOperator& who = authorise(req, false);
+    send_json(res, 200, OJson{{"name", who.name}, {"role", who.may_command ? "operator" : "observer"}});
   }
 
   void command(const httplib::Request& req, httplib::Response& res) const {
-    authorise(req);
+    const WebOperator& who = authorise(req, true);
     const CommandRequest r = parse_command_request(req.body, s_.default_mount);
     if (!monitor_.status(r.mount)) throw unknown_mount(r.mount);
-    const CommandResult c = monitor_.send(r, s_.command_timeout_s, s_.command_max_wait_s);
+    const CommandResult c = monitor_.send(r, who.name, s_.command_timeout_s, s_.command_max_wait_s);
     OJson acks = OJson::array();
     for (const auto& a : c.acks) acks.push_back(ack_json(a));
     OJson j{{"command_id", c.command_id}, {"mount", r.mount}, {"name", r.name}, {"args", r.args}, {"acks", acks}};
@@ -257,7 +275,7 @@ int run(const CommandLine& cli, const service::DaemonOptions& o, service::Shutdo
   Settings s;
   s.domain = o.domain;
   s.default_mount = o.mount_id;
-  if (auto f = cli.str("token-file")) s.token = load_token(*f);
+  if (auto f = cli.str("token-file")) s.operators = load_operators(*f);
   s.command_timeout_s = cli.number("command-timeout", Range{0.0, 600.0, true, false}, 5.0);
   s.max_stream_clients = static_cast<int>(cli.integer("max-clients", 1, 1000, 48));
   const std::filesystem::path static_dir = cli.str("static-dir", LMT_WEB_STATIC_DIR);
@@ -326,7 +344,7 @@ int run(const CommandLine& cli, const service::DaemonOptions& o, service::Shutdo
     svr.stop();
   });
   spdlog::info("lmt-web ready: http://{}:{}/ on domain {}, mount {} ({}; Host: {})", at.host, at.port, o.domain,
-               o.mount_id, s.token ? "commands need the operator token" : "read-only", hosts.allowed());
+               o.mount_id, !s.operators.empty() ? fmt::format("{} people in --token-file", s.operators.size()) : "read-only", hosts.allowed());
   notify.ready();
   if (!shutdown.stop_requested()) svr.listen_after_bind();
   hub.stop();
@@ -345,7 +363,7 @@ int main(int argc, char** argv) {
   return lmt::service::run_main(
       "lmt-web", "The web console: live status, plots and commands in a browser (HTTP + Server-Sent Events).",
       {{"http", "HOST:PORT", "listen here (default 127.0.0.1:8080)"},
-       {"token-file", "FILE", "the operator token (first line, >= 16 characters; mode 0600 or stricter); without it: read-only"},
+       {"token-file", "FILE", "the console's people, a line each: NAME operator|observer TOKEN (>= 16 characters; mode 0600 or stricter); without it: read-only"},
        {"allowed-host", "NAME[,NAME...]", "Host names answered besides 127.0.0.1, localhost, [::1] (NAME or NAME:PORT)"},
        {"command-timeout", "S", "seconds to wait for a command's final ack, extended by its expected duration (default 5)"},
        {"max-clients", "N", "live-stream clients at most (default 48)"},

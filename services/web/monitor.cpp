@@ -22,6 +22,7 @@ constexpr std::int64_t kStatusPeriodNs = 100'000'000;  // 10 Hz
 OJson ack_json(const AckRecord& a) {
   return OJson{{"state", client::ack_name(a.ack.state)},
                {"owner", a.ack.owner},
+               {"operator", a.ack.operator_name},
                {"reason", a.ack.reason},
                {"expected_duration_s", a.ack.expected_duration_s},
                {"utc", a.t_ns > 0 ? format_utc_iso8601(a.t_ns, 3) : ""}};
@@ -91,6 +92,7 @@ void Monitor::publish_status() {
     for (const auto& [id, m] : remote_.mounts()) {
       OJson j = {{"mount", id}, {"status", client::status_json(remote_.snapshot(*m), id)}};
       if (m->axis) j["tau_nm"] = {m->axis->tau[0], m->axis->tau[1]};
+      if (m->plan) j["plan"] = client::plan_json(*m->plan, static_cast<double>(Clock::monotonic_ns() - m->plan_rx_ns) / 1e9);
       frames.push_back(sse_frame("status", j.dump()));
     }
   }
@@ -116,6 +118,13 @@ std::optional<OJson> Monitor::status(const std::string& mount) const {
   const client::MountSeen* m = remote_.mount(mount);
   if (m == nullptr || !m->status) return std::nullopt;
   return client::status_json(remote_.snapshot(*m), mount);
+}
+
+std::optional<OJson> Monitor::plan(const std::string& mount) const {
+  std::lock_guard l(mutex_);
+  const client::MountSeen* m = remote_.mount(mount);
+  if (m == nullptr || !m->plan) return std::nullopt;
+  return client::plan_json(*m->plan, static_cast<double>(Clock::monotonic_ns() - m->plan_rx_ns) / 1e9);
 }
 
 std::vector<std::string> Monitor::mounts() const {
@@ -145,7 +154,8 @@ std::string Monitor::mount_target(const std::string& mount) const {
   return m == nullptr || !m->status ? std::string() : m->status->target;
 }
 
-CommandResult Monitor::send(const CommandRequest& r, double timeout_s, double max_wait_s) {
+CommandResult Monitor::send(const CommandRequest& r, const std::string& operator_name, double timeout_s,
+                            double max_wait_s) {
   std::string id;
   {
     std::lock_guard l(mutex_);
@@ -156,7 +166,7 @@ CommandResult Monitor::send(const CommandRequest& r, double timeout_s, double ma
     client::Plan plan;
     plan.command = r.name;
     plan.args = r.args;
-    id = remote_.send(plan, r.mount).command_id;
+    id = remote_.send(plan, r.mount, {}, operator_name).command_id;
     pending_[id] = CommandResult{id, {}, std::nullopt};
   }
   spdlog::info("sent {} {} {} to mount '{}'", r.name, id, r.args.dump(), r.mount);

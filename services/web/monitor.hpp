@@ -48,6 +48,8 @@ class Monitor {
   std::optional<OJson> status(const std::string& mount) const;
   /// The mounts whose ControllerStatus arrived, sorted.
   std::vector<std::string> mounts() const;
+  /// The latest night plan run on `mount` (client::plan_json), nullopt: none heard.
+  std::optional<OJson> plan(const std::string& mount) const;
   /// The mount's recent Events (oldest first), as lmtctl events --json.
   OJson events(const std::string& mount) const;
   /// The latest sim/system time a mount's status carried (0: none).
@@ -58,7 +60,8 @@ class Monitor {
   /// Sends the command and waits for its final ack: `timeout_s`, extended by an expected duration
   /// an ACCEPTED / IN_PROGRESS ack announces, at most `max_wait_s`. ApiError 503 when no
   /// OperatorCommand reader is matched.
-  CommandResult send(const CommandRequest& r, double timeout_s, double max_wait_s);
+  /// `operator_name`: who commands (the token's name), OperatorCommand.operator_name.
+  CommandResult send(const CommandRequest& r, const std::string& operator_name, double timeout_s, double max_wait_s);
 
   int domain() const { return domain_; }
 

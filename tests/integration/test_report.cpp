@@ -276,9 +276,11 @@ TEST(Report, LawSwitchesOfARunAreFoundCountedAndMarked) {
       << vega.output;
   // Every time plot marks both switches: a dashed line and the new law's name.
   const std::string gp = lmt::testing::read_file(dir / "rep" / "data" / "figures.gp");
-  // And has UTC on its top axis: the track's span from its start, 2023-03-02T04:00:00Z.
-  EXPECT_NE(gp.find("set x2data time"), std::string::npos);
-  EXPECT_NE(gp.find("set x2range ['1677729600.000':'16777296"), std::string::npos) << gp.substr(0, 3000);
+  // And has UTC on its bottom axis, tics at round instants placed at their seconds from the
+  // track's start (2023-03-02T04:00:00Z), and those seconds on the top axis.
+  EXPECT_NE(gp.find("'04:00:05' 5, '04:00:10' 10, '04:00:15' 15"), std::string::npos) << gp.substr(0, 3000);
+  EXPECT_NE(gp.find("set xlabel 'UTC'"), std::string::npos);
+  EXPECT_NE(gp.find("set x2label 't (s from the track''s start)'"), std::string::npos);
   for (const char* f : kTimeFigures) {
     const auto begin = gp.find(std::string(f) + ".png");
     ASSERT_NE(begin, std::string::npos) << f;

@@ -246,7 +246,7 @@ TEST(LmtctlFormat, StatusJsonHasTheDocumentedFieldsInOrderFromTheRightSamples) {
       "qd_deg_s", "ref_deg", "err_arcsec", "on_target", "parked",     "estop",    "offset_arcsec", "guide_arcsec",
       "eta_s",    "motion_command", "track_id",
       "fault",    "fault_reason", "fault_code", "loop", "braked",     "controller_steps", "switches", "status_utc",
-      "status_age_s", "recording", "recorders", "recorders_evicted", "mirror", "mirror_age_s", "sky"};
+      "status_age_s", "recording", "recorders", "recorders_evicted", "mirror", "mirror_age_s", "sky", "alarms"};
   EXPECT_EQ(keys, documented);
   EXPECT_DOUBLE_EQ(j["t_s"].get<double>(), 1.5);
   EXPECT_EQ(j["utc"], "2023-03-02T04:00:01.500Z");
@@ -524,7 +524,7 @@ TEST(LmtctlFormat, WaitEventsAndAcks) {
   EXPECT_EQ(r.exit, kExitNothing);
   const OJson aj = OJson::parse(r.out);
   EXPECT_EQ(aj.dump(),
-            R"({"command_id":"id4","command":"slew","state":"TIMEOUT","owner":"lmt-axis-controller","reason":"too slow"})");
+            R"({"command_id":"id4","command":"slew","state":"TIMEOUT","owner":"lmt-axis-controller","operator":"","reason":"too slow"})");
   EXPECT_NE(r.err.find("TIMEOUT"), std::string::npos);
 }
 
@@ -781,5 +781,59 @@ TEST(LmtctlGuide, AGuidePulseAndAJogAreADirectionMillisecondsAndARate) {
            {{"guide", "north", "100", "--star", "Vega"}, "--star is not a flag of 'guide'"}}) {
     EXPECT_NE(refusal(words).find(why), std::string::npos) << refusal(words);
   }
+}
+TEST(LmtctlOperator, EveryCommandNamesItsOperatorTheLoginNameUnlessGiven) {
+  const Invocation named = parse_invocation({"--operator", "carol.s@ops", "stop"});
+  EXPECT_EQ(named.options.operator_name, "carol.s@ops");
+  const Invocation login = parse_invocation({"stop"});
+  EXPECT_EQ(login.options.operator_name, login_name());
+  EXPECT_FALSE(login_name().empty());
+  EXPECT_NO_THROW(check_operator_name(login_name(), "login name"));
+  for (const auto& [name, ok] : std::vector<std::pair<std::string, bool>>{
+           {"alice", true}, {"a-b_c.d@e", true}, {std::string(64, 'x'), true}, {"", false},
+           {std::string(65, 'x'), false}, {"al ice", false}, {"al/ice", false}, {"alice\n", false}}) {
+    if (ok) {
+      EXPECT_NO_THROW(check_operator_name(name, "--operator")) << name;
+    } else {
+      EXPECT_NE(refusal({"--operator", name, "stop"}).find("is not an operator's name: 1 to 64 characters"),
+                std::string::npos)
+          << name;
+    }
+  }
+  // The acks name them, for a person and in JSON.
+  bus::CommandAck a = ack(kAckComplete, "lmt-axis-controller", "", 0);
+  a.operator_name = "alice";
+  EXPECT_EQ(final_outcome("stop", "id1", a, false).out, "stop id1: COMPLETE by lmt-axis-controller for alice\n");
+  EXPECT_NE(final_outcome("stop", "id1", a, true).out.find(R"("operator":"alice")"), std::string::npos);
+  EXPECT_EQ(progress_line("slew", "id2", [&] {
+              bus::CommandAck p = ack(kAckInProgress, "lmt-axis-controller", "", 2.5);
+              p.operator_name = "bob";
+              return p;
+            }()),
+            "slew id2: IN_PROGRESS by lmt-axis-controller for bob, on target in ~2.5 s\n");
+}
+
+TEST(LmtctlPlanAndAlarms, APlanFileIsCheckedWholeAndAnAlarmIsAckedBySourceAndCode) {
+  const fs::path dir = fs::temp_directory_path() / ("lmtctl-plan-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir / name) << text;
+    return (dir / name).string();
+  };
+  const std::string good = write("good.json", R"([{"name": "stop"}, {"after": "previous", "name": "park"}])");
+  const Plan p = plan({"plan", good});
+  EXPECT_EQ(p.command, "night-plan");
+  EXPECT_EQ(p.args["file"], good);
+  const std::string bad = write("bad.json", R"([{"name": "stop"}, {"name": "park"}])");
+  EXPECT_NE(refusal({"plan", bad}).find("plan[1]: when? give \"t_s\""), std::string::npos) << refusal({"plan", bad});
+  EXPECT_NE(refusal({"plan", (dir / "none.json").string()}).find("plan: cannot read"), std::string::npos);
+  EXPECT_NE(refusal({"plan", write("nojson.json", "{")}).find("is not JSON"), std::string::npos);
+  EXPECT_NE(refusal({"plan"}).find("'plan' needs the plan's file"), std::string::npos);
+  const Plan a = plan({"ack-alarm", "lmt-plant", "end_stop"});
+  EXPECT_EQ(a.command, "ack_alarm");
+  EXPECT_EQ(a.args.dump(), R"({"source":"lmt-plant","code":"end_stop"})");
+  EXPECT_EQ(owner_hint("ack_alarm"), "lmt-axis-controller");
+  EXPECT_NE(refusal({"ack-alarm", "lmt-plant"}).find("'ack-alarm' needs the alarm's source and code"), std::string::npos);
+  fs::remove_all(dir);
 }
 }  // namespace

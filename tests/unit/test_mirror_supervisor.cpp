@@ -419,8 +419,8 @@ struct AckRig : Rig {
   double t() const { return static_cast<double>(seq) * 1e-3; }
   void command(const std::string& id, double f) {
     const double eta = sup.do_focal_length(focal(f), id);
-    acks.push_back({t(), {id, "", supervisor::AckState::accepted, "", eta}});
-    acks.push_back({t(), {id, "", supervisor::AckState::in_progress, "", eta}});
+    acks.push_back({t(), {id, "", supervisor::AckState::accepted, "", eta, ""}});
+    acks.push_back({t(), {id, "", supervisor::AckState::in_progress, "", eta, ""}});
     drain();
   }
   void drain() {

@@ -72,7 +72,14 @@ TEST(Schema, EveryIdlStructIsATopicWithItsMembersInOrder) {
   EXPECT_EQ(names, (std::vector<std::string>{"AxisState", "AxisCommand", "TrackReference", "ControllerStatus",
                                              "OperatorCommand", "CommandAck", "MirrorState", "MirrorCommand",
                                              "MirrorStatus", "Event", "EventMark", "RecorderHealth", "SimClock",
-                                             "Weather", "SkyReadout", "PointingModelState"}));
+                                             "Weather", "SkyReadout", "PointingModelState", "PlanState",
+                                             "AlarmState"}));
+  // Who commanded is recorded with the command and each of its acks; an alarm by its three keys.
+  EXPECT_EQ(topic("OperatorCommand").find("operator_name")->kind, Kind::Text);
+  EXPECT_EQ(topic("CommandAck").find("operator_name")->kind, Kind::Text);
+  EXPECT_TRUE(topic("AlarmState").find("source")->key);
+  EXPECT_TRUE(topic("AlarmState").find("code")->key);
+  EXPECT_EQ(topic("PlanState").find("state")->kind, Kind::Enum);
   const TopicSchema& a = topic("AxisState");
   EXPECT_EQ(a.columns(), (std::vector<std::string>{"mount_id", "t_ns", "seq", "q_0", "q_1", "qd_0", "qd_1",
                                                    "tau_applied_0", "tau_applied_1", "braked", "fault", "fault_reason",

@@ -148,20 +148,65 @@ std::string config_error(const std::function<void()>& f) {
 }
 }  // namespace
 
-TEST(WebApi, TheTokenFileHoldsALongEnoughToken) {
+TEST(WebApi, TheTokenFileNamesEachOperatorWithARoleAndALongEnoughToken) {
   using std::filesystem::perms;
-  const auto good = token_file("good", "  0123456789abcdef01  \nignored\n", perms::owner_read | perms::owner_write);
-  EXPECT_EQ(web::load_token(good.string()), "0123456789abcdef01");
-  std::filesystem::remove(good);
+  const perms owner = perms::owner_read | perms::owner_write;
+  // The one shared token of old: an operator named "operator".
+  const auto legacy = token_file("legacy", "  0123456789abcdef01  \n\n", owner);
+  auto ops = web::load_operators(legacy.string());
+  ASSERT_EQ(ops.size(), 1u);
+  EXPECT_EQ(ops[0].name, "operator");
+  EXPECT_TRUE(ops[0].may_command);
+  EXPECT_EQ(ops[0].token, "0123456789abcdef01");
+  std::filesystem::remove(legacy);
   const auto readonly = token_file("ro", "0123456789abcdef01\n", perms::owner_read);  // 0400 is stricter: fine
-  EXPECT_EQ(web::load_token(readonly.string()), "0123456789abcdef01");
+  EXPECT_EQ(web::load_operators(readonly.string()).size(), 1u);
   std::filesystem::remove(readonly);
-  const auto short_token = token_file("short", "short\n", perms::owner_read | perms::owner_write);
-  EXPECT_NE(config_error([&] { web::load_token(short_token.string()); }).find("at least 16"), std::string::npos);
-  std::filesystem::remove(short_token);
+  // One person a line; comments and blank lines skipped.
+  const auto named = token_file("named",
+                                "# the night's people\nalice operator aaaaaaaaaaaaaaaa01\n\n"
+                                "  bob   observer  bbbbbbbbbbbbbbbb02 \ncarol.s@ops operator cccccccccccccccc03\n",
+                                owner);
+  ops = web::load_operators(named.string());
+  ASSERT_EQ(ops.size(), 3u);
+  EXPECT_EQ(ops[1].name, "bob");
+  EXPECT_FALSE(ops[1].may_command);
+  EXPECT_EQ(ops[2].name, "carol.s@ops");
+  ASSERT_NE(web::find_operator(ops, "bbbbbbbbbbbbbbbb02"), nullptr);
+  EXPECT_EQ(web::find_operator(ops, "bbbbbbbbbbbbbbbb02")->name, "bob");
+  EXPECT_EQ(web::find_operator(ops, "aaaaaaaaaaaaaaaa01")->name, "alice");
+  EXPECT_EQ(web::find_operator(ops, "aaaaaaaaaaaaaaaa0"), nullptr);
+  EXPECT_EQ(web::find_operator(ops, "aaaaaaaaaaaaaaaa01x"), nullptr);
+  EXPECT_EQ(web::find_operator(ops, ""), nullptr);
+  std::filesystem::remove(named);
+  // Each bad line is refused naming the file, the line and the form; the token is never said.
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"short\n", "line 1: the token must be at least 16 characters"},
+      {"alice operator short\n", "line 1: the token must be at least 16 characters"},
+      {"alice operator aaaaaaaaaaaaaaaa01\nbob bbbbbbbbbbbbbbbb02\n", "line 2: 2 words; each line is NAME ROLE TOKEN"},
+      {"alice admin aaaaaaaaaaaaaaaa01\n", "line 1: ROLE 'admin': operator or observer"},
+      {"al/ice operator aaaaaaaaaaaaaaaa01\n", "line 1: NAME: 'al/ice' is not an operator's name: 1 to 64 characters"},
+      {"alice operator aaaaaaaaaaaaaaaa01\n# x\nalice observer bbbbbbbbbbbbbbbb02\n", "line 3: NAME 'alice' is named twice"},
+      {"alice operator aaaaaaaaaaaaaaaa01\nbob observer aaaaaaaaaaaaaaaa01\n", "line 2: this token is also alice's"},
+      {"# nobody\n", "names no operator"},
+  };
+  for (const auto& [text, want] : bad) {
+    const auto p = token_file("bad", text, owner);
+    const std::string what = config_error([&] { web::load_operators(p.string()); });
+    EXPECT_NE(what.find(want), std::string::npos) << text << " -> " << what;
+    EXPECT_NE(what.find(p.string()), std::string::npos) << what;
+    EXPECT_EQ(what.find("aaaaaaaaaaaaaaaa01"), std::string::npos) << what;
+    std::filesystem::remove(p);
+  }
+  std::string many;
+  for (std::size_t i = 0; i <= web::kMaxOperators; ++i) many += fmt::format("op{} observer token-of-op-{:08}\n", i, i);
+  const auto p = token_file("many", many, owner);
+  EXPECT_NE(config_error([&] { web::load_operators(p.string()); }).find("more than 64 operators"), std::string::npos);
+  std::filesystem::remove(p);
   const auto none = std::filesystem::temp_directory_path() / "lmt-web-no-such-token";
-  EXPECT_NE(config_error([&] { web::load_token(none.string()); }).find("cannot read"), std::string::npos);
-  EXPECT_NE(config_error([&] { web::load_token(std::filesystem::temp_directory_path().string()); }).find("not a regular file"),
+  EXPECT_NE(config_error([&] { web::load_operators(none.string()); }).find("cannot read"), std::string::npos);
+  EXPECT_NE(config_error([&] { web::load_operators(std::filesystem::temp_directory_path().string()); })
+                .find("not a regular file"),
             std::string::npos);
 }
 
@@ -172,7 +217,7 @@ TEST(WebApi, ATokenFileThatGroupOrOthersCanReadOrWriteIsRefusedNamingItsModeAndT
   for (const perms extra : {perms::group_read, perms::group_write, perms::group_exec, perms::others_read,
                             perms::others_write, perms::others_exec}) {
     const auto p = token_file("open", "0123456789abcdef01\n", owner | extra);
-    const std::string what = config_error([&] { web::load_token(p.string()); });
+    const std::string what = config_error([&] { web::load_operators(p.string()); });
     const unsigned mode = static_cast<unsigned>(owner | extra);
     EXPECT_NE(what.find(p.string()), std::string::npos) << what;
     EXPECT_NE(what.find(fmt::format("mode {:04o}", mode)), std::string::npos) << what;

@@ -164,9 +164,11 @@ def start_web(port, token_file=None):
 def set_up():
     CTX['tmp'] = tempfile.mkdtemp(prefix='lmt-web-test-')
     CTX['pids'] = []
-    CTX['token'] = secrets.token_hex(16)
+    CTX['token'] = secrets.token_hex(16)  # alice's: an operator
+    CTX['observer_token'] = secrets.token_hex(16)  # bob's: an observer
     CTX['token_file'] = os.path.join(CTX['tmp'], 'token')
-    write_private(CTX['token_file'], CTX['token'] + '\n')
+    write_private(CTX['token_file'], f"# the night's people\nalice operator {CTX['token']}\n"
+                                     f"bob observer {CTX['observer_token']}\n")
     os.makedirs(ARGS.out, exist_ok=True)
     env = dict(os.environ, LMT_BIN=ARGS.bin)
     CTX['stack'] = ['--domain', str(ARGS.domain), '--run-dir', os.path.join(CTX['tmp'], 'stack')]
@@ -227,6 +229,7 @@ class Api(unittest.TestCase):
         self.assertTrue(any(e > 0 for e in etas), r['acks'])  # the join's ETA, announced once planned
         wait_for('/api/status on target', lambda: http('GET', '/api/status')[1]['on_target'], 5)
         self.assertEqual(r['acks'][-1]['owner'], 'lmt-ephemeris')
+        self.assertEqual({a['operator'] for a in r['acks']}, {'alice'}, r['acks'])  # the token's name, in every ack
         wait_for('lmtctl shows the track', lambda: lmtctl_status()['target'] == 'Regulus', 10)
         wait_for('/api/status shows the track', lambda: http('GET', '/api/status')[1]['target'] == 'Regulus', 5)
 
@@ -286,10 +289,16 @@ class Api(unittest.TestCase):
         before = fingerprint(lmtctl_status())
         code, r = http('POST', '/api/commands', {'name': 'estop'})
         self.assertEqual((code, r['field']), (401, 'token'), r)
-        code, r = command('estop', token='wrong-' + CTX['token'])
-        self.assertEqual((code, r['field']), (403, 'token'), r)
+        code, r = command('estop', token='wrong-' + CTX['token'])  # nobody's token: 401
+        self.assertEqual((code, r['field']), (401, 'token'), r)
         code, r = http('POST', '/api/commands', {'name': 'estop'}, headers={'Authorization': 'Basic Zm9vOmJhcg=='})
-        self.assertEqual(code, 403, r)
+        self.assertEqual(code, 401, r)
+        code, r = command('estop', token=CTX['observer_token'])  # an observer's: 403, naming who
+        self.assertEqual((code, r['field']), (403, 'token'), r)
+        self.assertIn("'bob' is an observer", r['error'])
+        self.assertEqual(http('GET', '/api/whoami', token=CTX['token']), (200, {'name': 'alice', 'role': 'operator'}))
+        self.assertEqual(http('GET', '/api/whoami', token=CTX['observer_token']), (200, {'name': 'bob', 'role': 'observer'}))
+        self.assertEqual(http('GET', '/api/whoami', token='x' * 32)[0], 401)
         code, r = http('POST', '/api/commands', {'name': 'estop'}, token=CTX['token'], port=ARGS.port + 1)
         self.assertEqual((code, r['field']), (403, 'token'), r)
         self.assertIn('read-only', r['error'])
@@ -345,6 +354,74 @@ class Api(unittest.TestCase):
         self.assertNotIn(CTX['token'], r.stderr + r.stdout)
         code, _ = http('GET', '/api/info', port=ARGS.port)  # the running console is untouched
         self.assertEqual(code, 200)
+
+
+    def test_8_a_night_plan_is_shown_and_aborted(self):
+        """lmtctl plan runs a plan; /api/plan (and the page, Browser.test_1) shows its step, who runs it
+        and how it ended; SIGINT aborts it, saying where."""
+        path = os.path.join(CTX['tmp'], 'plan.json')
+        with open(path, 'w') as f:
+            json.dump({'name': 'test night', 'commands': [
+                {'name': 'stop'},
+                {'after': 'previous', 'name': 'wait', 'args': {'duration_s': 60}},
+                {'after': 'previous', 'name': 'park'}]}, f)
+        p = subprocess.Popen([os.path.join(ARGS.bin, 'lmtctl'), '--domain', str(ARGS.domain), '--operator', 'carol',
+                              'plan', path], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        CTX['pids'].append(p.pid)
+        try:
+            def waiting():
+                plan = http('GET', '/api/plan')[1]['plan']
+                return plan and plan['run_id'] and plan['step'] == 2 and plan['state'] == 'RUNNING' and plan
+            plan = wait_for('/api/plan at the wait', waiting, 30)
+            self.assertEqual((plan['plan'], plan['operator'], plan['steps'], plan['step_text']),
+                             ('test night', 'carol', 3, 'wait 60 s'), plan)
+            self.assertGreater(plan['eta_s'], 30, plan)
+            self.assertFalse(plan['lost'], plan)
+            p.send_signal(signal.SIGINT)
+            out, err = p.communicate(timeout=20)
+        finally:
+            if p.poll() is None:
+                p.kill()
+        self.assertEqual(p.returncode, 130, err)
+        self.assertIn('[1/3] stop: COMPLETE by lmt-axis-controller', out)
+        self.assertIn("plan 'test night' ABORTED: aborted at step 2/3 (wait 60 s)", out)
+        plan = wait_for('/api/plan ABORTED', lambda: (lambda q: q['state'] == 'ABORTED' and q)(
+            http('GET', '/api/plan')[1]['plan']), 10)
+        self.assertIn('aborted at step 2/3 (wait 60 s)', plan['reason'])
+        code, r = http('GET', '/api/plan?mount=ghost')
+        self.assertEqual((code, r['field']), (404, 'mount'), r)
+
+
+    def test_9_an_alarm_is_listed_acknowledged_by_its_operator_and_gone_once_cleared(self):
+        """The plant's estop trip is an alarm (an ERROR of lmt-plant, a latched condition): listed
+        ACTIVE; an observer may not acknowledge it, an operator does (ack_alarm, named in the list
+        and in an Event); the reset's re-arm clears it and, acknowledged, it leaves the list."""
+        def alarm(code, source='lmt-plant'):
+            for a in http('GET', '/api/status')[1]['alarms']:
+                if (a['source'], a['code']) == (source, code):
+                    return a
+            return None
+        self.assertEqual(command('estop')[0], 200)
+        a = wait_for('the estop alarm', lambda: alarm('estop'), 10)
+        self.assertEqual((a['state'], a['severity'], a['acknowledged']), ('ACTIVE', 'ERROR', False), a)
+        code, r = command('ack_alarm', {'source': 'lmt-plant', 'code': 'estop'}, token=CTX['observer_token'])
+        self.assertEqual(code, 403, r)
+        code, r = command('ack_alarm', {'source': 'lmt-plant', 'code': 'no_such_code'})
+        self.assertEqual(code, 422, r)
+        self.assertIn('no alarm lmt-plant no_such_code on lmt1 (listed: ', r['error'])
+        self.assertFalse(alarm('estop')['acknowledged'])
+        code, r = command('ack_alarm', {'source': 'lmt-plant', 'code': 'estop'})
+        self.assertEqual((code, r['final']), (200, 'COMPLETE'), r)
+        a = wait_for('acknowledged', lambda: (lambda x: x and x['acknowledged'] and x)(alarm('estop')), 5)
+        self.assertEqual((a['acknowledged_by'], a['state']), ('alice', 'ACTIVE'), a)
+        events = http('GET', '/api/events')[1]['events']
+        self.assertTrue(any(e['code'] == 'alarm_acknowledged' and 'lmt-plant estop acknowledged by alice' in e['text']
+                            for e in events), events[-5:])
+        self.assertEqual(command('reset')[0], 200)
+        wait_for('the estop alarm gone (cleared by the re-arm, acknowledged)', lambda: alarm('estop') is None, 10)
+        # The controller's own record of the estop: its reset is that alarm's return.
+        self.assertFalse(any(x['state'] == 'ACTIVE' and x['source'] == 'lmt-axis-controller'
+                             for x in http('GET', '/api/status')[1]['alarms']))
 
 
 # ---- the page in headless Chromium ------------------------------------------------------------
@@ -418,7 +495,7 @@ class Browser(unittest.TestCase):
         tok.clear()
         tok.send_keys(CTX['token'])
         self.driver.find_element('id', 'token-use').click()
-        self.wait_text('access', lambda t: t == 'operator', 5)
+        self.wait_text('access', lambda t: t == 'alice (operator)', 5)
 
     def severe_console(self):
         return [e for e in self.driver.get_log('browser') if e['level'] == 'SEVERE']
@@ -442,6 +519,10 @@ class Browser(unittest.TestCase):
             self.wait_text('sky-icrs', lambda t: t.endswith('°') and ' h / ' in t, 10)
             self.wait_text('sky-airmass', lambda t: t != '–', 10)
             self.assertEqual(self.driver.execute_script('return document.getElementById("sky-path") !== null'), True)
+            # The night plan of Api.test_8, as it ended (transient-local: the page opened after it).
+            self.wait_text('plan-state', lambda t: t == 'ABORTED', 10)
+            self.assertEqual(self.text('plan-operator'), 'carol')
+            self.assertIn('2/3 wait 60 s', self.text('plan-step'))
             self.assertEqual(self.severe_console(), [])
         finally:
             self.shot('live')
@@ -533,10 +614,25 @@ class Browser(unittest.TestCase):
             self.assertTrue(events)
             self.assertIn(json.dumps(events[-1], separators=(',', ':'), ensure_ascii=False),
                           lmtctl('--json', 'events').stdout.splitlines())
+            # The alarm list: the plant's estop, flashing until muted here, then acknowledged by
+            # alice from the page; the reset's re-arm clears it and it leaves the list.
+            row = '#alarms tr[data-key="lmt-plant estop"]'
+            find = lambda: self.driver.find_elements('css selector', row)  # noqa: E731
+            wait_for('the alarm row', lambda: find() and 'unacked' in find()[0].get_attribute('class'), 10)
+            self.assertIn('ACTIVE', find()[0].get_attribute('class'))
+            self.wait_text('alarm-count', lambda t: 'not acknowledged' in t and not t.startswith('0 active'), 5)
+            find()[0].find_element('css selector', 'button.alarm-mute').click()
+            wait_for('muted', lambda: 'muted' in find()[0].get_attribute('class'), 5)
+            find()[0].find_element('css selector', 'button.alarm-ack').click()
+            wait_for('acknowledged by alice', lambda: find() and 'by alice' in find()[0].text, 10)
+            self.assertIn('ack_alarm', self.text('ack-alarm'))
+            self.assertIn('COMPLETE', self.text('ack-alarm'))
+            self.shot('alarm')
             self.driver.find_element('id', 'reset').click()
             self.wait_text('estop-state', lambda t: t == 'clear', 10)
             self.assertFalse(lmtctl_status()['estop'])
             self.assertIn('COMPLETE', self.text('ack-basic'))
+            wait_for('the alarm gone', lambda: not find(), 10)
         finally:
             self.shot('reset')
 
@@ -569,7 +665,7 @@ def main():
     p.add_argument('--out', required=True)
     p.add_argument('--domain', type=int, default=60)
     p.add_argument('--port', type=int, default=18000)
-    p.add_argument('--budget', type=int, default=330, help='seconds for the whole run (then tear down, fail)')
+    p.add_argument('--budget', type=int, default=420, help='seconds for the whole run (then tear down, fail)')
     p.add_argument('--api-only', action='store_true', help='the API cases only (no browser)')
     ARGS, rest = p.parse_known_args()
     ARGS.bin = os.path.abspath(ARGS.bin)

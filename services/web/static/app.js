@@ -26,25 +26,97 @@ async function getJson(url) {
 }
 
 // ---- access -------------------------------------------------------------------------------
+// Alarms muted on this page (their flashing stops; they stay listed): "source code" -> until (ms).
+const MUTE_MS = 10 * 60 * 1000;
+const muted = new Map();
+
+// The mount's alarm list (AlarmState, from ControllerStatus's stream: status.alarms): ack sends
+// ack_alarm (the axis controller records who); mute is this page's only.
+function showAlarms(list) {
+  const body = $('alarms').tBodies[0];
+  const now = Date.now();
+  const rows = [];
+  for (const a of list || []) {
+    const key = a.source + ' ' + a.code;
+    const isMuted = (muted.get(key) || 0) > now;
+    const tr = document.createElement('tr');
+    tr.className = a.severity + ' ' + a.state + (a.acknowledged ? ' acked' : ' unacked') + (isMuted ? ' muted' : '');
+    tr.dataset.key = key;
+    const cells = [a.raised_utc, a.severity, a.source, a.code, a.state,
+      a.acknowledged ? 'by ' + a.acknowledged_by : 'no', String(a.count),
+      a.text + (a.cleared_by && a.state === 'CLEARED' ? ' — cleared: ' + a.cleared_by : '')];
+    cells.forEach((t, i) => {
+      const td = document.createElement('td');
+      td.textContent = t;
+      if (i === 1) td.className = 'sev';
+      tr.appendChild(td);
+    });
+    const td = document.createElement('td');
+    if (!a.acknowledged) {
+      const ack = document.createElement('button');
+      ack.type = 'button'; ack.textContent = 'ack'; ack.className = 'alarm-ack';
+      ack.disabled = $('estop').disabled;  // commands off: no ack either
+      ack.onclick = () => send('ack_alarm', { source: a.source, code: a.code }, 'ack-alarm');
+      td.appendChild(ack);
+    }
+    const mute = document.createElement('button');
+    mute.type = 'button'; mute.textContent = isMuted ? 'unmute' : 'mute'; mute.className = 'alarm-mute';
+    mute.onclick = () => {
+      if (isMuted) muted.delete(key); else muted.set(key, Date.now() + MUTE_MS);
+      showAlarms(state.alarms);
+    };
+    td.appendChild(mute);
+    tr.appendChild(td);
+    rows.push(tr);
+  }
+  body.replaceChildren(...rows);
+  state.alarms = list || [];
+  const unacked = state.alarms.filter((a) => !a.acknowledged).length;
+  const active = state.alarms.filter((a) => a.state === 'ACTIVE').length;
+  setText('alarm-count', state.alarms.length === 0 ? 'none'
+    : active + ' active, ' + unacked + ' not acknowledged', unacked > 0 ? 'bad' : active > 0 ? 'warn' : 'good');
+}
+
 const CONTROL_IDS = ['estop', 'reset', 'stop', 'park', 'unpark', 'star-search', 'star-list', 'track-star', 'ra',
   'dec', 'radec-frame', 'track-radec', 'body-select', 'track-body', 'slew-az', 'slew-alt', 'slew', 'law-select', 'law-switch', 'off-az', 'off-alt', 'offset-set'];
 
+// Who the token is (GET /api/whoami): {name, role}, null before it is known or when refused.
+async function whoami() {
+  state.who = null;
+  if (state.info.read_only || !state.token) return;
+  try {
+    const r = await fetch('/api/whoami', { headers: { 'Authorization': 'Bearer ' + state.token } });
+    const j = await r.json();
+    state.who = r.ok ? j : { error: j.error || ('HTTP ' + r.status) };
+  } catch (e) {
+    state.who = { error: e.message };
+  }
+}
+
 function applyAccess() {
   const ro = state.info.read_only;
-  const usable = !ro && state.token.length > 0;
+  const who = state.who;
+  const usable = !ro && state.token.length > 0 && !!who && who.role === 'operator';
   for (const id of CONTROL_IDS) $(id).disabled = !usable;
   $('token-box').hidden = ro;
   const a = $('access');
   if (ro) {
     a.textContent = 'read-only: lmt-web runs without an operator token; commands are off';
     a.className = 'ro';
-  } else if (!usable) {
-    a.textContent = 'enter the operator token to command';
+  } else if (!state.token) {
+    a.textContent = 'enter your token to command';
     a.className = 'warn';
+  } else if (!who || who.error) {
+    a.textContent = 'token refused: ' + (who ? who.error : 'not checked yet');
+    a.className = 'bad';
+  } else if (!usable) {
+    a.textContent = who.name + ' (observer): commands are off';
+    a.className = 'ro';
   } else {
-    a.textContent = 'operator';
+    a.textContent = who.name + ' (operator)';
     a.className = 'good';
   }
+  if (state.alarms) showAlarms(state.alarms);  // their ack buttons follow the access
 }
 
 // ---- commands ------------------------------------------------------------------------------
@@ -57,6 +129,7 @@ function etaText(command, eta) {
 
 function ackText(j) {
   const seq = (j.acks || []).map((a) => a.state + (a.owner ? ' by ' + a.owner : '') +
+    (a.operator ? ' for ' + a.operator : '') +
     (a.expected_duration_s > 0 ? ', ' + etaText(j.name, a.expected_duration_s) : '') +
     (a.reason ? ': ' + a.reason : '')).join(' → ');
   let t = j.name ? j.name + ': ' : '';
@@ -134,7 +207,7 @@ function wireControls() {
   $('token-use').onclick = () => {
     state.token = $('token').value.trim();
     sessionStorage.setItem('lmt-token', state.token);
-    applyAccess();
+    whoami().then(applyAccess);
   };
   $('mount').onchange = () => selectMount($('mount').value);
 }
@@ -365,7 +438,12 @@ function connect() {
   source.addEventListener('status', (ev) => {
     const m = JSON.parse(ev.data);
     noteMount(m.mount);
-    if (m.mount === state.mount) showStatus(m);
+    if (m.mount === state.mount) {
+      showStatus(m);
+      showPlan(m.plan);
+      const sig = JSON.stringify(m.status.alarms);
+      if (sig !== state.alarmSig) { state.alarmSig = sig; showAlarms(m.status.alarms); }
+    }
   });
   source.addEventListener('mirror', (ev) => {
     const m = JSON.parse(ev.data);
@@ -378,8 +456,22 @@ function connect() {
   source.addEventListener('ack', (ev) => {
     const a = JSON.parse(ev.data);
     if (a.mount === state.mount)
-      addLine((a.utc || '-') + ' ACK ' + a.state + ' by ' + a.owner + ' (' + a.command_id + ')' + (a.reason ? ': ' + a.reason : ''), 'ack');
+      addLine((a.utc || '-') + ' ACK ' + a.state + ' by ' + a.owner + (a.operator ? ' for ' + a.operator : '') +
+        ' (' + a.command_id + ')' + (a.reason ? ': ' + a.reason : ''), 'ack');
   });
+}
+
+// The night plan run on the mount (lmtctl plan; client::plan_json): its step, last ack and ETA.
+function showPlan(p) {
+  if (!p) { setText('plan-name', 'none'); return; }
+  const running = p.state === 'RUNNING';
+  setText('plan-name', p.plan + (p.utc ? ' (' + p.utc + ')' : ''));
+  setText('plan-state', p.lost ? 'LOST: not heard for ' + fmt(p.heard_s_ago, 0) + ' s' : p.state,
+    p.lost || p.state === 'STOPPED' || p.state === 'ABORTED' ? 'bad' : running ? 'warn' : 'good');
+  setText('plan-operator', p.operator || '–');
+  setText('plan-step', p.step + '/' + p.steps + (p.step_text ? ' ' + p.step_text : '') +
+    (p.step_ack ? ': ' + p.step_ack : '') + (p.reason ? ' — ' + p.reason : ''));
+  setText('plan-eta', running && p.eta_s !== null ? 'ends in ≥ ' + fmt(p.eta_s, 0) + ' s' : '–');
 }
 
 const knownMounts = new Set();
@@ -397,6 +489,9 @@ function noteMount(id) {
 async function selectMount(id) {
   state.mount = id;
   setText('mount-name', knownMounts.size < 2 ? 'mount ' + id : '');
+  showPlan(null);
+  state.alarmSig = undefined;
+  showAlarms([]);
   state.err = [[], [], []]; state.tau = [[], [], []];
   state.skyTarget = undefined;
   $('events').innerHTML = '';
@@ -411,6 +506,7 @@ async function selectMount(id) {
 async function main() {
   wireControls();
   state.info = await getJson('/api/info');
+  await whoami();
   applyAccess();
   state.mount = state.info.default_mount;
   for (const m of state.info.mounts) noteMount(m);
@@ -423,6 +519,7 @@ async function main() {
   drawSky();
   connect();
   setInterval(() => loadSky(state.skyTarget ? undefined : $('star-list').value || undefined), 30000);
+  setInterval(() => showAlarms(state.alarms), 30000);  // a mute that ran out flashes again
 }
 
 main().catch((e) => { setText('link', 'error: ' + e.message, 'bad'); });
