@@ -50,7 +50,7 @@ target_link_libraries(lmt_tracking PUBLIC lmt_astro lmt_operator)
 # client: lmtctl's command building and output formatting, the recorders' board and the
 # commands sent, over the bus's domain types (no DDS: unit-tested).
 add_library(lmt_client client/command.cpp client/format.cpp client/samples.cpp client/night_plan.cpp)
-target_link_libraries(lmt_client PUBLIC lmt_util lmt_astro)  # lmt_astro: --ra/--dec parsed by astro/coordinates
+target_link_libraries(lmt_client PUBLIC lmt_util lmt_astro lmt_operator)  # lmt_operator: a plan's arguments checked as the owners do  # lmt_astro: --ra/--dec parsed by astro/coordinates
 # The clients' remote of the mounts on a domain (lmtctl, lmt-web, the INDI driver).
 add_library(lmt_remote client/mount_remote.cpp)
 target_link_libraries(lmt_remote PUBLIC lmt_client lmt_bus)

@@ -4,6 +4,7 @@
 #include "astro/pointing_model.hpp"
 #include "client/night_plan.hpp"
 #include "util/log.hpp"
+#include "vocab/operator_name.hpp"
 
 #include <pwd.h>
 #include <unistd.h>
@@ -177,10 +178,7 @@ Options read_options(const CommandLine& cli) {
 }
 
 void check_operator_name(const std::string& name, const std::string& field) {
-  const bool ok = !name.empty() && name.size() <= 64 && std::all_of(name.begin(), name.end(), [](char ch) {
-    return std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '_' || ch == '@' || ch == '-';
-  });
-  if (!ok)
+  if (!valid_operator_name(name))
     throw ConfigError(field + ": '" + bounded(name, 80) +
                       "' is not an operator's name: 1 to 64 characters of A-Z a-z 0-9 . _ @ -");
 }
@@ -295,7 +293,7 @@ Plan make_plan(const CommandLine& cli) {
   } else if (c == "ack-alarm") {
     plan = build::ack_alarm(words[1], words[2]);  // the owner checks that it is listed
   } else if (c == "plan") {
-    NightPlan::load(words[1]);  // checked whole before anything is sent; lmtctl runs it from the file
+    check_plan_arguments(NightPlan::load(words[1]));  // checked whole before anything is sent
     plan.command = "night-plan";
     plan.args = {{"file", words[1]}};
   } else if (c == "wait") {

@@ -482,8 +482,8 @@ OJson plan_json(const bus::PlanState& p, double heard_s_ago) {
 
 std::string progress_line(const std::string& name, const std::string& id, const bus::CommandAck& a) {
   std::string o;
+  // The operator is lmtctl's own (--operator): said in --json, not repeated on each line here.
   appendf(o, "%s %s: %s by %s", name.c_str(), id.c_str(), ack_name(a.state), a.owner.c_str());
-  if (!a.operator_name.empty()) appendf(o, " for %s", a.operator_name.c_str());
   if (a.expected_duration_s > 0 && std::isfinite(a.expected_duration_s))
     appendf(o, ", %s", eta_text(name, a.expected_duration_s).c_str());
   if (!a.reason.empty()) appendf(o, ": %s", a.reason.c_str());
@@ -503,9 +503,7 @@ Outcome final_outcome(const std::string& name, const std::string& id, const bus:
     j["reason"] = a.reason;
     r.out = j.dump() + "\n";
   } else if (a.state == bus::kAckComplete) {
-    appendf(r.out, "%s %s: COMPLETE by %s", name.c_str(), id.c_str(), a.owner.c_str());
-    if (!a.operator_name.empty()) appendf(r.out, " for %s", a.operator_name.c_str());
-    r.out += "\n";
+    appendf(r.out, "%s %s: COMPLETE by %s\n", name.c_str(), id.c_str(), a.owner.c_str());
   }
   if (a.state == bus::kAckComplete) return r;
   appendf(r.err, "lmtctl: %s %s: %s by %s: %s\n", name.c_str(), id.c_str(), ack_name(a.state), a.owner.c_str(),

@@ -136,7 +136,9 @@ MountRemote::Arrivals MountRemote::poll() {
           if (m->alarms.size() >= MountSeen::kMaxAlarmsShown && m->alarms.count(key) == 0) return;
           m->alarms[std::move(key)] = std::move(a);
         },
-        [&](const lmt_AlarmState& k) {  // left the list: cleared and acknowledged
+        [&](const lmt_AlarmState& k, const dds_sample_info_t&) {
+          // Left the list (cleared and acknowledged), or its axis controller is gone (a new one
+          // lists its alarms again from the Events it hears).
           if (MountSeen* m = seen_for(bus::str_or_empty(k.mount_id), false))
             m->alarms.erase({bus::str_or_empty(k.source), bus::str_or_empty(k.code)});
         });

@@ -8,8 +8,10 @@
 
 #include <fmt/format.h>
 
+#include "astro/catalogue.hpp"
 #include "client/command.hpp"
 #include "client/format.hpp"
+#include "service/operator_args.hpp"
 
 namespace lmt::client {
 namespace {
@@ -120,6 +122,37 @@ NightPlan NightPlan::from_json(const OJson& j, const std::string& name) {
   return p;
 }
 
+void check_plan_arguments(const NightPlan& plan) {
+  std::optional<astro::Catalogue> catalogue;
+  for (std::size_t i = 0; i < plan.steps.size(); ++i) {
+    const NightPlanStep& s = plan.steps[i];
+    const Json args = Json::parse(s.args.dump());  // the owners read an unordered Json
+    try {
+      if (s.name == "stop" || s.name == "estop" || s.name == "reset" || s.name == "park" || s.name == "unpark" ||
+          s.name == "mirror-stop")
+        service::parse_no_args(args, s.name);
+      else if (s.name == "controller")
+        service::parse_controller(args);
+      else if (s.name == "gains")
+        service::parse_gains(args);
+      else if (s.name == "guide" || s.name == "jog")
+        service::parse_guide(args, s.name);
+      else if (s.name == "pointing-load")
+        service::parse_pointing_load(args);
+      else if (s.name == "ack_alarm")
+        build::ack_alarm(args.value("source", std::string()), args.value("code", std::string()));
+      else if (s.name == "track") {
+        if (!catalogue) catalogue = astro::Catalogue::load_default();
+        service::check_track(args, *catalogue);
+      }
+    } catch (const ConfigError& e) {
+      throw ConfigError(fmt::format("plan step {} ({}): {}", i + 1, s.text(), e.what()));
+    } catch (const Json::exception& e) {
+      throw ConfigError(fmt::format("plan step {} ({}): {}", i + 1, s.text(), e.what()));
+    }
+  }
+}
+
 NightPlan NightPlan::load(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw ConfigError("plan: cannot read '" + path + "'");
@@ -135,8 +168,9 @@ NightPlan NightPlan::load(const std::string& path) {
   return from_json(j, std::filesystem::path(path).filename().string());
 }
 
-NightPlanRun::NightPlanRun(NightPlan plan, std::string mount_id, std::string run_id, std::string operator_name)
-    : plan_(std::move(plan)) {
+NightPlanRun::NightPlanRun(NightPlan plan, std::string mount_id, std::string run_id, std::string operator_name,
+                           double ack_timeout_s)
+    : plan_(std::move(plan)), ack_timeout_s_(ack_timeout_s) {
   state_.mount_id = std::move(mount_id);
   state_.run_id = std::move(run_id);
   state_.plan = plan_.name;
@@ -203,7 +237,7 @@ NightPlanRun::Action NightPlanRun::begin(std::size_t step, std::int64_t now_ns) 
 }
 
 void NightPlanRun::sent(std::size_t step, const std::string& command_id, std::int64_t now_ns) {
-  sent_.push_back({command_id, step, false});
+  sent_.push_back({command_id, step, false, now_ns, 0});
   step_started_ns_ = now_ns;
 }
 
@@ -226,6 +260,21 @@ NightPlanRun::Action NightPlanRun::finish_step(std::size_t step, std::int64_t no
 NightPlanRun::Action NightPlanRun::tick(std::int64_t now_ns) {
   Action a;
   if (done()) return a;
+  // A command not answered finally within the ack timeout beyond its last ack and announced
+  // duration (its owner gone, an ack lost): the plan stops there, as lmtctl's one command would.
+  for (const Sent& s : sent_) {
+    if (s.final) continue;
+    const double silent_s = static_cast<double>(now_ns - s.heard_ns) / 1e9;
+    if (silent_s > ack_timeout_s_ + s.expected_s) {
+      timed_out_ = true;
+      return stop(bus::PlanRunState::stopped,
+                  fmt::format("{}: no final answer within {} s of its last ack (plus its announced {} s); is {} "
+                              "running?",
+                              where(s.step), format_number(ack_timeout_s_), format_number(s.expected_s),
+                              owner_hint(plan_.steps[s.step].name)),
+                  now_ns);
+    }
+  }
   if (start_ns_ < 0) {
     start_ns_ = now_ns;
     a.changed = true;
@@ -269,6 +318,8 @@ NightPlanRun::Action NightPlanRun::ack(const bus::CommandAck& ack, std::int64_t 
   if (done()) return a;
   auto it = std::find_if(sent_.begin(), sent_.end(), [&](const Sent& s) { return s.id == ack.command_id; });
   if (it == sent_.end() || it->final) return a;
+  it->heard_ns = now_ns;
+  if (ack.expected_duration_s > 0 && std::isfinite(ack.expected_duration_s)) it->expected_s = ack.expected_duration_s;
   const std::size_t step = it->step;
   const bool current = step + 1 == next_;
   const std::string label = fmt::format("[{}/{}] {}", step + 1, plan_.steps.size(), plan_.steps[step].text());
@@ -299,8 +350,14 @@ NightPlanRun::Action NightPlanRun::ack(const bus::CommandAck& ack, std::int64_t 
     a.lines.insert(a.lines.end(), f.lines.begin(), f.lines.end());
     return a;
   }
-  if (ack.state == bus::kAckSuperseded && !current) {
-    // A later step of the plan took over: the timeline meant it so.
+  // A later step of the plan took over (the reason names its command, or a newer track when a
+  // later step is a track): the timeline meant it so. Any other supersession is not the plan's.
+  const bool by_plan = ack.state == bus::kAckSuperseded && std::any_of(sent_.begin(), sent_.end(), [&](const Sent& x) {
+    return x.step > step && (ack.reason.find(x.id) != std::string::npos ||
+                             (ack.reason.find("newer track") != std::string::npos &&
+                              plan_.steps[x.step].name == "track"));
+  });
+  if (by_plan) {
     Action f = finish_step(step, now_ns);
     a.lines.insert(a.lines.end(), f.lines.begin(), f.lines.end());
     a.changed = a.changed || f.changed;

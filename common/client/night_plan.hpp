@@ -11,7 +11,8 @@
 //   "after": "previous"  sent when the previous step ended COMPLETE, "delay_s" later (default 0).
 // A first step with neither starts at once. "wait" takes "duration_s" (its args): the plan pauses.
 // A step ends with its command's final ack; a timed step whose command a later step of the plan
-// superseded ended as planned.
+// superseded (the ack's reason names that step's command) ended as planned. A command without a
+// final ack within the ack timeout beyond its last ack and announced duration stops the plan.
 //
 // The plan stops, saying where and why, when a step's command is REJECTED, FAILED, TIMEOUT or
 // SUPERSEDED by a command that is not the plan's, and when the mount is in FAULT or its
@@ -51,6 +52,13 @@ struct NightPlan {
   static constexpr std::size_t kMaxSteps = 1000;
 };
 
+/// Each step's arguments checked as its owner will check them where that needs no configuration
+/// of the mount (service/operator_args: the argument-less commands, controller, gains, guide,
+/// jog, pointing-load, ack_alarm, track against the default catalogue); ConfigError naming the
+/// step ("plan step 3 (track Nosuchstar): ..."). slew, offset and mirror focal-length depend on
+/// the mount's limits: their owners check them when sent.
+void check_plan_arguments(const NightPlan& plan);
+
 class NightPlanRun {
  public:
   /// What the run wants done now.
@@ -59,7 +67,10 @@ class NightPlanRun {
     std::vector<std::string> lines;   ///< progress to print, a line each
     bool changed = false;             ///< the PlanState changed: publish it now
   };
-  NightPlanRun(NightPlan plan, std::string mount_id, std::string run_id, std::string operator_name);
+  /// `ack_timeout_s`: how long a step's command may go without an ack beyond its announced
+  /// duration before the plan stops (lmtctl's --timeout).
+  NightPlanRun(NightPlan plan, std::string mount_id, std::string run_id, std::string operator_name,
+               double ack_timeout_s = 5);
 
   /// Advances to `now_ns` (monotonic): starts the step that is due. Call it often (every 0.1 s).
   Action tick(std::int64_t now_ns);
@@ -76,6 +87,8 @@ class NightPlanRun {
   Action fail(std::size_t step, const std::string& why, std::int64_t now_ns);
 
   bool done() const { return state_.state != bus::PlanRunState::running; }
+  /// Stopped because a command's final answer did not come in time.
+  bool timed_out() const { return timed_out_; }
   /// The plan as published (t_ns left to the caller: the stack's clock).
   const bus::PlanState& state() const { return state_; }
   /// s until the plan is expected to end: the times, delays and pauses still to come and the
@@ -89,6 +102,8 @@ class NightPlanRun {
     std::string id;
     std::size_t step = 0;
     bool final = false;
+    std::int64_t heard_ns = 0;  ///< sent, or its latest ack
+    double expected_s = 0;      ///< its latest announced duration
   };
   std::string where(std::size_t step) const;  ///< "step 3/7 (track Vega)"
   Action stop(bus::PlanRunState how, const std::string& reason, std::int64_t now_ns);
@@ -96,6 +111,8 @@ class NightPlanRun {
   Action begin(std::size_t step, std::int64_t now_ns);
 
   NightPlan plan_;
+  double ack_timeout_s_;
+  bool timed_out_ = false;
   bus::PlanState state_;
   std::int64_t start_ns_ = -1;
   std::size_t next_ = 0;                  ///< the next step not started

@@ -159,6 +159,9 @@ class Writer : public Entity {
   /// Disposes the instance of `key` (only its key fields are read): readers see it
   /// NOT_ALIVE_DISPOSED. A daemon that stops cleanly says so this way; a crash does not.
   void dispose(const T& key) { check(dds_dispose(h_, &key), "dds_dispose"); }
+  /// Unregisters the instance of `key`: the writer keeps nothing of it (after a dispose, so that
+  /// keys that come and go do not fill the instance bound).
+  void unregister(const T& key) { check(dds_unregister_instance(h_, &key), "dds_unregister_instance"); }
   /// Waits until every matched reliable reader has acknowledged what was written, at most
   /// `timeout`; false when it ran out (e.g. before a process exits with news to tell).
   bool wait_for_acks(std::chrono::nanoseconds timeout) { return dds_wait_for_acks(h_, timeout.count()) == DDS_RETCODE_OK; }

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include "util/config.hpp"
 
@@ -26,7 +27,7 @@ const std::vector<Return>& returns() {
       {kAxis, "plant_back", {"plant_lost"}},
       {kAxis, "reference_back", {"reference_lost"}},
       {kAxis, "track_resumed", {"reference_lost"}},
-      {kAxis, "reset", {"estop_latched"}, true},
+      {kAxis, "rearmed", {"estop_latched"}, true},
       {kPlant, "rearmed", {}, true},
       {"lmt-ephemeris", "weather_back", {"weather_stale"}},
   };
@@ -35,10 +36,19 @@ const std::vector<Return>& returns() {
 
 }  // namespace
 
+/// The supervisor's ERRORs that latch FAULT (axis_supervisor.cpp: each enters State::fault).
+const std::vector<std::string>& axis_latches() {
+  static const std::vector<std::string> v = {"soft_limit", "stall_fault", "state_jump", "plant_not_released",
+                                             "illegal_transition"};
+  return v;
+}
+
 bool AlarmBoard::is_condition(const std::string& source, const std::string& code, int severity) {
   for (const Return& r : returns())
     if (source == r.source && std::find(r.clears.begin(), r.clears.end(), code) != r.clears.end()) return true;
-  if (severity >= bus::kEventError && source == kAxis) return true;
+  if (severity >= bus::kEventError && source == kAxis)
+    return std::find(axis_latches().begin(), axis_latches().end(), code) != axis_latches().end();
+  // The plant's trips (its interlock's ERRORs), all latched until a re-arm; not the mirror's.
   return severity >= bus::kEventError && source == kPlant && code != "mirror_watchdog";
 }
 
@@ -85,7 +95,9 @@ AlarmBoard::Change AlarmBoard::event(const bus::Event& e, TimeNs now) {
       for (auto j = alarms_.begin(); j != alarms_.end(); ++j)
         if (!j->second.active && (oldest == alarms_.end() || j->second.t_ns < oldest->second.t_ns)) oldest = j;
       if (oldest == alarms_.end()) {
-        ++dropped_;
+        if (dropped_++ % 100 == 0)
+          spdlog::warn("alarm {} {} of {} not listed: {} alarms, every one active ({} not listed so far)", e.source,
+                       e.code, mount_id_, kMaxAlarms, dropped_);
         return c;
       }
       c.removed.push_back(oldest->second);

@@ -9,15 +9,17 @@
 // The rules, on Events (source = the daemon, code = the Event's code):
 // * A WARNING or ERROR Event raises the alarm (source, code), or raises it again (count + 1, its
 //   latest text and severity; an acknowledged one is unacknowledged again only if it had cleared).
-// * Conditions, which stay active until their return: an alarm that a return below names, every
-//   ERROR of lmt-axis-controller and of lmt-plant's axes (a latched fault), and estop_latched.
+// * Conditions, which stay active until their return: an alarm that a return below names, the
+//   ERRORs of lmt-axis-controller that latch FAULT (soft_limit, stall_fault, state_jump,
+//   plant_not_released, illegal_transition), every ERROR of lmt-plant's axes (its interlock's
+//   trips), and estop_latched.
 //   Any other alarm is momentary: a notice of something that happened, listed cleared at once,
 //   until acknowledged. (The mirror's latch, mirror_watchdog, is momentary here: its release
 //   has no Event; MirrorStatus shows the latch.)
 // * Returns: a later INFO Event of the same source and code; plant_back (plant_lost);
 //   reference_back and track_resumed (reference_lost); weather_back (weather_stale); the axis
-//   controller's `reset` (its latched faults and estop_latched); the plant's `rearmed` (its latched
-//   trips).
+//   controller's `rearmed` (its latched faults and estop_latched: an operator's reset, or a
+//   command that re-arms a FAULT); the plant's `rearmed` (its latched trips).
 // * ack_alarm (source, code) by an operator acknowledges a listed alarm; an alarm not listed is
 //   refused, naming the ones that are.
 #include <cstddef>

@@ -785,18 +785,12 @@ void AxisSupervisor::do_reset(const Json& args) {
   const Measured& s = require_state();
   if (state_ != State::fault && state_ != State::estop)
     throw ConfigError(std::string("reset: nothing to reset (mode ") + mode_name(mode()) + ", no fault latched)");
-  const std::string cleared = state_ == State::estop ? "the emergency stop" : std::string("the fault (") +
-                                                                                     fault_code_name(fault_code_) + ")";
   rearm("reset");
   motion_.reset();
   hold_ = s.x.q;
   fault_code_ = FaultCode::none;
   target_.clear();  // holding where the brakes left it, not any target
   enter(State::holding, "reset: holding the current position");
-  // The return of the latched alarms (supervisor/alarms.hpp), naming who reset.
-  event(Severity::info, "reset",
-        "reset by " + CommandDesk::operator_label(desk_.current_operator()) + ": " + cleared +
-            " cleared; holding the current position");
 }
 
 /// A pointing offset added to the track's reference, az and alt in arcsec (absolute: 0 0 clears
@@ -1017,6 +1011,11 @@ void AxisSupervisor::latch_fault(FaultCode code, const std::string& why) {
 void AxisSupervisor::rearm(const std::string& by) {
   rearm_pending_ = true;
   spdlog::info("re-armed by '{}': asking the plant to clear its fault", by);
+  // The return of the latched alarms (supervisor/alarms.hpp): whose command cleared what.
+  const std::string what = state_ == State::estop ? std::string("the emergency stop")
+                                                  : std::string("the fault (") + fault_code_name(fault_code_) + ")";
+  event(Severity::info, "rearmed",
+        what + " cleared by " + CommandDesk::operator_label(desk_.current_operator()) + "'s '" + by + "'");
 }
 
 void AxisSupervisor::event(Severity severity, const std::string& code, const std::string& text) {

@@ -2,6 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "vocab/operator_name.hpp"
+
 #include "util/log.hpp"
 
 namespace lmt::supervisor {
@@ -30,7 +32,8 @@ bool CommandDesk::owns(const std::string& name) const {
 }
 
 std::string CommandDesk::operator_label(const std::string& operator_name) {
-  return operator_name.empty() ? "(unnamed)" : bounded(operator_name, 64);
+  if (operator_name.empty()) return "(unnamed)";
+  return valid_operator_name(operator_name) ? operator_name : "(not an operator's name)";
 }
 
 void CommandDesk::answer(const std::string& id, const std::string& sender, const std::string& operator_name,
@@ -67,6 +70,14 @@ void CommandDesk::handle(const std::string& id, const std::string& sender, const
   const std::string by = operator_label(operator_name);
   if (id.empty()) {
     refuse(id, "command_id: empty; every command needs a unique id");
+    return;
+  }
+  // The name goes into log lines, Events and the alarm list: the form lmtctl and lmt-web check
+  // (client::check_operator_name), or none.
+  if (!operator_name.empty() && !lmt::valid_operator_name(operator_name)) {
+    answer(id.substr(0, kMaxIdBytes), sender, "", AckState::rejected,
+           "operator_name: not an operator's name: 1 to 64 characters of A-Z a-z 0-9 . _ @ - (or none)");
+    spdlog::warn("{} {}: rejected, an operator_name not of the form", bounded(name, 64), bounded(id, 64));
     return;
   }
   if (id.size() > kMaxIdBytes) {

@@ -85,6 +85,7 @@ class CommandDesk {
   /// what a handler that records who did something (ack_alarm) names.
   const std::string& current_operator() const { return current_operator_; }
   /// How a log line names an operator: the name, or "(unnamed)".
+  /// A command naming an operator not of lmt::valid_operator_name's form is refused.
   static std::string operator_label(const std::string& operator_name);
 
  private:

@@ -24,6 +24,7 @@
 
 #include "bus/bus.hpp"
 #include "bus/codec.hpp"
+#include "dds/security.hpp"
 #include "service/commands.hpp"
 #include "service/daemon.hpp"
 #include "service/entries.hpp"
@@ -339,17 +340,31 @@ class AxisControllerDaemon : public sv::Outputs {
     }
   }
 
-  /// The Events of this mount, from every daemon (its own too), into the alarm list; every 100 ms
-  /// at most, on the control thread (never the 1 kHz answers).
+  /// The Events of this mount, from every daemon (its own too), into the alarm list; on the
+  /// control thread (never the 1 kHz answers), as it wakes (every 100 ms at most). Under DDS
+  /// Security an Event whose source is not its writer's identity's daemon is refused, as the
+  /// clients refuse it. The list is published again every kAlarmRepublishNs, so that a console
+  /// that saw an alarm before its mount's first status lists it all the same.
   void take_alarms() {
-    event_reader_.take_each([this](const lmt_Event& e) {
+    event_reader_.take_each_with_info([this](const lmt_Event& e, const dds_sample_info_t& info) {
       if (opts_.mount_id != e.mount_id) return;
+      if (const auto why = dds::event_source_refusal(event_reader_.handle(), info.publication_handle, e.source)) {
+        if (forged_events_++ % 1000 == 0) spdlog::warn("an Event not taken into the alarm list: {}", *why);
+        return;
+      }
       publish_alarms(alarms_.event(bus::decode(e), clock_.now()));
     });
+    const std::int64_t now = Clock::monotonic_ns();
+    if (now - alarms_published_ns_ >= kAlarmRepublishNs) {
+      sv::AlarmBoard::Change all;
+      for (const auto& [k, a] : alarms_.alarms()) all.changed.push_back(a);
+      publish_alarms(all);
+    }
   }
 
   void publish_alarms(const sv::AlarmBoard::Change& c) {
-    if (!alarm_writer_) return;
+    if (!alarm_writer_ || c.empty()) return;
+    alarms_published_ns_ = Clock::monotonic_ns();
     lmt_AlarmState s{};
     for (const auto& a : c.changed) {
       bus::encode(a, s);
@@ -359,6 +374,7 @@ class AxisControllerDaemon : public sv::Outputs {
       bus::encode(a, s);
       alarm_writer_->write(s);
       alarm_writer_->dispose(s);
+      alarm_writer_->unregister(s);
     }
   }
 
@@ -369,7 +385,6 @@ class AxisControllerDaemon : public sv::Outputs {
     const std::string source = r.string("source"), code = r.string("code");
     r.finish();
     if (source.size() > 64 || code.size() > 64) throw ConfigError("ack_alarm: source and code are 1 to 64 characters");
-    take_alarms();  // the Events up to now first
     const std::string who = sv::CommandDesk::operator_label(commands_.desk().current_operator());
     const auto c = alarms_.acknowledge(source, code, who, clock_.now());
     publish_alarms(c);
@@ -444,6 +459,9 @@ class AxisControllerDaemon : public sv::Outputs {
   dds::Reader<lmt_Event> event_reader_;  ///< the mount's Events: its alarm list
   std::optional<dds::Writer<lmt_AlarmState>> alarm_writer_;  ///< none: DDS Security grants none
   sv::AlarmBoard alarms_;
+  static constexpr std::int64_t kAlarmRepublishNs = 5'000'000'000;
+  std::int64_t alarms_published_ns_ = 0;
+  std::uint64_t forged_events_ = 0;
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris
   sv::AxisSupervisor supervisor_;
   sv::StateContinuity continuity_;            ///< the followed AxisState against its own prediction

@@ -460,7 +460,8 @@ int run_night_plan(Context& ctx, const Plan& plan) {
       owners.push_back(client::owner_hint(s.name));
       if (const int e = match_owner(ctx, s.name); e != kExitOk) return e;
     }
-  client::NightPlanRun run(std::move(night), o.mount_id, client::new_command_id("plan-"), o.operator_name);
+  client::NightPlanRun run(std::move(night), o.mount_id, client::new_command_id("plan-"), o.operator_name,
+                           o.timeout_s);
   const auto print = [&](const client::NightPlanRun::Action& a, std::int64_t now) {
     for (const auto& line : a.lines) {
       if (!o.json) {
@@ -486,7 +487,6 @@ int run_night_plan(Context& ctx, const Plan& plan) {
     }
     published_ns = now;
   };
-  std::map<std::string, std::size_t> ids;  // the plan's command ids
   const auto handle = [&](const client::NightPlanRun::Action& a, std::int64_t now) {
     print(a, now);
     if (a.changed) publish(now);
@@ -498,7 +498,6 @@ int run_night_plan(Context& ctx, const Plan& plan) {
     try {
       const client::SentCommand sent = r.send(p, o.mount_id);
       run.sent(*a.send, sent.command_id, now);
-      ids[sent.command_id] = *a.send;
       print({std::nullopt, {fmt::format("[{}/{}] {}: sent ({})", *a.send + 1, run.plan().steps.size(), step.text(),
                                          sent.command_id)}, false},
             now);
@@ -524,7 +523,7 @@ int run_night_plan(Context& ctx, const Plan& plan) {
   switch (run.state().state) {
     case bus::PlanRunState::complete: return kExitOk;
     case bus::PlanRunState::aborted: return kExitInterrupted;
-    default: return kExitUsage;
+    default: return run.timed_out() ? kExitNothing : kExitUsage;
   }
 }
 

@@ -211,6 +211,7 @@ std::string utc_axis(double t0_unix_s, double x0, double x1) {
     first = false;
   }
   g << ") nomirror\nset xlabel 'UTC'\n";
+  if (first) g << "set xtics autofreq nomirror\n";  // no round instant inside a span under a second
   g << "set x2range [" << num(x0) << ":" << num(x1) << "]\nset x2tics\nset x2label 't (s from the track''s start)'\n";
   return g.str();
 }

@@ -154,6 +154,10 @@ std::vector<WebOperator> load_operators(const std::string& path) {
   }
   if (content.size() > kMaxFileBytes)
     throw ConfigError(fmt::format("--token-file: '{}' is larger than {} bytes", path, kMaxFileBytes));
+  return parse_operators(content, path);
+}
+
+std::vector<WebOperator> parse_operators(const std::string& content, const std::string& path) {
   const auto at = [&](std::size_t line) { return fmt::format("--token-file: '{}' line {}: ", path, line); };
   std::vector<std::pair<std::size_t, std::vector<std::string>>> lines;  // (line number, its words)
   std::size_t number = 0;
@@ -184,12 +188,17 @@ std::vector<WebOperator> load_operators(const std::string& path) {
     if (words.size() != 3)
       throw ConfigError(at(line) + fmt::format("{} words; each line is NAME ROLE TOKEN (ROLE operator or observer)",
                                                words.size()));
-    client::check_operator_name(words[0], at(line) + "NAME");
+    // A line's values are never said: a line with its columns swapped would show a token.
+    try {
+      client::check_operator_name(words[0], "NAME");
+    } catch (const ConfigError&) {
+      throw ConfigError(at(line) + "NAME is not an operator's name: 1 to 64 characters of A-Z a-z 0-9 . _ @ -");
+    }
     if (words[1] != "operator" && words[1] != "observer")
-      throw ConfigError(at(line) + "ROLE '" + bounded(words[1], 32) + "': operator or observer");
+      throw ConfigError(at(line) + "ROLE is neither operator nor observer (NAME ROLE TOKEN)");
     check_token(line, words[2]);
     for (const auto& o : ops) {
-      if (o.name == words[0]) throw ConfigError(at(line) + "NAME '" + words[0] + "' is named twice");
+      if (o.name == words[0]) throw ConfigError(at(line) + "NAME is an earlier line's too; each person once");
       if (o.token == words[2]) throw ConfigError(at(line) + "this token is also " + o.name + "'s; each needs its own");
     }
     if (ops.size() == kMaxOperators)

@@ -73,6 +73,8 @@ inline constexpr std::size_t kMaxOperators = 64;
 /// or write it (mode & 077, as ssh refuses a private key: the message names its mode and
 /// `chmod 600`), or a line is not of that form.
 std::vector<WebOperator> load_operators(const std::string& path);
+/// The lines of a token file already read (`path` names it in the messages).
+std::vector<WebOperator> parse_operators(const std::string& content, const std::string& path);
 /// The operator whose token `token` is, nullptr for none. Every operator's token is compared, each
 /// in time that depends on the lengths only (token_equal), whichever matches: the time tells
 /// neither which one nor where a guess differed.

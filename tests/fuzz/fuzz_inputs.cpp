@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "astro/eop.hpp"
+#include "client/night_plan.hpp"
 #include "astro/observer.hpp"
 #include "astro/pointing_fit.hpp"
 #include "astro/pointing_model.hpp"
@@ -365,16 +366,47 @@ void weather_line(const std::string& text) {
     finding("weather line", "an accepted sample whose line does not parse back to it");
 }
 
+/// A night plan (lmtctl plan): refused with a ConfigError, or steps whose names, times and pauses
+/// are in their ranges and in time order.
+void night_plan(const std::string& text) {
+  const auto p = client::NightPlan::from_json(parse_json_text(text, "fuzz plan"), "fuzz.json");
+  if (p.steps.empty() || p.steps.size() > client::NightPlan::kMaxSteps) finding("night plan", "an accepted empty or oversized plan");
+  double last = 0;
+  for (const auto& s : p.steps) {
+    if (!(s.t_s >= 0 && s.t_s <= 86400 && s.delay_s >= 0 && s.delay_s <= 86400 && s.wait_s >= 0 && s.wait_s <= 86400))
+      finding("night plan", "an accepted time outside [0, 86400] s");
+    if (s.name == "wait" && !(s.wait_s > 0)) finding("night plan", "an accepted wait of no duration");
+    if (s.start == client::NightPlanStep::Start::at_time) {
+      if (s.t_s < last) finding("night plan", "accepted timed steps out of order");
+      last = s.t_s;
+    }
+    (void)s.text();
+  }
+}
+
+/// A token file's text: refused with a ConfigError, or people with valid names, tokens of 16 or
+/// more characters, all different, each found by its own token.
+void token_file(const std::string& text) {
+  const auto ops = web::parse_operators(text, "fuzz-token-file");
+  for (const auto& o : ops) {
+    client::check_operator_name(o.name, "accepted");
+    if (o.token.size() < 16) finding("token file", "an accepted token shorter than 16 characters");
+    const auto* who = web::find_operator(ops, o.token);
+    if (who == nullptr || who->name != o.name) finding("token file", "a token that does not find its own person");
+  }
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
-  const int target = data[0] % 17;
+  const int target = data[0] % 19;
   const std::string text(reinterpret_cast<const char*>(data + 1), size - 1);
   static const char* names[] = {"telescope.json", "controllers.json", "scenario", "mirror.json",
                                 "site.json",      "gains command",    "command line", "limits",
                                 "operator command", "web request", "permissions validity", "TrackReference",
-                                "command desk", "finals2000A", "MODEL.json", "OBS.csv", "weather line"};
+                                "command desk", "finals2000A", "MODEL.json", "OBS.csv", "weather line",
+                                "night plan", "token file"};
   try {
     if (target == 6) {
       command_line(text);
@@ -415,6 +447,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     if (target == 16) {
       weather_line(text);
+      return 0;
+    }
+    if (target == 17) {
+      night_plan(text);
+      return 0;
+    }
+    if (target == 18) {
+      token_file(text);
       return 0;
     }
     const Json j = parse_json_text(text, "fuzz input");

@@ -68,9 +68,11 @@ TEST(Alarms, LatchedFaultsReturnWithTheResetOrTheRearmOfTheirOwnDaemonOnly) {
   EXPECT_TRUE(listed(b, "lmt-plant", "end_stop").active);
   EXPECT_TRUE(listed(b, "lmt-axis-controller", "estop_latched").active);
   EXPECT_FALSE(listed(b, "lmt-plant", "mirror_watchdog").active) << "its release has no Event: momentary";
-  b.event(ev("lmt-axis-controller", "reset", bus::kEventInfo, "reset by alice"), 5);
+  b.event(ev("lmt-axis-controller", "track_unfollowable", bus::kEventError), 4);
+  EXPECT_FALSE(listed(b, "lmt-axis-controller", "track_unfollowable").active) << "latches nothing: a notice";
+  b.event(ev("lmt-axis-controller", "rearmed", bus::kEventInfo, "cleared by alice's 'reset'"), 5);
   EXPECT_FALSE(listed(b, "lmt-axis-controller", "soft_limit").active);
-  EXPECT_EQ(listed(b, "lmt-axis-controller", "soft_limit").cleared_by, "reset: reset by alice");
+  EXPECT_EQ(listed(b, "lmt-axis-controller", "soft_limit").cleared_by, "rearmed: cleared by alice's 'reset'");
   EXPECT_FALSE(listed(b, "lmt-axis-controller", "estop_latched").active);
   EXPECT_TRUE(listed(b, "lmt-plant", "end_stop").active) << "the controller's reset is not the plant's re-arm";
   b.event(ev("lmt-plant", "rearmed", bus::kEventInfo), 6);
@@ -120,7 +122,7 @@ TEST(Alarms, AnAcknowledgementOfNoListedAlarmIsRefusedNamingTheListedOnesAndChan
 TEST(Alarms, RandomEventStreamsKeepTheListBoundedAndItsStatesConsistent) {
   std::mt19937 rng(28);
   const std::vector<std::string> sources = {"lmt-axis-controller", "lmt-plant", "lmt-ephemeris", "lmt-weather"};
-  const std::vector<std::string> codes = {"plant_lost", "plant_back", "reset", "rearmed", "end_stop", "weather_stale",
+  const std::vector<std::string> codes = {"plant_lost", "plant_back", "soft_limit", "rearmed", "end_stop", "weather_stale",
                                           "weather_back", "target_set", "x1", "x2", "x3", "estop_latched"};
   for (int trial = 0; trial < 50; ++trial) {
     AlarmBoard b("lmt1");

@@ -85,6 +85,38 @@ TEST(NightPlan, AScenariosCommandsAreAPlanAndStepsMayWaitForThePreviousOne) {
   EXPECT_EQ(q.steps[0].t_s, 0);
 }
 
+TEST(NightPlan, TheShippedExamplePlanIsValid) {
+  const NightPlan p = NightPlan::load(std::string(LMT_DEPLOY_DIR) + "/plans/example-night.json");
+  EXPECT_EQ(p.name, "example night");
+  ASSERT_EQ(p.steps.size(), 9u);
+  EXPECT_EQ(p.steps[2].text(), "track Regulus");
+  EXPECT_EQ(p.steps[6].text(), "track ra 10h08m22.3s dec +11d58m02s");
+  EXPECT_EQ(p.steps[8].delay_s, 5);
+}
+
+TEST(NightPlan, EachStepsArgumentsAreCheckedAsItsOwnerChecksThemBeforeAnythingIsSent) {
+  const auto why = [](const char* text) {
+    try {
+      lmt::client::check_plan_arguments(NightPlan::from_json(OJson::parse(text), "p.json"));
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(why(R"([{"name": "track", "args": {"star": "Regulus"}}, {"after": "previous", "name": "controller",
+      "args": {"controller": "idc-i"}}, {"after": "previous", "name": "slew", "args": {"az_deg": 10, "alt_deg": 40}}])"),
+            "accepted");
+  for (const auto& [text, want] : std::vector<std::pair<const char*, const char*>>{
+           {R"([{"name": "stop"}, {"after": "previous", "name": "track", "args": {"star": "Nosuchstar"}}])",
+            "plan step 2 (track Nosuchstar): "},
+           {R"([{"name": "controller", "args": {"controller": "pid"}}])", "plan step 1 (controller pid): "},
+           {R"([{"name": "park", "args": {"now": true}}])", "plan step 1 (park {\"now\":true}): "},
+           {R"([{"name": "guide", "args": {"direction": "up", "duration_ms": 100}}])", "plan step 1 (guide "},
+           {R"([{"name": "ack_alarm", "args": {"source": "lmt-plant"}}])", "plan step 1 (ack_alarm "}}) {
+    EXPECT_EQ(why(text).rfind(want, 0), 0u) << text << " -> " << why(text);
+  }
+}
+
 TEST(NightPlan, EveryBadPlanIsRefusedNamingTheFieldAndWhatIsAllowed) {
   const std::vector<std::pair<const char*, const char*>> cases = {
       {R"(3)", "plan: expected an array of steps"},
@@ -165,6 +197,34 @@ TEST(NightPlan, TimedStepsGoAtTheirTimeAndAStepTheNextSupersedesEndedAsPlanned) 
   EXPECT_FALSE(run.done()) << "the plan's own next step took over";
   run.ack(ack("c1", bus::kAckComplete), 9 * kS);
   EXPECT_EQ(run.state().state, bus::PlanRunState::complete);
+}
+
+TEST(NightPlan, ASupersessionThatIsNotThePlansOwnOrAMissingAnswerStopsIt) {
+  // A later step that supersedes nothing (an offset) does not excuse another operator's slew.
+  NightPlanRun run(NightPlan::from_json(OJson::parse(R"([{"t_s": 0, "name": "track", "args": {"star": "Vega"}},
+      {"t_s": 5, "name": "offset", "args": {"daz_arcsec": 1, "dalt_arcsec": 0}}])"), "p.json"), "lmt1", "r", "alice");
+  tick(run, 0);
+  EXPECT_EQ(tick(run, 5 * kS), std::vector<std::size_t>{1});
+  run.ack(ack("c1", bus::kAckComplete), 5 * kS);
+  run.ack(ack("c0", bus::kAckSuperseded, 0, "superseded by slew web-3"), 6 * kS);
+  EXPECT_EQ(run.state().state, bus::PlanRunState::stopped);
+  EXPECT_EQ(run.state().reason,
+            "step 1/2 (track Vega): SUPERSEDED by lmt-axis-controller (by a command that is not the plan's): "
+            "superseded by slew web-3");
+  // No final answer within the timeout beyond the last ack and its announced duration.
+  NightPlanRun silent(NightPlan::from_json(OJson::parse(R"([{"name": "slew", "args": {"az_deg": 10, "alt_deg": 40}}])"),
+                                           "p.json"),
+                      "lmt1", "r", "alice", 5);
+  tick(silent, 0);
+  silent.ack(ack("c0", bus::kAckInProgress, 20), kS);
+  EXPECT_FALSE(silent.done());
+  tick(silent, 25 * kS);
+  EXPECT_FALSE(silent.done()) << "20 s announced, 5 s of timeout: 26 s";
+  tick(silent, 26 * kS + 1);
+  EXPECT_TRUE(silent.timed_out());
+  EXPECT_EQ(silent.state().reason,
+            "step 1/1 (slew az 10 alt 40): no final answer within 5 s of its last ack (plus its announced 20 s); is "
+            "lmt-axis-controller running?");
 }
 
 TEST(NightPlan, ARefusalStopsThePlanSayingWhereAndNothingMoreIsSent) {

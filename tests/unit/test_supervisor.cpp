@@ -588,6 +588,36 @@ struct DeskRig {
 
 // Issue 13, case 7: a second sender reuses the id of a slew in progress. It is refused, to it;
 // the first sender hears ACCEPTED, IN_PROGRESS and then COMPLETE, and nothing else.
+TEST(CommandDesk, EveryAckNamesTheCommandsOperatorAndANameNotOfTheFormIsRefused) {
+  std::vector<Ack> acks;
+  const Clock clock;
+  CommandDesk desk([&](const Ack& a) { acks.push_back(a); }, clock);
+  std::vector<std::string> seen;  // who the handler saw commanding
+  desk.own("stop", [&](const Json&) { seen.push_back(desk.current_operator()); });
+  desk.own_long("slew", [&](const std::string&, const Json&) { return 2.0; });
+  desk.handle("a", "w1", "stop", "{}", "alice");
+  desk.handle("b", "w1", "slew", "{}", "bob");
+  desk.ack("b", AckState::complete, "");
+  desk.handle("c", "w1", "stop", "{}");  // not named: accepted, "(unnamed)" in the log
+  for (const char* bad : {"al ice", "x\ny", "a/b"}) desk.handle(std::string("bad-") + bad, "w1", "stop", "{}", bad);
+  desk.handle("long", "w1", "stop", "{}", std::string(65, 'x'));
+  EXPECT_EQ(seen, (std::vector<std::string>{"alice", ""}));
+  EXPECT_EQ(desk.current_operator(), "") << "outside a handler";
+  std::map<std::string, std::vector<std::string>> ops;
+  for (const auto& a : acks) ops[a.command_id].push_back(a.operator_name);
+  EXPECT_EQ(ops["a"], (std::vector<std::string>{"alice", "alice"}));
+  EXPECT_EQ(ops["b"], (std::vector<std::string>{"bob", "bob", "bob"})) << "the later COMPLETE too";
+  int refused = 0;
+  for (const auto& a : acks)
+    if (a.state == AckState::rejected) {
+      ++refused;
+      EXPECT_NE(a.reason.find("operator_name: not an operator's name: 1 to 64 characters"), std::string::npos) << a.reason;
+    }
+  EXPECT_EQ(refused, 4);
+  EXPECT_EQ(CommandDesk::operator_label(""), "(unnamed)");
+  EXPECT_EQ(CommandDesk::operator_label("a b"), "(not an operator's name)");
+}
+
 TEST(CommandDesk, AReusedIdIsRefusedToItsSenderAndTheFirstCommandGoesOn) {
   DeskRig r;
   r.desk.handle("x", "A", "slew", "{}");

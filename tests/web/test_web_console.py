@@ -1,8 +1,9 @@
 #!/usr/bin/python3
 """The web console against a running stack (issue 17): the API, then the page in headless Chromium.
 
-One stack (deploy/stack.sh up --web PORT, realtime, sim time from 2023-03-02T04:00:00Z) serves
-every case; a second lmt-web without --token-file serves the read-only case. Everything started
+One stack of two mounts (deploy/stack.sh up --mounts lmt1,lmt2 --web PORT, realtime, sim time
+from 2023-03-02T04:00:00Z) serves every case (the commands go to lmt1, the console's default; lmt2
+is there for the mount selector); a second lmt-web without --token-file serves the read-only case. Everything started
 here is stopped by pid at the end, also on failure: the stack by stack.sh down, lmt-web, and
 chromedriver with the browser processes under it. Each browser case saves a PNG into --out.
 
@@ -174,7 +175,7 @@ def set_up():
     CTX['stack'] = ['--domain', str(ARGS.domain), '--run-dir', os.path.join(CTX['tmp'], 'stack')]
     CTX['env'] = env
     subprocess.run([os.path.join(REPO, 'deploy', 'stack.sh'), 'up', *CTX['stack'], '--start', '2023-03-02T04:00:00Z',
-                    '--web', str(ARGS.port), '--web-token-file', CTX['token_file']], env=env, check=True,
+                    '--mounts', 'lmt1,lmt2', '--web', str(ARGS.port), '--web-token-file', CTX['token_file']], env=env, check=True,
                    stdout=sys.stderr)
     CTX['read_only'] = start_web(ARGS.port + 1)
 
@@ -208,7 +209,9 @@ class Api(unittest.TestCase):
         self.assertEqual(code, 200)
         self.assertGreater(s2['loop']['steps'], s['loop']['steps'] - 1)
         code, m = http('GET', '/api/mounts')
-        self.assertEqual((code, m['mounts']), (200, ['lmt1']))
+        wait_for('both mounts', lambda: http('GET', '/api/mounts')[1]['mounts'] == ['lmt1', 'lmt2'], 10)
+        code, m = http('GET', '/api/mounts')
+        self.assertEqual((code, m['mounts'], m['default']), (200, ['lmt1', 'lmt2'], 'lmt1'))
         code, cat = http('GET', '/api/catalogue')
         names = [c['name'] for c in cat]
         self.assertIn('Regulus', names)
@@ -540,7 +543,7 @@ class Browser(unittest.TestCase):
             self.driver.find_element('id', 'track-star').click()
             self.wait_text('ack-track-star', lambda t: 'COMPLETE' in t, 120)  # on target: after the join
             self.assertIn('ACCEPTED', self.text('ack-track-star'))
-            self.assertIn('IN_PROGRESS by lmt-ephemeris, on target in ~', self.text('ack-track-star'))
+            self.assertIn('IN_PROGRESS by lmt-ephemeris for alice, on target in ~', self.text('ack-track-star'))
             self.wait_text('target', lambda t: t == 'Algieba', 5)
             self.wait_text('on-target', lambda t: t == 'ON TARGET', 120)
             self.assertTrue(lmtctl_status()['on_target'])
@@ -635,6 +638,36 @@ class Browser(unittest.TestCase):
             wait_for('the alarm gone', lambda: not find(), 10)
         finally:
             self.shot('reset')
+
+    def test_4a_the_mount_selector_shows_each_mount(self):
+        """With two mounts on the domain the header has a selector; every view follows the mount
+        selected (its status, its alarms, its events), and commands go to it."""
+        from selenium.webdriver.support.ui import Select
+        try:
+            box = self.driver.find_element('id', 'mount-box')
+            wait_for('the selector', box.is_displayed, 10)
+            sel = Select(self.driver.find_element('id', 'mount'))
+            self.assertEqual([o.text for o in sel.options], ['lmt1', 'lmt2'])
+            lmt1 = http('GET', '/api/status?mount=lmt1')[1]
+            if lmt1['mode'] not in ('TRACKING', 'SLEWING'):
+                self.assertEqual(command('track', {'star': 'Regulus'})[0], 200)
+            self.wait_text('target', lambda t: t == 'Regulus', 20)
+            sel.select_by_value('lmt2')
+            self.wait_text('target', lambda t: t == '–', 10)  # lmt2 tracks nothing
+            lmt2 = http('GET', '/api/status?mount=lmt2')[1]
+            self.assertEqual(lmt2['target'], '')
+            self.wait_text('mode', lambda t: t == lmt2['mode'], 10)
+            self.shot('mount_lmt2')
+            # A command from the page goes to the mount selected: a stop of lmt2 leaves lmt1 tracking.
+            self.use_token()
+            self.driver.find_element('id', 'stop').click()
+            self.wait_text('ack-basic', lambda t: 'COMPLETE' in t or 'refused' in t, 10)
+            self.assertEqual(http('GET', '/api/status?mount=lmt1')[1]['target'], 'Regulus')
+            sel.select_by_value('lmt1')
+            self.wait_text('target', lambda t: t == 'Regulus', 10)
+            self.assertEqual(self.severe_console(), [])
+        finally:
+            self.shot('mount_lmt1')
 
     def test_5_read_only_has_no_working_controls(self):
         d = self.driver  # the same browser (a browser's start-up is the slowest step on a loaded machine)

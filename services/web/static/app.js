@@ -38,7 +38,8 @@ function showAlarms(list) {
   const rows = [];
   for (const a of list || []) {
     const key = a.source + ' ' + a.code;
-    const isMuted = (muted.get(key) || 0) > now;
+    const muteKey = state.mount + ' ' + key;  // per mount: lmt2's alarm of the same code is not muted with lmt1's
+    const isMuted = (muted.get(muteKey) || 0) > now;
     const tr = document.createElement('tr');
     tr.className = a.severity + ' ' + a.state + (a.acknowledged ? ' acked' : ' unacked') + (isMuted ? ' muted' : '');
     tr.dataset.key = key;
@@ -62,7 +63,7 @@ function showAlarms(list) {
     const mute = document.createElement('button');
     mute.type = 'button'; mute.textContent = isMuted ? 'unmute' : 'mute'; mute.className = 'alarm-mute';
     mute.onclick = () => {
-      if (isMuted) muted.delete(key); else muted.set(key, Date.now() + MUTE_MS);
+      if (isMuted) muted.delete(muteKey); else muted.set(muteKey, Date.now() + MUTE_MS);
       showAlarms(state.alarms);
     };
     td.appendChild(mute);
@@ -463,7 +464,11 @@ function connect() {
 
 // The night plan run on the mount (lmtctl plan; client::plan_json): its step, last ack and ETA.
 function showPlan(p) {
-  if (!p) { setText('plan-name', 'none'); return; }
+  if (!p) {
+    setText('plan-name', 'none');
+    for (const id of ['plan-state', 'plan-operator', 'plan-step', 'plan-eta']) setText(id, '–', '');
+    return;
+  }
   const running = p.state === 'RUNNING';
   setText('plan-name', p.plan + (p.utc ? ' (' + p.utc + ')' : ''));
   setText('plan-state', p.lost ? 'LOST: not heard for ' + fmt(p.heard_s_ago, 0) + ' s' : p.state,
