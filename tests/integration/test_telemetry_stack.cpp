@@ -414,6 +414,7 @@ TEST(RecordingDuty, RotationPutsEveryRowInExactlyOneFileAndRetentionKeepsItsLimi
       ASSERT_TRUE(st.wait_log(r, topic)) << st.log(r);
   for (const char* d : {"lmt-ephemeris", "lmt-axis-controller"})
     st.start(d, {"--mode", "lockstep", "--scenario", sc.string()});
+  const auto run_start = std::chrono::steady_clock::now();
   // The rotating recorder held 0.3 s mid-run, as a loaded machine starves it: the plant steps on,
   // and what the recorder then cannot get back is a stated gap, never a silent one.
   std::this_thread::sleep_for(std::chrono::milliseconds(800));
@@ -421,8 +422,12 @@ TEST(RecordingDuty, RotationPutsEveryRowInExactlyOneFileAndRetentionKeepsItsLimi
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ::kill(rec_all, SIGCONT);
   ASSERT_TRUE(st.wait_log("lmt-plant", "run complete", 120)) << st.log("lmt-plant");
+  // The lockstep's own pace (states per second of this run, on this machine), an upper bound:
+  // the run's time includes the controllers' start.
+  const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
   const long n = completed_step(st);
   ASSERT_EQ(n, 20000);
+  const double rate = static_cast<double>(n) / run_s;
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   EXPECT_EQ(st.stop(rec_all), 0) << st.log("rec-all");
   EXPECT_EQ(st.stop(rec_kept), 0) << st.log("rec-kept");
@@ -466,8 +471,16 @@ TEST(RecordingDuty, RotationPutsEveryRowInExactlyOneFileAndRetentionKeepsItsLimi
   const std::int64_t lost = stated(-1, n + 1);
   EXPECT_EQ(total + lost, n + 1);
   EXPECT_EQ(next, n + 1);
-  EXPECT_LT(lost, (n + 1) / 10) << "a tenth of the run lost: the recorder did not keep up at all";
-  std::printf("%lld states lost to DDS (a starved reader; stated in _gaps), %zu gaps\n", static_cast<long long>(lost),
+  // What a recorder held 0.3 s can lose at most, if it keeps up once it runs again: the states
+  // written while it was held (0.5 s with the signals' latency), at the run's pace. More means
+  // it never caught up. (The pace depends on the machine: the fixed tenth of the run this bound
+  // replaces, 2000 states, failed on a faster one, 1.9 to 2.3 k lost of the 0.3 s's states.)
+  const double held_bound = rate * 0.5;
+  EXPECT_LT(static_cast<double>(lost), held_bound)
+      << "more than the states written while it was held (" << rate << " states/s): the recorder did not keep up";
+  EXPECT_LT(lost, (n + 1) / 2) << "half the run lost";
+  std::printf("%lld states lost to DDS (a starved reader; stated in _gaps; at most %.0f, half a second at %.0f "
+              "states/s), %zu gaps\n", static_cast<long long>(lost), held_bound, rate,
               gaps.size());
 
   // Retention: the rotated files left hold at most 1 MiB; the oldest went, the newest stayed.

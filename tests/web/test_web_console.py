@@ -391,6 +391,25 @@ class Api(unittest.TestCase):
         plan = wait_for('/api/plan ABORTED', lambda: (lambda q: q['state'] == 'ABORTED' and q)(
             http('GET', '/api/plan')[1]['plan']), 10)
         self.assertIn('aborted at step 2/3 (wait 60 s)', plan['reason'])
+        # An estop while a plan runs stops it there, saying so; the plan sends nothing more.
+        p = subprocess.Popen([os.path.join(ARGS.bin, 'lmtctl'), '--domain', str(ARGS.domain), '--operator', 'carol',
+                              'plan', path], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        CTX['pids'].append(p.pid)
+        try:
+            wait_for('/api/plan at the wait again', waiting, 30)
+            self.assertEqual(command('estop')[0], 200)
+            out, err = p.communicate(timeout=20)
+        finally:
+            if p.poll() is None:
+                p.kill()
+            self.assertEqual(command('reset')[0], 200)
+        self.assertEqual(p.returncode, 2, err)
+        self.assertIn("plan 'test night' STOPPED: step 2/3 (wait 60 s): the mount's emergency stop latched; "
+                      "nothing more sent", out)
+        self.assertNotIn('[3/3]', out)
+        plan = wait_for('/api/plan STOPPED', lambda: (lambda q: q['state'] == 'STOPPED' and q)(
+            http('GET', '/api/plan')[1]['plan']), 10)
+        self.assertIn('emergency stop latched', plan['reason'])
         code, r = http('GET', '/api/plan?mount=ghost')
         self.assertEqual((code, r['field']), (404, 'mount'), r)
 
@@ -405,7 +424,8 @@ class Api(unittest.TestCase):
                     return a
             return None
         self.assertEqual(command('estop')[0], 200)
-        a = wait_for('the estop alarm', lambda: alarm('estop'), 10)
+        # (test_8's estop left it listed CLEARED, not acknowledged: this one raises it again.)
+        a = wait_for('the estop alarm', lambda: (lambda x: x and x['state'] == 'ACTIVE' and x)(alarm('estop')), 10)
         self.assertEqual((a['state'], a['severity'], a['acknowledged']), ('ACTIVE', 'ERROR', False), a)
         code, r = command('ack_alarm', {'source': 'lmt-plant', 'code': 'estop'}, token=CTX['observer_token'])
         self.assertEqual(code, 403, r)
@@ -523,9 +543,10 @@ class Browser(unittest.TestCase):
             self.wait_text('sky-airmass', lambda t: t != '–', 10)
             self.assertEqual(self.driver.execute_script('return document.getElementById("sky-path") !== null'), True)
             # The night plan of Api.test_8, as it ended (transient-local: the page opened after it).
-            self.wait_text('plan-state', lambda t: t == 'ABORTED', 10)
+            self.wait_text('plan-state', lambda t: t == 'STOPPED', 10)
             self.assertEqual(self.text('plan-operator'), 'carol')
             self.assertIn('2/3 wait 60 s', self.text('plan-step'))
+            self.assertIn('emergency stop latched', self.text('plan-step'))
             self.assertEqual(self.severe_console(), [])
         finally:
             self.shot('live')
@@ -665,7 +686,8 @@ class Browser(unittest.TestCase):
             self.assertEqual(http('GET', '/api/status?mount=lmt1')[1]['target'], 'Regulus')
             sel.select_by_value('lmt1')
             self.wait_text('target', lambda t: t == 'Regulus', 10)
-            self.assertEqual(self.severe_console(), [])
+            # Only the answers the page was meant to get refused (a 422 is logged by the browser).
+            self.assertEqual([e for e in self.severe_console() if e.get('source') != 'network'], [])
         finally:
             self.shot('mount_lmt1')
 
