@@ -353,9 +353,12 @@ NightPlanRun::Action NightPlanRun::ack(const bus::CommandAck& ack, std::int64_t 
   // A later step of the plan took over (the reason names its command, or a newer track when a
   // later step is a track): the timeline meant it so. Any other supersession is not the plan's.
   const bool by_plan = ack.state == bus::kAckSuperseded && std::any_of(sent_.begin(), sent_.end(), [&](const Sent& x) {
-    return x.step > step && (ack.reason.find(x.id) != std::string::npos ||
-                             (ack.reason.find("newer track") != std::string::npos &&
-                              plan_.steps[x.step].name == "track"));
+    // A track names no command id when it supersedes (guiding, a jog: "superseded by track 17",
+    // the track's number; a track: "superseded by a newer track").
+    const bool by_a_track = ack.reason.find("newer track") != std::string::npos ||
+                            ack.reason.rfind("superseded by track ", 0) == 0;
+    return x.step > step &&
+           (ack.reason.find(x.id) != std::string::npos || (by_a_track && plan_.steps[x.step].name == "track"));
   });
   if (by_plan) {
     Action f = finish_step(step, now_ns);

@@ -1014,8 +1014,10 @@ void AxisSupervisor::rearm(const std::string& by) {
   // The return of the latched alarms (supervisor/alarms.hpp): whose command cleared what.
   const std::string what = state_ == State::estop ? std::string("the emergency stop")
                                                   : std::string("the fault (") + fault_code_name(fault_code_) + ")";
+  const std::string& who = desk_.current_operator();
   event(Severity::info, "rearmed",
-        what + " cleared by " + CommandDesk::operator_label(desk_.current_operator()) + "'s '" + by + "'");
+        what + " cleared by " + (who.empty() && by == "track" ? std::string("a new track")
+                                                               : CommandDesk::operator_label(who) + "'s '" + by + "'"));
 }
 
 void AxisSupervisor::event(Severity severity, const std::string& code, const std::string& text) {

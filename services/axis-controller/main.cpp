@@ -355,7 +355,8 @@ class AxisControllerDaemon : public sv::Outputs {
       publish_alarms(alarms_.event(bus::decode(e), clock_.now()));
     });
     const std::int64_t now = Clock::monotonic_ns();
-    if (now - alarms_published_ns_ >= kAlarmRepublishNs) {
+    if (now - alarms_republished_ns_ >= kAlarmRepublishNs) {  // its own clock: changes never postpone it
+      alarms_republished_ns_ = now;
       sv::AlarmBoard::Change all;
       for (const auto& [k, a] : alarms_.alarms()) all.changed.push_back(a);
       publish_alarms(all);
@@ -364,7 +365,6 @@ class AxisControllerDaemon : public sv::Outputs {
 
   void publish_alarms(const sv::AlarmBoard::Change& c) {
     if (!alarm_writer_ || c.empty()) return;
-    alarms_published_ns_ = Clock::monotonic_ns();
     lmt_AlarmState s{};
     for (const auto& a : c.changed) {
       bus::encode(a, s);
@@ -460,7 +460,7 @@ class AxisControllerDaemon : public sv::Outputs {
   std::optional<dds::Writer<lmt_AlarmState>> alarm_writer_;  ///< none: DDS Security grants none
   sv::AlarmBoard alarms_;
   static constexpr std::int64_t kAlarmRepublishNs = 5'000'000'000;
-  std::int64_t alarms_published_ns_ = 0;
+  std::int64_t alarms_republished_ns_ = 0;
   std::uint64_t forged_events_ = 0;
   std::optional<dds::Reader<lmt_CommandAck>> ack_reader_;  ///< lockstep timeline: a track refused by lmt-ephemeris
   sv::AxisSupervisor supervisor_;

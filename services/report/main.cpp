@@ -198,8 +198,7 @@ std::string utc_axis(double t0_unix_s, double x0, double x1) {
       step = s;
       break;
     }
-  std::ostringstream g;
-  g << "set xtics (";
+  std::ostringstream tics;
   bool first = true;
   for (double u = std::ceil((t0_unix_s + x0) / step) * step; u <= t0_unix_s + x1 + 1e-9; u += step) {
     const std::time_t whole = static_cast<std::time_t>(std::floor(u));
@@ -207,11 +206,13 @@ std::string utc_axis(double t0_unix_s, double x0, double x1) {
     gmtime_r(&whole, &tm);
     char label[16];
     std::strftime(label, sizeof label, step >= 60 ? "%H:%M" : "%H:%M:%S", &tm);
-    g << (first ? "" : ", ") << "'" << label << "' " << num(u - t0_unix_s);
+    tics << (first ? "" : ", ") << "'" << label << "' " << num(u - t0_unix_s);
     first = false;
   }
-  g << ") nomirror\nset xlabel 'UTC'\n";
-  if (first) g << "set xtics autofreq nomirror\n";  // no round instant inside a span under a second
+  std::ostringstream g;
+  // No round instant inside a span under a second: gnuplot's own tics (an empty list is an error).
+  g << (first ? std::string("set xtics autofreq nomirror") : "set xtics (" + tics.str() + ") nomirror")
+    << "\nset xlabel 'UTC'\n";
   g << "set x2range [" << num(x0) << ":" << num(x1) << "]\nset x2tics\nset x2label 't (s from the track''s start)'\n";
   return g.str();
 }

@@ -422,8 +422,8 @@ TEST(RecordingDuty, RotationPutsEveryRowInExactlyOneFileAndRetentionKeepsItsLimi
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ::kill(rec_all, SIGCONT);
   ASSERT_TRUE(st.wait_log("lmt-plant", "run complete", 120)) << st.log("lmt-plant");
-  // The lockstep's own pace (states per second of this run, on this machine), an upper bound:
-  // the run's time includes the controllers' start.
+  // The lockstep's own pace (states per second of this run, on this machine), on the low side:
+  // the run's time includes the controllers' start, so the bound below is the stricter for it.
   const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
   const long n = completed_step(st);
   ASSERT_EQ(n, 20000);

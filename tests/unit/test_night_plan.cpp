@@ -211,6 +211,17 @@ TEST(NightPlan, ASupersessionThatIsNotThePlansOwnOrAMissingAnswerStopsIt) {
   EXPECT_EQ(run.state().reason,
             "step 1/2 (track Vega): SUPERSEDED by lmt-axis-controller (by a command that is not the plan's): "
             "superseded by slew web-3");
+  // Guiding superseded by the plan's own later track (whose number, not command id, it names).
+  NightPlanRun guided(NightPlan::from_json(OJson::parse(R"([{"t_s": 0, "name": "guide",
+      "args": {"direction": "north", "duration_ms": 60000}}, {"t_s": 5, "name": "track", "args": {"star": "Vega"}}])"),
+                                           "p.json"),
+                      "lmt1", "r", "alice");
+  tick(guided, 0);
+  EXPECT_EQ(tick(guided, 5 * kS), std::vector<std::size_t>{1});
+  guided.ack(ack("c0", bus::kAckSuperseded, 0, "superseded by track 1677729605000000000"), 5 * kS);
+  EXPECT_FALSE(guided.done()) << guided.state().reason;
+  guided.ack(ack("c1", bus::kAckComplete), 8 * kS);
+  EXPECT_EQ(guided.state().state, bus::PlanRunState::complete);
   // No final answer within the timeout beyond the last ack and its announced duration.
   NightPlanRun silent(NightPlan::from_json(OJson::parse(R"([{"name": "slew", "args": {"az_deg": 10, "alt_deg": 40}}])"),
                                            "p.json"),

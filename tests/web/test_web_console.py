@@ -402,7 +402,8 @@ class Api(unittest.TestCase):
         finally:
             if p.poll() is None:
                 p.kill()
-            self.assertEqual(command('reset')[0], 200)
+            reset = command('reset')  # asserted below, so that it never hides what failed above
+        self.assertEqual(reset[0], 200, reset)
         self.assertEqual(p.returncode, 2, err)
         self.assertIn("plan 'test night' STOPPED: step 2/3 (wait 60 s): the mount's emergency stop latched; "
                       "nothing more sent", out)
@@ -686,8 +687,10 @@ class Browser(unittest.TestCase):
             self.assertEqual(http('GET', '/api/status?mount=lmt1')[1]['target'], 'Regulus')
             sel.select_by_value('lmt1')
             self.wait_text('target', lambda t: t == 'Regulus', 10)
-            # Only the answers the page was meant to get refused (a 422 is logged by the browser).
-            self.assertEqual([e for e in self.severe_console() if e.get('source') != 'network'], [])
+            # Only the answer the page was meant to get refused (the browser logs its 422).
+            self.assertEqual([e for e in self.severe_console()
+                              if not (e.get('source') == 'network' and '/api/commands' in e['message'] and
+                                      'status of 422' in e['message'])], [])
         finally:
             self.shot('mount_lmt1')
 
