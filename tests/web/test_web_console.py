@@ -641,15 +641,22 @@ class Browser(unittest.TestCase):
                           lmtctl('--json', 'events').stdout.splitlines())
             # The alarm list: the plant's estop, flashing until muted here, then acknowledged by
             # alice from the page; the reset's re-arm clears it and it leaves the list.
+            # The table is drawn again whenever the list changes: each read and click is one
+            # script on the row as it is then (a row held across a redraw would be stale).
             row = '#alarms tr[data-key="lmt-plant estop"]'
-            find = lambda: self.driver.find_elements('css selector', row)  # noqa: E731
-            wait_for('the alarm row', lambda: find() and 'unacked' in find()[0].get_attribute('class'), 10)
-            self.assertIn('ACTIVE', find()[0].get_attribute('class'))
+            js = self.driver.execute_script
+            cls = lambda: js('const r = document.querySelector(arguments[0]); return r ? r.className : ""', row)  # noqa: E731
+            txt = lambda: js('const r = document.querySelector(arguments[0]); return r ? r.textContent : ""', row)  # noqa: E731
+            click = lambda b: js('const e = document.querySelector(arguments[0]); if (e) e.click(); return !!e',  # noqa: E731
+                                 row + ' button.' + b)
+            find = lambda: cls() != ''  # noqa: E731
+            wait_for('the alarm row', lambda: 'unacked' in cls(), 10)
+            self.assertIn('ACTIVE', cls())
             self.wait_text('alarm-count', lambda t: 'not acknowledged' in t and not t.startswith('0 active'), 5)
-            find()[0].find_element('css selector', 'button.alarm-mute').click()
-            wait_for('muted', lambda: 'muted' in find()[0].get_attribute('class'), 5)
-            find()[0].find_element('css selector', 'button.alarm-ack').click()
-            wait_for('acknowledged by alice', lambda: find() and 'by alice' in find()[0].text, 10)
+            self.assertTrue(click('alarm-mute'))
+            wait_for('muted', lambda: 'muted' in cls(), 5)
+            self.assertTrue(click('alarm-ack'))
+            wait_for('acknowledged by alice', lambda: 'by alice' in txt(), 10)
             self.assertIn('ack_alarm', self.text('ack-alarm'))
             self.assertIn('COMPLETE', self.text('ack-alarm'))
             self.shot('alarm')
@@ -671,6 +678,8 @@ class Browser(unittest.TestCase):
             sel = Select(self.driver.find_element('id', 'mount'))
             self.assertEqual([o.text for o in sel.options], ['lmt1', 'lmt2'])
             lmt1 = http('GET', '/api/status?mount=lmt1')[1]
+            if lmt1['estop'] or lmt1['mode'] == 'FAULT':  # what a failed case before may have left
+                command('reset')
             if lmt1['mode'] not in ('TRACKING', 'SLEWING'):
                 self.assertEqual(command('track', {'star': 'Regulus'})[0], 200)
             self.wait_text('target', lambda t: t == 'Regulus', 20)
