@@ -189,7 +189,10 @@ double NightPlanRun::eta_s(std::int64_t now_ns) const {
   if (pause_end_ns_) {
     t = std::max(0.0, static_cast<double>(*pause_end_ns_ - now_ns) / 1e9);
   } else if (next_ > 0) {
-    t = std::max(0.0, step_eta_s_ - static_cast<double>(now_ns - step_started_ns_) / 1e9);
+    // The running step's command: its announced duration from its latest ack.
+    for (const Sent& s : sent_)
+      if (s.step + 1 == next_ && !s.final)
+        t = std::max(t, s.expected_s - static_cast<double>(now_ns - s.heard_ns) / 1e9);
   }
   const double elapsed = static_cast<double>(now_ns - start_ns_) / 1e9;
   for (std::size_t j = next_; j < plan_.steps.size(); ++j) {
@@ -221,8 +224,6 @@ NightPlanRun::Action NightPlanRun::begin(std::size_t step, std::int64_t now_ns) 
   state_.step = static_cast<std::uint32_t>(step + 1);
   state_.step_text = s.text();
   state_.step_ack.clear();
-  step_started_ns_ = now_ns;
-  step_eta_s_ = 0;
   a.changed = true;
   if (s.name == "wait") {
     pause_end_ns_ = now_ns + static_cast<std::int64_t>(std::llround(s.wait_s * 1e9));
@@ -238,7 +239,6 @@ NightPlanRun::Action NightPlanRun::begin(std::size_t step, std::int64_t now_ns) 
 
 void NightPlanRun::sent(std::size_t step, const std::string& command_id, std::int64_t now_ns) {
   sent_.push_back({command_id, step, false, now_ns, 0});
-  step_started_ns_ = now_ns;
 }
 
 NightPlanRun::Action NightPlanRun::finish_step(std::size_t step, std::int64_t now_ns) {
@@ -328,10 +328,6 @@ NightPlanRun::Action NightPlanRun::ack(const bus::CommandAck& ack, std::int64_t 
     a.changed = true;
   }
   if (ack.state == bus::kAckAccepted || ack.state == bus::kAckInProgress) {
-    if (current && ack.expected_duration_s > 0 && std::isfinite(ack.expected_duration_s)) {
-      step_eta_s_ = ack.expected_duration_s;
-      step_started_ns_ = now_ns;
-    }
     std::string line = label + ": " + ack_name(ack.state) + " by " + ack.owner;
     if (ack.expected_duration_s > 0 && std::isfinite(ack.expected_duration_s))
       line += ", " + eta_text(plan_.steps[step].name, ack.expected_duration_s);
@@ -344,7 +340,6 @@ NightPlanRun::Action NightPlanRun::ack(const bus::CommandAck& ack, std::int64_t 
   if (!ack.reason.empty()) line += ": " + ack.reason;
   a.lines.push_back(line);
   if (ack.state == bus::kAckComplete) {
-    if (current) step_eta_s_ = 0;
     Action f = finish_step(step, now_ns);
     a.changed = a.changed || f.changed;
     a.lines.insert(a.lines.end(), f.lines.begin(), f.lines.end());

@@ -120,8 +120,6 @@ class NightPlanRun {
   std::optional<std::int64_t> pause_end_ns_;  ///< a "wait" step's end
   std::vector<Sent> sent_;
   std::optional<bool> last_bad_;          ///< the last status's FAULT or estop (none: no status yet)
-  std::int64_t step_started_ns_ = 0;
-  double step_eta_s_ = 0;                 ///< the running step's announced duration
 };
 
 }  // namespace lmt::client
