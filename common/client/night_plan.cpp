@@ -12,6 +12,7 @@
 #include "client/command.hpp"
 #include "client/format.hpp"
 #include "service/operator_args.hpp"
+#include "vocab/fault.hpp"
 
 namespace lmt::client {
 namespace {
@@ -375,7 +376,10 @@ NightPlanRun::Action NightPlanRun::status(const bus::ControllerStatus& st, std::
   // What stops the plan is the mount going into FAULT or its estop latching while the plan runs:
   // a mount in FAULT when the plan starts is the plan's to reset (or its commands are refused),
   // and a status still in FAULT just after the plan's reset is not a new fault.
-  const bool bad = st.estop || st.mode == bus::kModeFault;
+  // The estop is the status's flag or a FAULT whose code is the estop (FaultCode's order is the
+  // IDL's): a controller may hear the plant's latch before it hears the operator's estop.
+  const bool estop = st.estop || (st.mode == bus::kModeFault && st.fault_code == static_cast<int>(FaultCode::estop));
+  const bool bad = estop || st.mode == bus::kModeFault;
   const bool was_bad = last_bad_.value_or(true);
   last_bad_ = bad;
   if (done() || next_ == 0 || !bad || was_bad) return {};
@@ -387,7 +391,7 @@ NightPlanRun::Action NightPlanRun::status(const bus::ControllerStatus& st, std::
   }
   if (own_estop) return {};
   const std::size_t step = next_ - 1;
-  if (st.estop)
+  if (estop)
     return stop(bus::PlanRunState::stopped, where(step) + ": the mount's emergency stop latched; nothing more sent",
                 now_ns);
   return stop(bus::PlanRunState::stopped,

@@ -330,14 +330,28 @@ AxisSupervisor::Step AxisSupervisor::control_step(const Measured& s, bool hold_w
             fmt::format("the plant kept its {} latched {:.0f} s after this controller re-armed: {}; send 'reset' "
                         "again (the plant must receive it itself)",
                         fault_code_name(s.fault_code), kPlantReleaseTimeout_s, bounded(s.fault_reason)));
-      latch_fault(s.fault_code, "plant fault not released: " + bounded(s.fault_reason));
+      if (s.fault_code == FaultCode::estop) latch_estop("the plant's emergency stop not released: " + bounded(s.fault_reason));
+      else latch_fault(s.fault_code, "plant fault not released: " + bounded(s.fault_reason));
     }
   } else {
     rearm_since_ns_.reset();
   }
-  if (s.fault && !rearm_pending_ && state_ != State::fault && state_ != State::estop && !recover_from_stall(s))
-    latch_fault(s.fault_code, "plant fault: " + bounded(s.fault_reason) +
-                                  "; waiting for an operator command (reset, track, slew, stop)");
+  if (s.fault && !rearm_pending_) {
+    if (s.fault_code == FaultCode::estop) {
+      if (state_ != State::estop) latch_estop("the plant's emergency stop latched: " + bounded(s.fault_reason));
+    } else if (state_ != State::fault && state_ != State::estop && !recover_from_stall(s)) {
+      latch_fault(s.fault_code, "plant fault: " + bounded(s.fault_reason) +
+                                    "; waiting for an operator command (reset, track, slew, stop)");
+    }
+  }
+  // A latch seen in this step brakes this step's answer too, not only the next one's.
+  if (!enabled()) {
+    d.tau.setZero();
+    d.enable = false;
+    d.clear_fault = false;
+    answered_enable_ = false;
+  }
+  d.estop = state_ == State::estop;
   if (steps_ % kStatusEvery == 0) publish_status();
   return {Outcome::answered, d};
 }
@@ -1005,6 +1019,17 @@ void AxisSupervisor::latch_fault(FaultCode code, const std::string& why) {
   fault_code_ = code;
   target_.clear();
   enter(State::fault, why);
+}
+
+/// The plant's emergency stop (an operator's, heard by the plant before this controller, or the
+/// plant's own): shown as what it is, ESTOP until 'reset', never as a plant FAULT that a track or
+/// a slew would re-arm.
+void AxisSupervisor::latch_estop(const std::string& why) {
+  motion_.reset();
+  track_.end();
+  fault_code_ = FaultCode::estop;
+  target_.clear();
+  enter(State::estop, why + "; axes braked until 'reset'");
 }
 
 /// An operator's command after a plant fault: the next commands ask the plant to clear it.

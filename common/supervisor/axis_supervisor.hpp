@@ -302,6 +302,7 @@ class AxisSupervisor {
   void require_transition(State to, const std::string& why);
   [[noreturn]] void refuse_transition(State to, const std::string& why);
   void latch_fault(FaultCode code, const std::string& why);
+  void latch_estop(const std::string& why);
   void rearm(const std::string& by);
   void event(Severity severity, const std::string& code, const std::string& text);
   void publish_status();

@@ -437,21 +437,52 @@ TEST(Supervisor, AWatchdogTheDriveHoldsForAnOperatorCostsNoRecoveryAndIsNotRetri
 
 TEST(Supervisor, AReArmThePlantDoesNotFollowIsGivenUpAfterTwoSeconds) {
   // The operator's reset reaches the controller but not the plant (lost, or not permitted): the
-  // controller asks for kPlantReleaseTimeout_s, then latches FAULT and says why; no spinning.
+  // controller asks for kPlantReleaseTimeout_s, then latches it again (an estop stays ESTOP) and
+  // says why; no spinning.
   Rig rig;
   rig.step();
   rig.command("stop");
   rig.run(0.1);
   rig.interlock.operator_command(plant::OperatorAction::estop, "a test's estop");
   rig.run(0.01);
-  ASSERT_EQ(rig.sup.state(), State::fault);
+  ASSERT_EQ(rig.sup.state(), State::estop);
   rig.desk.handle("only-the-controller", "operator", "reset", "{}");  // the plant never hears it
   EXPECT_EQ(rig.sup.state(), State::holding);
   rig.run(AxisSupervisor::kPlantReleaseTimeout_s + 0.1);
-  EXPECT_EQ(rig.sup.state(), State::fault);
+  EXPECT_EQ(rig.sup.state(), State::estop) << "the plant's estop is still latched";
   EXPECT_TRUE(rig.has_event("plant_not_released"));
   EXPECT_FALSE(rig.last.clear_fault);
   EXPECT_TRUE(rig.interlock.fault().latched());
+}
+
+TEST(Supervisor, AnEstopThePlantHeardFirstIsAnEstopHereUntilReset) {
+  // The plant latches an estop this controller did not command (the operator's estop reached the
+  // plant first, or the plant's own button): the controller says ESTOP at once, braked, with no
+  // FAULT in between; a slew is refused (not a re-arm), and only 'reset' releases it.
+  Rig rig;
+  rig.step();
+  rig.command("slew", {{"az_deg", 33}, {"alt_deg", 40}});
+  rig.run(0.5);
+  ASSERT_EQ(rig.sup.state(), State::slewing);
+  rig.interlock.operator_command(plant::OperatorAction::estop, "the plant's estop button");
+  rig.step();
+  EXPECT_EQ(rig.sup.state(), State::estop);
+  EXPECT_TRUE(rig.sup.status().estop);
+  EXPECT_EQ(rig.sup.status().mode, Mode::fault);
+  EXPECT_EQ(rig.sup.status().fault_code, FaultCode::estop);
+  EXPECT_TRUE(rig.last.estop);
+  EXPECT_FALSE(rig.last.enable);
+  const auto refused = rig.command("slew", {{"az_deg", 30}, {"alt_deg", 40}});
+  ASSERT_FALSE(refused.empty());
+  EXPECT_EQ(refused.back().state, AckState::rejected);
+  EXPECT_NE(refused.back().reason.find("emergency stop is latched"), std::string::npos) << refused.back().reason;
+  rig.run(0.05);
+  EXPECT_EQ(rig.sup.state(), State::estop);
+  EXPECT_TRUE(rig.interlock.fault().latched());
+  rig.command("reset");
+  rig.run(0.05);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  EXPECT_FALSE(rig.interlock.fault().latched());
 }
 
 TEST(Supervisor, AnEndStopFaultWaitsForAnOperatorAndCarriesItsCode) {
