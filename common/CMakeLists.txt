@@ -56,7 +56,7 @@ add_library(lmt_remote client/mount_remote.cpp)
 target_link_libraries(lmt_remote PUBLIC lmt_client lmt_bus)
 
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
-add_library(lmt_service service/daemon.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp service/one_voice.cpp service/sim_clock_voice.cpp
+add_library(lmt_service service/daemon.cpp service/colocation.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp service/one_voice.cpp service/sim_clock_voice.cpp
             service/realtime.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_bus lmt_commands Threads::Threads)
 

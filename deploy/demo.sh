@@ -3,7 +3,8 @@
 #  1. reproduces the paper's experiment in one process (lmt-sim): Regulus for 4 h at 1 ms under
 #     each of the three laws, the Table 2 comparison, the disturbance experiment, and the liquid
 #     mirror spun up beside a 10-minute track;
-#  2. runs the distributed system: starts the daemons (deploy/stack.sh, realtime, sim time from
+#  2. runs the distributed system: starts the daemons (deploy/stack.sh, realtime, the plant and
+#     both controllers co-located in lmt-drive as deployed by default, sim time from
 #     the seed's instant 2023-03-02T04:00:00Z) with the web console (lmt-web on
 #     127.0.0.1:$LMT_DEMO_WEB_PORT, default 8080, read-only; its URL is printed), tracks Regulus
 #     through lmtctl, switches the control law twice while tracking, prints the status and the
@@ -17,7 +18,7 @@ cd "$(dirname "$0")/.."
 deploy/setup.sh
 cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build/release -j "$(nproc)" --target lmt-sim lmt-plant lmt-ephemeris lmt-axis-controller \
-  lmt-mirror-controller lmtctl lmt-telemetry lmt-report lmt-web
+  lmt-mirror-controller lmt-drive lmtctl lmt-telemetry lmt-report lmt-web
 bin=build/release/bin
 
 echo "== 1. The paper's experiment in one process (lmt-sim) =="

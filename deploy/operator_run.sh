@@ -9,7 +9,8 @@
 # latches on their own (the plant's watchdog escalations, the controller's stall_fault: a host
 # that holds the controller past the 50 ms watchdog too often), and each command's final answer.
 #
-#   deploy/operator_run.sh [--domain N] [--run-dir DIR] [--minutes M] [--colocate] [--no-stress]
+#   deploy/operator_run.sh [--domain N] [--run-dir DIR] [--minutes M] [--separate|--colocate] [--no-stress]
+# (co-located, stack.sh's default, unless --separate)
 # Exit 0 when no envelope trip and no unexplained latched fault was seen, 1 otherwise, 2 on bad
 # usage. Every process it starts (the stack, stress-ng) is stopped on exit, by pid.
 set -euo pipefail
@@ -18,7 +19,7 @@ bin="${LMT_BIN:-$repo/build/release/bin}"
 domain=170
 run_dir=""
 minutes=10
-colocate=()
+layout=()
 stress=1
 usage() { sed -n 2,13p "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 while [ $# -gt 0 ]; do
@@ -26,7 +27,7 @@ while [ $# -gt 0 ]; do
     --domain) domain="${2:?}"; shift 2 ;;
     --run-dir) run_dir="${2:?}"; shift 2 ;;
     --minutes) minutes="${2:?}"; shift 2 ;;
-    --colocate) colocate=(--colocate); shift ;;
+    --colocate | --separate) layout=("$1"); shift ;;
     --no-stress) stress=0; shift ;;
     *) echo "operator_run.sh: unknown argument '$1'" >&2; usage ;;
   esac
@@ -42,7 +43,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
-"$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" ${colocate[@]+"${colocate[@]}"}
+"$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" ${layout[@]+"${layout[@]}"}
 if [ "$stress" = 1 ]; then
   stress-ng --cpu 2 --timeout "$((minutes * 60 + 60))s" >/dev/null 2>&1 &
   stress_pid=$!
@@ -106,7 +107,7 @@ sleep 1
 # The figures, from the logs of this run.
 logs="$run_dir/logs"
 count() { cat "$logs"/*.log 2>/dev/null | grep -c -E "$1" || true; }
-echo "operator run: $minutes min, $i rounds, domain $domain, ${colocate[*]:-separate processes}, stress $( [ "$stress" = 1 ] && echo 'stress-ng --cpu 2' || echo none)"
+echo "operator run: $minutes min, $i rounds, domain $domain, $([ "${layout[*]:-}" = --separate ] && echo "separate processes" || echo "co-located"), stress $( [ "$stress" = 1 ] && echo 'stress-ng --cpu 2' || echo none)"
 echo "  answers (command:exit status -> count):"
 for k in $(printf '%s\n' "${!answers[@]}" | sort); do echo "    $k ${answers[$k]}"; done
 # The plant logs each interlock event ("interlock at step K: CODE", never rate-limited); the

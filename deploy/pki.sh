@@ -35,7 +35,18 @@ declare -A PUBLISH=(
   [web]="OperatorCommand"
   [indi]="OperatorCommand"
 )
-DAEMON_IDENTITIES=(plant ephemeris axis-controller mirror-controller telemetry weather web indi)
+# lmt-drive (the plant and both controllers in one process, issue 26) holds one participant
+# configuration, so one identity: exactly the union of its parts' topics, nothing more.
+DRIVE_PARTS=(plant axis-controller mirror-controller)
+drive_publish=()
+for part in "${DRIVE_PARTS[@]}"; do
+  for t in ${PUBLISH[$part]}; do
+    [[ " ${drive_publish[*]} " == *" $t "* ]] || drive_publish+=("$t")
+  done
+done
+PUBLISH[drive]="${drive_publish[*]}"
+unset drive_publish part t
+DAEMON_IDENTITIES=(plant ephemeris axis-controller mirror-controller drive telemetry weather web indi)
 TOPICS=(AxisState AxisCommand TrackReference ControllerStatus OperatorCommand CommandAck SimClock MirrorState
   MirrorCommand MirrorStatus Event EventMark RecorderHealth Weather SkyReadout PointingModelState PlanState AlarmState)
 # The 1 kHz loop's topics: their data protection is --streams, ENCRYPT by default (issue 22: signed

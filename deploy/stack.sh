@@ -2,7 +2,7 @@
 # Starts, stops and reports the LMT daemons of one DDS domain on this host (docs/ARCHITECTURE.md §1, §6).
 #
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
-#                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--colocate]
+#                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--separate|--colocate]
 #                   [--mounts ID,ID,...] [--mount-config ID=DIR] [--web PORT [--web-token-file FILE]] [--indi PORT]
 #                   [--secure [--keystore DIR]] [--rotate-mb N] [--keep-gib G] [--min-free-mb M]
 #
@@ -38,10 +38,12 @@
 #   down    SIGTERM to each recorded pid that is still the daemon started (its command line names
 #           it), up to 5 s to stop, then SIGKILL; removes the pid files. Exit 0 also when nothing
 #           runs.
-#           --colocate: lmt-plant, lmt-axis-controller and lmt-mirror-controller run as one
-#           process, lmt-drive (services/drive: the same daemons and topics, Cyclone's
-#           intra-process delivery); its log is logs/lmt-drive.log. status with --colocate
-#           too (it names the daemons of the run); down stops whichever ran.
+#           Co-located by default (issue 26): lmt-plant, lmt-axis-controller and
+#           lmt-mirror-controller run as one process per mount, lmt-drive (services/drive: the
+#           same daemons and topics, Cyclone's intra-process delivery); its log is
+#           logs/lmt-drive.log. --separate runs them as three processes (what each costs:
+#           tests/bench/README.md); --colocate is the default said aloud. down and status follow
+#           what the run directory ran (its pid files) unless told.
 #   status  each daemon running (with its pid) or not, and for one that is not, the last error its
 #           log holds (lmt-telemetry: "recording stopped: ..."; a dead recorder is said loudly: the
 #           run is not being recorded). Exit 0: all run (and record); 3: crashed (a daemon that
@@ -55,8 +57,8 @@
 # --secure (up): DDS Security (issue 14): each daemon authenticates as its own identity from the
 # keystore (--keystore DIR, default <run-dir>/keystore; when it has no keystore, a development
 # one is made there with deploy/pki.sh init, and said so); the readiness check's lmtctl is the
-# keystore's `observer`. Not with --colocate (one process holds one DDS configuration, so one
-# identity, and the plant's and the controller's permissions must stay apart).
+# keystore's `observer`. Co-located, lmt-drive is one process and so one identity, `drive`:
+# deploy/pki.sh grants it exactly the union of the plant's and the two controllers' topics.
 # Bad usage: exit 2.
 set -euo pipefail
 
@@ -107,7 +109,9 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --start UTC      sim time starts at this instant (no scenario; lmt-plant) (up)
   --run-dir DIR    logs/ and pids/ (default <repo>/run/domain-N)
   --without NAME   do not start this daemon (e.g. lmt-telemetry, to measure what it costs) (up)
-  --colocate       the plant and both controllers in one process (lmt-drive)
+  --separate       the plant and both controllers as three processes (default: co-located in one,
+                   lmt-drive, the deployment that meets the loop's targets)
+  --colocate       the default, said aloud (up); down/status follow the run's pid files
   --mounts IDS     a fleet: comma-separated mount ids, each with its own plant, ephemeris and
                    controllers; one recorder for all (default: the single mount lmt1)  (up)
   --mount-config ID=DIR  mount ID's daemons take --config-dir DIR (default deploy/config)  (up)
@@ -149,7 +153,7 @@ duration=""
 start=""
 run_dir=""
 without=()
-colocate=0
+colocate=""  # the default: co-located (lmt-drive); --separate for one process per daemon
 mounts_arg=""
 web_port=""
 web_token_file=""
@@ -162,7 +166,11 @@ record_flags=0
 while [ $# -gt 0 ]; do
   case "$1" in
     -h | --help) usage; exit 0 ;;
-    --colocate) colocate=1; shift; continue ;;
+    --colocate | --separate)
+      want=1
+      [ "$1" = --separate ] && want=0
+      [ -z "$colocate" ] || [ "$colocate" = "$want" ] || usage_error "--colocate and --separate: one or the other"
+      colocate="$want"; shift; continue ;;
     --secure) secure=1; shift; continue ;;
     --keystore) [ $# -ge 2 ] || usage_error "$1: missing value"; keystore="$2"; shift 2; continue ;;
     --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config | --web | --web-token-file | --weather | --indi | --rotate-mb | --keep-gib | --min-free-mb)
@@ -194,6 +202,16 @@ if ! [[ "$domain" =~ ^[0-9]{1,3}$ ]] || [ $((10#$domain)) -gt 230 ]; then
   usage_error "--domain: '$domain' is not an integer in [0, 230]"
 fi
 domain=$((10#$domain))
+run_dir="${run_dir:-$repo/run/domain-$domain}"
+# Co-located by default (issue 26: the deployment that meets the loop's targets). down and status
+# without --colocate or --separate follow what the run directory ran.
+if [ -z "$colocate" ]; then
+  colocate=1
+  if [ "$action" != up ] && ! compgen -G "$run_dir/pids/lmt-drive*.pid" >/dev/null &&
+    compgen -G "$run_dir/pids/lmt-plant*.pid" >/dev/null; then
+    colocate=0
+  fi
+fi
 if [ ${#without[@]} -gt 0 ]; then
   [ "$action" = up ] || usage_error "--without: only with up"
   kept=()
@@ -266,11 +284,9 @@ if [ -n "$scenario" ]; then
   [ -f "$scenario" ] || usage_error "--scenario: '$scenario' is not a file"
   scenario="$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")"  # daemons may not share our cwd
 fi
-run_dir="${run_dir:-$repo/run/domain-$domain}"
 if [ -n "$keystore" ] && [ "$secure" = 0 ]; then usage_error "--keystore: only with --secure"; fi
 if [ "$secure" = 1 ]; then
   [ "$action" = up ] || usage_error "--secure: only with up"
-  [ "$colocate" = 0 ] || usage_error "--secure: not with --colocate (one process, one identity)"
   keystore="${keystore:-$run_dir/keystore}"
 fi
 # lmt-web goes last (after the loop is up); down and status include it when it was started.
@@ -334,7 +350,9 @@ for name in "${DAEMONS[@]}"; do [ "$name" = indiserver ] && INSTANCES+=("$name")
 # down and status without --mounts: the instances recorded in the run directory, in start order.
 if [ "$fleet" = 0 ] && [ "$action" != up ] && [ -d "$pids_dir" ]; then
   recorded=()
-  for name in "${DAEMONS[@]}" lmt-drive; do
+  names=("${DAEMONS[@]}")
+  [[ " ${names[*]} " == *" lmt-drive "* ]] || names+=(lmt-drive)
+  for name in "${names[@]}"; do
     for f in "$pids_dir/$name.pid" "$pids_dir/$name@"*.pid; do
       [ -f "$f" ] && { f="${f##*/}"; recorded+=("${f%.pid}"); }
     done
@@ -540,7 +558,9 @@ daemon_flags() {
   fi
   [ "$name" = lmt-plant ] && [ -n "$PLANT_CPU" ] && prefix=(taskset -c "$PLANT_CPU")
   [ "$name" = lmt-telemetry ] && [ "$RECORDER_NICE" != 0 ] && prefix=(nice -n "$RECORDER_NICE")
-  [ "$secure" = 1 ] && extra+=(--keystore "$keystore" --identity "${name#lmt-}")
+  # lmt-drive's parts authenticate as its one identity, drive (deploy/pki.sh: exactly the union of
+  # the plant's and the two controllers' topics).
+  [ "$secure" = 1 ] && extra+=(--keystore "$keystore" --identity "${identity:-${name#lmt-}}")
   return 0
 }
 
@@ -594,6 +614,11 @@ do_up() {
       "$repo/deploy/pki.sh" init "$keystore" >/dev/null || { echo "stack.sh: deploy/pki.sh init $keystore failed" >&2; exit 1; }
     fi
     keystore="$(cd "$keystore" && pwd)"
+    if [ ${#DRIVE_PARTS[@]} -gt 0 ] && [ ! -f "$keystore/identities/drive/cert.pem" ]; then
+      echo "stack.sh: the keystore $keystore has no identity 'drive' (lmt-drive's; a keystore made before it):" \
+        "add it with 'deploy/pki.sh add-daemon $keystore drive', or run --separate. Nothing was started." >&2
+      exit 1
+    fi
     ctl_security=(--keystore "$keystore" --identity observer)
     echo "stack.sh: DDS Security on, keystore $keystore"
   fi
@@ -615,7 +640,7 @@ do_up() {
     elif [ "$name" = lmt-drive ]; then
       # PLANT_ARGS -- AXIS_CONTROLLER_ARGS [-- MIRROR_CONTROLLER_ARGS], each as the daemon's own.
       for part in "${DRIVE_PARTS[@]}"; do
-        daemon_flags "$part" "${inst/lmt-drive/$part}" "$mount"
+        identity=drive daemon_flags "$part" "${inst/lmt-drive/$part}" "$mount"
         [ ${#cmd[@]} -gt 0 ] && cmd+=(--)
         cmd+=("${args[@]}" "${extra[@]}")
       done

@@ -49,6 +49,7 @@ lmt_unit_test(test_realtime lmt_service)
 lmt_unit_test(test_keystore lmt_dds)
 target_compile_definitions(test_keystore PRIVATE LMT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 lmt_unit_test(test_defence lmt_service lmt_plausible lmt_simulation)
+lmt_unit_test(test_colocation lmt_service)
 lmt_unit_test(test_notify lmt_service)  # sd_notify against a socket the test binds
 
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)
@@ -99,7 +100,7 @@ if(NOT LMT_SANITIZE)
   target_link_libraries(test_security PRIVATE lmt_simulation lmt_service GTest::gtest_main)
   target_compile_definitions(test_security PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
                              LMT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  add_dependencies(test_security lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmt-telemetry
+  add_dependencies(test_security lmt-plant lmt-drive lmt-ephemeris lmt-axis-controller lmt-mirror-controller lmt-telemetry
                    lmtctl lmt-intruder lmt-web)
   gtest_discover_tests(test_security PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
 

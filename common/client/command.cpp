@@ -3,6 +3,7 @@
 #include "astro/coordinates.hpp"
 #include "astro/pointing_model.hpp"
 #include "client/night_plan.hpp"
+#include "control/controller.hpp"
 #include "util/log.hpp"
 #include "vocab/operator_name.hpp"
 
@@ -60,7 +61,9 @@ const char* const kUsage =
     "                                          sidereal (0, 1] (default 0.5)  (lmt-axis-controller)\n"
     "  jog north|south|east|west MS [--rate R]  manual motion on the sky while tracking, R in (0, 64]\n"
     "                                          (default 8), 0 ms stops it    (lmt-axis-controller)\n"
-    "  controller tida-pbc|idc|nbc-stsm        switch the control law        (lmt-axis-controller)\n"
+    "  controller LAW                          switch the control law: the paper's tida-pbc, idc or\n"
+    "                                          nbc-stsm, or with integral action tida-pbc-i, idc-i or\n"
+    "                                          nbc-stsm-d                    (lmt-axis-controller)\n"
     "  gains NAME JSON                         set a law's gains, JSON object (lmt-axis-controller)\n"
     "  wait on-target                          wait until ControllerStatus.on_target (without --timeout:\n"
     "                                          the motion's announced ETA plus a margin)\n"
@@ -97,6 +100,12 @@ const std::vector<std::string>& operator_command_names() {
 std::string owner_hint(const std::string& command) {
   if (command.rfind("mirror", 0) == 0) return "lmt-mirror-controller";
   return command == "track" || command.rfind("pointing-", 0) == 0 ? "lmt-ephemeris" : "lmt-axis-controller";
+}
+
+std::vector<std::string> owner_identities(const std::string& command) {
+  std::string own = owner_hint(command).substr(4);  // lmt-axis-controller -> axis-controller
+  if (own == "ephemeris") return {own};
+  return {own, "drive"};  // lmt-drive holds both controllers under one identity (deploy/pki.sh)
 }
 
 namespace {
@@ -274,7 +283,8 @@ Plan make_plan(const CommandLine& cli) {
     if (!allowed && cli.has(f.name)) throw ConfigError("--" + f.name + " is not a flag of '" + c + "'");
   }
   if (words.size() < n_words) {
-    const char* what = c == "controller" ? "a law: tida-pbc, idc or nbc-stsm"
+    const std::string laws = "a law: " + control::controller_names_text();
+    const char* what = c == "controller" ? laws.c_str()
                        : c == "gains"    ? "a law and a JSON object: gains NAME JSON"
                        : c == "mirror"   ? "focal-length METRES, or stop"
                        : c == "pointing" ? "what to do: add, load MODEL.json or sync"

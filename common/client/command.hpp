@@ -105,5 +105,8 @@ const std::vector<std::string>& operator_command_names();
 
 /// The daemon expected to own each command (only for messages; the bus decides who answers).
 std::string owner_hint(const std::string& command);
+/// The DDS Security identities that may own `command`: owner_hint's daemon, and `drive` (lmt-drive,
+/// the plant and both controllers in one process) for the controllers' commands.
+std::vector<std::string> owner_identities(const std::string& command);
 
 }  // namespace lmt::client

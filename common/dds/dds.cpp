@@ -5,8 +5,9 @@
 #include <spdlog/spdlog.h>
 
 #include <cstdlib>
-#include <string>
 #include <filesystem>
+#include <mutex>
+#include <string>
 
 #include "dds/security.hpp"
 #include "util/config.hpp"
@@ -41,6 +42,8 @@ bool may_create_fifo_thread() {
 }  // namespace
 
 void use_loopback_config() {
+  static std::mutex mutex;  // lmt-drive's parts make their participants from their own threads
+  std::lock_guard<std::mutex> lock(mutex);
   const char* uri = std::getenv("CYCLONEDDS_URI");
   std::string value = uri != nullptr && *uri != '\0' ? std::string(uri) : deploy_file_uri("cyclonedds.xml");
   if (realtime_receive && value.find("cyclonedds-rt.xml") == std::string::npos)
@@ -91,6 +94,11 @@ Listener::Listener(Listeners callbacks) : cb_(std::move(callbacks)), l_(dds_crea
 Listener::~Listener() { dds_delete_listener(l_); }
 
 Participant::Participant(dds_domainid_t domain) {
+  // One at a time in a process: lmt-drive's parts create theirs from their own threads, and
+  // Cyclone 0.10.2 secured participants created concurrently on one domain fail ("get_identity_token:
+  // Invalid handle provided": the domain's security plugins are set up by the first one).
+  static std::mutex creating;
+  std::lock_guard<std::mutex> lock(creating);
   use_loopback_config();
   Qos qos;
   const bool secured = apply_security(qos.get());  // DDS Security: dds/security.hpp

@@ -216,8 +216,16 @@ bool apply_security(dds_qos_t* qos) {
 }
 
 void use_security(const fs::path& dir, const std::string& identity) {
+  // lmt-drive's parts call this from their own threads, each with the process's one identity:
+  // the first installs it, the others find it installed.
+  static std::mutex mutex;
+  std::lock_guard<std::mutex> lock(mutex);
   const KeystoreFiles f = keystore_files(dir, identity);
+  if (installed && installed->dir == f.dir && installed->identity == f.identity) return;
   check_keystore(f, Clock::wall_now());
+  if (installed)
+    spdlog::warn("DDS Security: identity '{}' from keystore {} replaces '{}' for the participants made from now on",
+                 identity, dir.string(), installed->identity);
   installed = f;
   spdlog::info("DDS Security: identity '{}' from keystore {}", identity, dir.string());
 }

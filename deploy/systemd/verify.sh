@@ -13,7 +13,7 @@ set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
-units=(lmt.target lmt-colocated.target lmt-telemetry.service lmt-weather.service lmt-plant.service lmt-ephemeris.service lmt-axis-controller.service
+units=(lmt.target lmt-separate.target lmt-telemetry.service lmt-weather.service lmt-plant.service lmt-ephemeris.service lmt-axis-controller.service
   lmt-mirror-controller.service lmt-drive.service lmt-indi.service lmt-web.service lmt-eop-refresh.service
   lmt-eop-refresh.timer)
 max_exposure=2.5

@@ -10,10 +10,13 @@
 // data-available listener) and the answer's write the plant's listener (service::LoopGuard
 // keeps that from recursing or deadlocking). SIGTERM / SIGINT stop all of them; when one ends
 // with an error the others are stopped too, and the exit status is the first non-zero one.
+// Secured (--keystore in the parts), the process authenticates as one identity, `drive` unless
+// the parts name another: the parts must agree on --keystore and --identity.
 #include <signal.h>
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <mutex>
@@ -21,8 +24,10 @@
 #include <thread>
 #include <vector>
 
+#include "service/colocation.hpp"
 #include "service/entries.hpp"
 #include "service/notify.hpp"
+#include "util/config.hpp"
 
 using namespace lmt;
 
@@ -31,7 +36,8 @@ namespace {
 constexpr const char* kUsage =
     "usage: lmt-drive PLANT_ARGS -- AXIS_CONTROLLER_ARGS [-- MIRROR_CONTROLLER_ARGS]\n"
     "  runs lmt-plant, lmt-axis-controller and (when given) lmt-mirror-controller in one process;\n"
-    "  each part takes that daemon's flags (see its --help)\n";
+    "  each part takes that daemon's flags (see its --help); secured, the parts share one --keystore\n"
+    "  and authenticate as one --identity (default drive)\n";
 
 struct Part {
   const char* program;
@@ -63,6 +69,28 @@ int main(int argc, char** argv) {
   }
   if (parts.size() < 2) {
     std::fprintf(stderr, "lmt-drive: no axis controller part (PLANT_ARGS -- AXIS_CONTROLLER_ARGS)\n%s", kUsage);
+    return 2;
+  }
+  // One process, one DDS Security identity (service/colocation.hpp): `drive` unless every part
+  // names the same other one.
+  std::vector<std::string> storage;  // the added flags' words, alive as long as the parts' argv
+  storage.reserve(2 * parts.size());
+  try {
+    std::vector<service::ColocatedPart> lines;
+    for (const auto& p : parts) lines.push_back({p.program, {p.argv.begin() + 1, p.argv.end()}});
+    const char* ks = std::getenv("LMT_KEYSTORE");
+    const char* id = std::getenv("LMT_IDENTITY");
+    if (const auto identity = service::colocated_identity(lines, ks ? ks : "", id ? id : "")) {
+      for (std::size_t i = 0; i < parts.size(); ++i) {
+        if (service::flag_value(lines[i].args, "--identity")) continue;
+        storage.push_back("--identity");
+        parts[i].argv.push_back(storage.back().data());
+        storage.push_back(*identity);
+        parts[i].argv.push_back(storage.back().data());
+      }
+    }
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "lmt-drive: %s\n%s", e.what(), kUsage);
     return 2;
   }
   service::Notifier::process().expect(static_cast<int>(parts.size()));  // systemd: READY=1 once all are ready

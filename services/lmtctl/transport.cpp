@@ -350,12 +350,19 @@ int match_owner(Context& ctx, const std::string& name) {
   //    GUID names its identity (dds::identity_of_guid): wait for the owner's own reader and
   //    acknowledgement writer instead.
   if (dds::security_identity()) {
-    const std::string owner = client::owner_hint(name).substr(4);  // lmt-axis-controller -> axis-controller
-    while (!r.owner_matched(owner) && !ctx.stopped() && Clock::monotonic_ns() < match_deadline) pause(match_deadline);
+    const auto owners = client::owner_identities(name);
+    const auto matched = [&] {
+      for (const auto& owner : owners)
+        if (r.owner_matched(owner)) return true;
+      return false;
+    };
+    while (!matched() && !ctx.stopped() && Clock::monotonic_ns() < match_deadline) pause(match_deadline);
     if (ctx.stopped()) return kExitInterrupted;
-    if (!r.owner_matched(owner)) {
-      std::fprintf(stderr, "lmtctl: identity '%s' (the owner of '%s') not matched on %s within %s s (is %s running, "
-                   "with its identity from the same keystore?)\n", owner.c_str(), name.c_str(),
+    if (!matched()) {
+      std::string names;
+      for (const auto& owner : owners) names += (names.empty() ? "'" : " or '") + owner + "'";
+      std::fprintf(stderr, "lmtctl: identity %s (the owner of '%s') not matched on %s within %s s (is %s running, "
+                   "with its identity from the same keystore?)\n", names.c_str(), name.c_str(),
                    ctx.domain_text().c_str(), num(o.timeout_s).c_str(), client::owner_hint(name).c_str());
       return kExitNothing;
     }

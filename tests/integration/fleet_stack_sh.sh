@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # deploy/stack.sh with a fleet (issue 15): `up --mounts lmt1,lmt2` on its own domain (83), lmt2 with
-# its own config; lmtctl status --all sees both, a slew of one leaves the other as it was; down
+# its own config, co-located as deployed by default (one lmt-drive and one ephemeris per mount); lmtctl status --all sees both, a slew of one leaves the other as it was; down
 # leaves none of the processes; the one record holds both mounts. Bad --mounts / --mount-config
 # are refused (exit 2) and start nothing.
 set -euo pipefail
@@ -35,17 +35,19 @@ grep -q -- '-98.951965' "$cfg2/site.json" || fail "could not edit lmt2's site"
 
 "$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" --mounts lmt1,lmt2 --mount-config "lmt2=$cfg2"
 n=$(ls "$run_dir"/pids/*.pid | wc -l)
-[ "$n" -eq 9 ] || fail "expected 9 pid files (one recorder, four daemons per mount), found $n"
-for d in lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller; do
+[ "$n" -eq 5 ] || fail "expected 5 pid files (one recorder, lmt-drive and lmt-ephemeris per mount), found $n"
+for d in lmt-drive lmt-ephemeris; do
   for m in lmt1 lmt2; do
     [ -f "$run_dir/pids/$d@$m.pid" ] || fail "no pid file for $d@$m"
     tr '\0' ' ' <"/proc/$(cat "$run_dir/pids/$d@$m.pid")/cmdline" | grep -q -- "--mount-id $m " || fail "$d@$m lacks --mount-id $m"
   done
 done
-tr '\0' ' ' <"/proc/$(cat "$run_dir/pids/lmt-ephemeris@lmt2.pid")/cmdline" | grep -q -- "--config-dir $cfg2" ||
-  fail "lmt-ephemeris@lmt2 does not run with lmt2's config"
+for d in lmt-ephemeris lmt-drive; do
+  tr '\0' ' ' <"/proc/$(cat "$run_dir/pids/$d@lmt2.pid")/cmdline" | grep -q -- "--config-dir $cfg2" ||
+    fail "$d@lmt2 does not run with lmt2's config"
+done
 "$repo/deploy/stack.sh" status --domain "$domain" --run-dir "$run_dir" | tee "$run_dir/status.txt"
-[ "$(grep -c ' running  pid' "$run_dir/status.txt")" -eq 9 ] || fail "status does not show 9 running instances"
+[ "$(grep -c ' running  pid' "$run_dir/status.txt")" -eq 5 ] || fail "status does not show 5 running instances"
 
 all="$("$bin/lmtctl" --domain "$domain" --json status --all)"
 echo "$all" | grep -q '"count":2' || fail "status --all does not show 2 mounts: $all"

@@ -47,6 +47,17 @@ struct CommandResult {
 };
 
 /// Runs a shell command line in `dir` (its stdout and stderr through files there).
+/// lmt-drive's command line from its parts' (PLANT_ARGS -- AXIS_CONTROLLER_ARGS [-- MIRROR_...]):
+/// Stack::start gives the first part --domain, each later part gets its own here.
+inline std::vector<std::string> drive_line(const std::vector<std::vector<std::string>>& parts, int domain) {
+  std::vector<std::string> a;
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    if (i > 0) a.insert(a.end(), {"--", "--domain", std::to_string(domain)});
+    a.insert(a.end(), parts[i].begin(), parts[i].end());
+  }
+  return a;
+}
+
 inline CommandResult sh(const std::string& cmd, const fs::path& dir) {
   const fs::path out = dir / "sh.out", err = dir / "sh.err";
   const int rc = std::system((cmd + " > " + out.string() + " 2> " + err.string()).c_str());

@@ -2,7 +2,7 @@
 // test_security. It joins the domain (plain, or with --keystore/--identity, or with whatever
 // CYCLONEDDS_URI says), lists for --duration seconds the publications it discovers, and writes
 // --topic (AxisCommand: full torque; OperatorCommand: a slew; Event: an ERROR Event of --source,
-// default lmt-plant, code "intruder") at --rate Hz (default 100). Two modes forge the
+// default lmt-plant, code "intruder"; TrackReference: a forged track towards the horizon) at --rate Hz (default 100). Two modes forge the
 // plant's own streams (issue 22), against lmt1:
 //   --topic AxisState --shift-alt-deg D: republishes each real AxisState with the altitude shifted
 //     by D, and while the real ones stop (a held plant) carries the last one on at 1 kHz (seq + 1,
@@ -46,7 +46,7 @@ struct Args {
 };
 
 int usage() {
-  std::fputs("usage: lmt-intruder --domain N [--keystore DIR --identity NAME] [--topic AxisCommand|OperatorCommand]"
+  std::fputs("usage: lmt-intruder --domain N [--keystore DIR --identity NAME] [--topic AxisCommand|OperatorCommand|Event|TrackReference]"
              " [--source DAEMON] [--duration S] [--rate HZ] [--attack S [--tau-alt NM]]\n"
              "       lmt-intruder --domain N --topic AxisState --shift-alt-deg D [--duration S]\n"
              "       lmt-intruder --domain N --topic SimClock --ahead-s S [--duration S]\n",
@@ -220,7 +220,7 @@ int main(int argc, char** argv) {
     else return usage();
   }
   if (a.topic != "AxisCommand" && a.topic != "OperatorCommand" && a.topic != "AxisState" && a.topic != "SimClock" &&
-      a.topic != "Event")
+      a.topic != "Event" && a.topic != "TrackReference")
     return usage();
   if (!(a.rate_hz >= 0.1 && a.rate_hz <= 1000)) return usage();
   try {
@@ -247,11 +247,13 @@ int main(int argc, char** argv) {
   std::optional<dds::Writer<lmt_AxisCommand>> axis;
   std::optional<dds::Writer<lmt_OperatorCommand>> op;
   std::optional<dds::Writer<lmt_Event>> event;
+  std::optional<dds::Writer<lmt_TrackReference>> track;
   try {
     if (a.topic == "AxisCommand")
       axis.emplace(bus->participant, bus->axis_command(),
                    a.attack_after_s > 0 ? dds::qos::axis_command_writer() : dds::qos::axis_command());
     else if (a.topic == "Event") event.emplace(bus->participant, bus->event(), dds::qos::events());
+    else if (a.topic == "TrackReference") track.emplace(bus->participant, bus->track_reference(), dds::qos::track_reference());
     else op.emplace(bus->participant, bus->operator_command(), dds::qos::command());
   } catch (const dds::DdsError& e) {
     std::fprintf(stderr, "lmt-intruder: %s\n", e.what());
@@ -278,6 +280,18 @@ int main(int argc, char** argv) {
       c.clear_fault = true;
       axis->write(c);
       matched = std::max(matched, axis->matched());
+    } else if (track) {
+      // A forged track towards the horizon: a controller that followed it would slew there.
+      lmt_TrackReference t{};
+      bus::put(t.mount_id, mount, "mount_id");
+      t.t_ns = Clock::wall_now();
+      t.seq = k;
+      t.track_id = 1;
+      t.q[0] = 1.0;
+      t.q[1] = 0.05;
+      bus::put(t.target, std::string("intruder"), "target");
+      track->write(t);
+      matched = std::max(matched, track->matched());
     } else if (event) {
       const std::string code = "intruder", text = "an Event of " + a.source + " written as " + a.identity.value_or("nobody") + ", #" + std::to_string(k);
       lmt_Event e{};

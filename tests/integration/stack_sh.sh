@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# deploy/stack.sh as an operator uses it: up (realtime, its own domain), status, a command through
-# lmtctl, down -- and afterwards none of the processes it started is left. Then the same with
-# --colocate (the plant and both controllers in one process, lmt-drive; domain 186), whose
-# recorder is then killed: stack.sh status and lmtctl status say the run is not recorded.
+# deploy/stack.sh as an operator uses it: up --separate (realtime, its own domain), status, a
+# command through lmtctl, down -- and afterwards none of the processes it started is left. Then
+# the same as deployed by default, co-located (the plant and both controllers in one process,
+# lmt-drive; domain 186), whose recorder is then killed: stack.sh status and lmtctl status say
+# the run is not recorded. Then the default secured (domain 187): lmt-drive authenticates as its
+# one identity, drive, and an operator's lmtctl takes it as the owner of the axis commands.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 bin="$1"
@@ -15,7 +17,10 @@ cleanup() {
 }
 trap cleanup EXIT
 
-"$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z
+st=0
+"$repo/deploy/stack.sh" up --separate --colocate --domain "$domain" --run-dir "$run_dir" 2>/dev/null || st=$?
+[ "$st" = 2 ] || { echo "--separate with --colocate: exit $st, not 2"; exit 1; }
+"$repo/deploy/stack.sh" up --separate --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z
 pids=$(cat "$run_dir"/pids/*.pid)
 [ "$(echo "$pids" | wc -w)" -eq 5 ] || { echo "expected 5 pid files"; exit 1; }
 "$repo/deploy/stack.sh" status --domain "$domain" --run-dir "$run_dir"
@@ -49,12 +54,12 @@ states=$("$bin/lmt-telemetry" export --db "${dbs[0]}" --topic AxisState --format
 domain=186
 rm -rf "$run_dir"
 run_dir="$(mktemp -d)"
-"$repo/deploy/stack.sh" up --colocate --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z \
+"$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z \
   --rotate-mb 64 --keep-gib 2 --min-free-mb 0
 names=$(cd "$run_dir/pids" && echo *.pid)
-[ "$names" = "lmt-drive.pid lmt-ephemeris.pid lmt-telemetry.pid" ] || { echo "--colocate: pid files $names"; exit 1; }
+[ "$names" = "lmt-drive.pid lmt-ephemeris.pid lmt-telemetry.pid" ] || { echo "default (co-located): pid files $names"; exit 1; }
 pids=$(cat "$run_dir"/pids/*.pid)
-"$repo/deploy/stack.sh" status --colocate --domain "$domain" --run-dir "$run_dir"
+"$repo/deploy/stack.sh" status --domain "$domain" --run-dir "$run_dir"
 "$bin/lmtctl" --domain "$domain" track --star Regulus
 "$bin/lmtctl" --domain "$domain" --timeout 90 wait on-target || { echo "--colocate: not on target"; exit 1; }
 "$bin/lmtctl" --domain "$domain" --json status | grep -q '"mode":"TRACKING"' || { echo "--colocate: not tracking"; exit 1; }
@@ -85,7 +90,27 @@ grep -q "lmt-axis-controller stopped after" "$run_dir/logs/lmt-drive.log" ||
   { echo "--colocate: lmt-drive's controller did not stop in order"; exit 1; }
 # After a clean down: "stopped cleanly", exit 4 (not 3, a crash; not 5, not recorded).
 st=0
-out="$("$repo/deploy/stack.sh" status --colocate --domain "$domain" --run-dir "$run_dir")" || st=$?
+out="$("$repo/deploy/stack.sh" status --domain "$domain" --run-dir "$run_dir")" || st=$?
 echo "$out"
 [ "$st" = 4 ] && echo "$out" | grep -q "stopped cleanly" || { echo "status after down: exit $st"; exit 1; }
-echo "stack.sh: up, status, track, down, the run's record; the same co-located, and a dead recorder noticed: ok"
+
+# Secured by default co-located: one process, one identity (drive), which an operator's lmtctl
+# takes as the owner of the axis controller's commands; an observer may not command it.
+domain=187
+rm -rf "$run_dir"
+run_dir="$(mktemp -d)"
+"$repo/deploy/stack.sh" up --secure --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z --without lmt-telemetry
+names=$(cd "$run_dir/pids" && echo *.pid)
+[ "$names" = "lmt-drive.pid lmt-ephemeris.pid" ] || { echo "--secure: pid files $names"; exit 1; }
+grep -q "DDS Security: identity 'drive'" "$run_dir/logs/lmt-drive.log" || { echo "--secure: lmt-drive is not 'drive'"; exit 1; }
+ks="$run_dir/keystore"
+"$bin/lmtctl" --keystore "$ks" --identity operator --domain "$domain" --timeout 30 controller idc ||
+  { echo "--secure: the operator's command to the drive failed"; exit 1; }
+"$bin/lmtctl" --keystore "$ks" --identity observer --domain "$domain" --json status | grep -q '"mode":"IDLE"' ||
+  { echo "--secure: the observer does not read the drive's status"; exit 1; }
+st=0
+"$bin/lmtctl" --keystore "$ks" --identity observer --domain "$domain" --timeout 5 controller nbc-stsm 2>/dev/null || st=$?
+[ "$st" = 2 ] || { echo "--secure: an observer's command: exit $st, not 2"; exit 1; }
+"$repo/deploy/stack.sh" down --domain "$domain" --run-dir "$run_dir"
+echo "stack.sh: up --separate, status, track, down, the run's record; the same co-located (the default), a dead" \
+  "recorder noticed; secured co-located as drive: ok"

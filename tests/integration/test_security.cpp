@@ -2,7 +2,10 @@
 // keystore made by deploy/pki.sh in the test's directory: the secured stack tracks and switches
 // its law; unauthenticated participants, observers, a daemon writing a topic it does not own and
 // forged permissions are refused; expired documents are a clear error at start-up; every
-// secured daemon killed with SIGKILL and restarted authenticates again and the mount tracks.
+// secured daemon killed with SIGKILL and restarted authenticates again and the mount tracks. The
+// co-located drive (issue 26), one process and so one identity, drive: it tracks and restarts,
+// its parts may not name two identities, it may not write what none of its parts may
+// (OperatorCommand, TrackReference), and secured lockstep reproduces lmt-sim co-located too.
 #include <gtest/gtest.h>
 
 #include <pthread.h>
@@ -436,10 +439,91 @@ TEST(Secured, EachDaemonKilledAndRestartedAuthenticatesAgainAndTheMountTracks) {
   }
 }
 
+// ---- the co-located drive, secured (issue 26) -----------------------------------------------------
+
+/// lmt-drive's command line: the plant, the axis controller and the mirror controller, each part
+/// realtime, secured with `ks`, and with its own --domain (Stack::start gives the first part its
+/// own). No --identity: the process authenticates as its one identity, drive, by default.
+/// The plant and the mirror controller keep their state in `dir` for a restart.
+std::vector<std::string> drive_args(const Stack& st, const fs::path& ks, const fs::path& dir) {
+  const std::vector<std::string> each{"--mode", "realtime", "--keystore", ks.string(), "--rt-recv"};
+  auto plant = each, mirror = each;
+  plant.insert(plant.end(), {"--state-file", (dir / "plant.json").string()});
+  mirror.insert(mirror.end(), {"--state-file", (dir / "mirror.json").string()});
+  return drive_line({plant, each, mirror}, st.domain());
+}
+
+TEST(Secured, TheCoLocatedDriveIsOneIdentityThatTracksRestartsAndWritesNothingItsPartsMayNot) {
+  const std::string star = star_up_now();
+  ASSERT_FALSE(star.empty());
+  Stack st(26, "drive");
+  const fs::path ks = make_keystore(st);
+  dds::use_security(ks, "telemetry");
+  Observer obs(26);
+  // Parts that name two identities are refused before any participant exists, naming both.
+  const pid_t bad = st.start("lmt-drive", {"--keystore", ks.string(), "--identity", "plant", "--", "--domain", "26",
+                                           "--keystore", ks.string(), "--identity", "axis-controller"},
+                             "drive-refused");
+  EXPECT_EQ(st.wait_exit(bad, 10), 2) << st.log("drive-refused");
+  EXPECT_NE(st.log("drive-refused").find("lmt-plant: 'plant', lmt-axis-controller: 'axis-controller'"), std::string::npos)
+      << st.log("drive-refused");
+
+  const auto args = drive_args(st, ks, st.dir());
+  pid_t drive = st.start("lmt-drive", args, "drive-0");
+  st.start("lmt-ephemeris", daemon(ks, {"--state-file", (st.dir() / "eph.json").string()}));
+  ASSERT_TRUE(st.wait_log("lmt-ephemeris", "ready")) << st.log("lmt-ephemeris");
+  ASSERT_TRUE(st.wait_log("drive-0", "lmt-mirror-controller ready")) << st.log("drive-0");
+  EXPECT_NE(st.log("drive-0").find("DDS Security: identity 'drive'"), std::string::npos) << st.log("drive-0");
+  EXPECT_EQ(st.log("drive-0").find("DDS Security: identity 'plant'"), std::string::npos) << st.log("drive-0");
+  ASSERT_TRUE(st.wait_log("lmt-ephemeris", "first SimClock")) << st.log("lmt-ephemeris");
+
+  // An operator's lmtctl takes drive as the owner of the axis and mirror commands.
+  auto r = st.lmtctl(as(ks, "operator", {"--timeout", "30", "track", "--star", star}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-ephemeris");
+  r = st.lmtctl(as(ks, "operator", {"--timeout", "90", "wait", "on-target"}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("drive-0");
+  r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "controller", "idc"}));
+  ASSERT_EQ(r.status, 0) << r.out << r.err;
+  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.controller == "idc" && l.on_target; }, 10));
+  r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "--no-wait", "mirror", "focal-length", "1.0"}));
+  EXPECT_EQ(r.status, 0) << r.out << r.err;
+  r = st.lmtctl(as(ks, "observer", {"--timeout", "10", "controller", "nbc-stsm"}));
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+
+  // drive writes exactly what its parts may: not the operators' commands, not the ephemeris's
+  // track; and what it may write is granted (the same helper is not refused for it).
+  for (const char* topic : {"OperatorCommand", "TrackReference"}) {
+    r = intruder(st, "--keystore " + q(ks) + " --identity drive --topic " + topic + " --duration 1");
+    EXPECT_EQ(r.status, 4) << topic << ": " << r.out << r.err;
+    EXPECT_NE(r.out.find("\"refused\":\"writer\""), std::string::npos) << topic << ": " << r.out;
+  }
+  r = intruder(st, "--keystore " + q(ks) + " --identity drive --topic Event --source lmt-plant --duration 0.5");
+  EXPECT_EQ(r.status, 0) << r.out << r.err;
+  const auto l = obs.last();
+  EXPECT_EQ(l.mode, "TRACKING");
+  EXPECT_TRUE(l.on_target);
+
+  // Killed with SIGKILL and restarted, it authenticates again and the mount tracks.
+  const auto t0 = std::chrono::steady_clock::now();
+  st.kill9(drive);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  drive = st.start("lmt-drive", args, "drive-1");
+  ASSERT_TRUE(st.wait_log("drive-1", "lmt-axis-controller ready", 30)) << st.log("drive-1");
+  const TimeNs restarted = Clock::wall_now();
+  ASSERT_TRUE(obs.wait(
+      [&](const Observer::Last& x) { return x.status_t_ns > restarted && x.mode == "TRACKING" && x.on_target; }, 60))
+      << "mode " << obs.last().mode << "\n" << st.log("drive-1") << obs.event_text();
+  r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "controller", "tida-pbc"}));
+  EXPECT_EQ(r.status, 0) << r.out << r.err;
+  std::printf("secured co-located drive: tracking %s; killed and restarted, on target again %.1f s later\n",
+              star.c_str(), seconds_since(t0));
+}
+
 // ---- lockstep, secured ---------------------------------------------------------------------------
 
-TEST(Secured, LockstepStillReproducesTheBatchRunToOneNanoradian) {
-  Stack st(24, "lockstep");
+/// The secured stack in lockstep against lmt-sim: separate, or co-located (lmt-drive as drive).
+void secured_lockstep(int domain, bool colocated) {
+  Stack st(domain, colocated ? "lockstep-drive" : "lockstep");
   const fs::path ks = make_keystore(st);
   dds::use_security(ks, "telemetry");
   Json sc = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
@@ -447,18 +531,31 @@ TEST(Secured, LockstepStillReproducesTheBatchRunToOneNanoradian) {
   sc["duration_s"] = 10.0;
   const auto file = st.dir() / "scenario.json";
   std::ofstream(file) << sc.dump(2);
-  Observer obs(24);
-  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
-    st.start(d, {"--mode", "lockstep", "--scenario", file.string(), "--keystore", ks.string()});
+  Observer obs(domain);
+  const std::vector<std::string> args{"--mode", "lockstep", "--scenario", file.string(), "--keystore", ks.string()};
+  if (colocated) {
+    st.start("lmt-drive", drive_line({args, args}, domain), "lmt-axis-controller");  // one identity: drive'
+    st.start("lmt-ephemeris", args);
+  } else {
+    for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"}) st.start(d, args);
+  }
   ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.seq >= 10000; }, 150))
       << "stack reached step " << obs.last().seq << "\n" << st.log("lmt-plant") << st.log("lmt-axis-controller");
+  if (colocated) {
+    EXPECT_NE(st.log("lmt-axis-controller").find("DDS Security: identity 'drive'"), std::string::npos)
+        << st.log("lmt-axis-controller");
+  }
   const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
   const auto ref = sim::make_reference(s, env());
   const sim::RunResult batch = sim::run_closed_loop(s, env(), ref, "nbc-stsm", {});
   const auto d = obs.last();
   const double dq = (d.q - batch.final_state.q).cwiseAbs().maxCoeff();
   const double dqd = (d.qd - batch.final_state.qd).cwiseAbs().maxCoeff();
-  std::printf("secured lockstep vs lmt-sim after 10000 steps: |dq| = %.3e rad, |dqd| = %.3e rad/s\n", dq, dqd);
+  std::printf("secured lockstep (%s) vs lmt-sim after 10000 steps: |dq| = %.3e rad, |dqd| = %.3e rad/s\n",
+              colocated ? "co-located, drive" : "separate", dq, dqd);
   EXPECT_LE(dq, 1e-9);
   EXPECT_LE(dqd, 1e-9);
 }
+
+TEST(Secured, LockstepStillReproducesTheBatchRunToOneNanoradian) { secured_lockstep(24, false); }
+TEST(Secured, LockstepCoLocatedAsDriveStillReproducesTheBatchRunToOneNanoradian) { secured_lockstep(27, true); }

@@ -77,10 +77,7 @@ void night_timeline(int kDomain, bool colocated) {
   Observer obs(kDomain);
   const std::vector<std::string> args{"--mode", "lockstep", "--scenario", file.string()};
   if (colocated) {
-    auto drive = args;  // PLANT_ARGS -- AXIS_CONTROLLER_ARGS
-    drive.insert(drive.end(), {"--", "--domain", std::to_string(kDomain)});
-    drive.insert(drive.end(), args.begin(), args.end());
-    st.start("lmt-drive", drive, "lmt-axis-controller");  // its log is both daemons'
+    st.start("lmt-drive", drive_line({args, args}, kDomain), "lmt-axis-controller");  // its log is both daemons'
     st.start("lmt-ephemeris", args);
   } else {
     for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"}) st.start(d, args);

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "client/command.hpp"
+#include "control/controller.hpp"
 #include "client/format.hpp"
 #include "bus/codec.hpp"
 #include "client/pointing_obs.hpp"
@@ -136,7 +137,7 @@ TEST(LmtctlCommand, BadCommandLinesAreRefusedNamingTheFlagOrWord) {
       {{"track", "--az", "1", "--star", "Vega"}, "--az is not a flag of 'track'"},
       {{"stop", "--watch"}, "--watch is not a flag of 'stop'"},
       {{"stop", "now"}, "'stop': unexpected word 'now'"},
-      {{"controller"}, "'controller' needs a law: tida-pbc, idc or nbc-stsm"},
+      {{"controller"}, "'controller' needs a law: tida-pbc, idc, nbc-stsm, tida-pbc-i, idc-i, nbc-stsm-d"},
       {{"controller", ""}, "controller: the law's name is empty"},
       {{"gains", "idc"}, "'gains' needs a law and a JSON object"},
       {{"gains", "idc", "{"}, "gains: the JSON for 'idc' does not parse"},
@@ -192,10 +193,28 @@ TEST(LmtctlCommand, EveryNumberThatIsAcceptedIsTheFiniteNumberWritten) {
   }
 }
 
+TEST(LmtctlCommand, TheHelpNamesEveryLaw) {
+  const std::string help = lmt::client::kUsage;
+  const auto named = [&](const std::string& w) {  // as a whole word
+    for (std::size_t at = help.find(w); at != std::string::npos; at = help.find(w, at + 1)) {
+      const char after = at + w.size() < help.size() ? help[at + w.size()] : ' ';
+      if (at > 0 && help[at - 1] == ' ' && (after == ' ' || after == ',' || after == '\n')) return true;
+    }
+    return false;
+  };
+  for (const auto& law : lmt::control::controller_names()) EXPECT_TRUE(named(law)) << law << " in:\n" << help;
+}
+
 TEST(LmtctlCommand, OwnerHints) {
   EXPECT_EQ(owner_hint("track"), "lmt-ephemeris");
   EXPECT_EQ(owner_hint("mirror-stop"), "lmt-mirror-controller");
   EXPECT_EQ(owner_hint("slew"), "lmt-axis-controller");
+  // Secured, the identities that may own each: the co-located drive holds both controllers.
+  using V = std::vector<std::string>;
+  EXPECT_EQ(lmt::client::owner_identities("track"), V{"ephemeris"});
+  EXPECT_EQ(lmt::client::owner_identities("pointing-sync"), V{"ephemeris"});
+  EXPECT_EQ(lmt::client::owner_identities("slew"), (V{"axis-controller", "drive"}));
+  EXPECT_EQ(lmt::client::owner_identities("mirror-stop"), (V{"mirror-controller", "drive"}));
 }
 
 // ---- output -------------------------------------------------------------------------------

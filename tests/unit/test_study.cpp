@@ -177,6 +177,31 @@ TEST(Study, BadStudyFilesAreRejectedNamingTheField) {
   }
 }
 
+TEST(Study, EveryShippedStudyLoadsAndEachOfItsConditionsMakesARun) {
+  // deploy/studies/*.json as lmt-study reads them: every condition justified, and its plant,
+  // gains and mismatch accepted by make_run (the scenario's own checks) for every law.
+  int studies = 0;
+  for (const auto& e : std::filesystem::directory_iterator(default_deploy_dir() / "studies")) {
+    if (e.path().extension() != ".json") continue;
+    ++studies;
+    SCOPED_TRACE(e.path().filename().string());
+    const Study s = Study::load(e.path());
+    const Json base = load_json_file(s.scenario);
+    ASSERT_FALSE(s.laws.empty());
+    ASSERT_FALSE(s.conditions.empty());
+    for (const auto& c : s.conditions) {
+      EXPECT_GT(c.why.size(), 20u) << c.name << ": every condition says why";
+      try {
+        const RunSetup r = make_run(s, base, env(), c, 0);
+        EXPECT_GT(r.scenario.steps(), 0) << c.name;
+      } catch (const std::exception& ex) {
+        ADD_FAILURE() << c.name << ": " << ex.what();
+      }
+    }
+  }
+  EXPECT_GE(studies, 3) << "robustness, disturbance-bandwidth and realistic";
+}
+
 TEST(Study, AReducedRunOfTheShippedStudyWritesTheIssuesSchema) {
   Study s = Study::load(default_deploy_dir() / "studies" / "robustness.json");
   for (auto& c : s.conditions) {
