@@ -19,6 +19,7 @@ packages=(
   openssl libddsc0debian  # DDS Security: pki.sh, the keystore checks, the plugins
   python3-astropy  # tests only: an independent pipeline for the Moon and the planets (tests/unit/test_bodies.cpp)
   libsystemd-dev systemd  # sd_notify (common/service/notify.cpp); systemd-analyze (deploy/systemd/verify.sh)
+  iceoryx util-linux  # iox-roudi for stack.sh --shm (Cyclone's shared memory); unshare for its test
 )
 
 missing=()

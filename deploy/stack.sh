@@ -4,7 +4,7 @@
 #   deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [--scenario FILE]
 #                   [--duration S] [--start UTC] [--run-dir DIR] [--without DAEMON] [--separate|--colocate]
 #                   [--mounts ID,ID,...] [--mount-config ID=DIR] [--web PORT [--web-token-file FILE]] [--indi PORT]
-#                   [--secure [--keystore DIR]] [--rotate-mb N] [--keep-gib G] [--min-free-mb M]
+#                   [--secure [--keystore DIR]] [--shm] [--rotate-mb N] [--keep-gib G] [--min-free-mb M]
 #
 # A fleet (--mounts lmt1,lmt2): each mount gets its own plant, ephemeris, axis controller and
 # mirror controller (instances named DAEMON@ID: logs/lmt-plant@lmt2.log, pids/, state/, stats/),
@@ -59,6 +59,10 @@
 # one is made there with deploy/pki.sh init, and said so); the readiness check's lmtctl is the
 # keystore's `observer`. Co-located, lmt-drive is one process and so one identity, `drive`:
 # deploy/pki.sh grants it exactly the union of the plant's and the two controllers' topics.
+# --shm (up): Cyclone delivers between this host's processes through iceoryx's shared memory
+# (deploy/cyclonedds-shm.xml) instead of loopback UDP: iox-roudi, which owns that memory, is
+# started first and stopped last, and is host-wide (its sockets in /tmp, its memory in /dev/shm),
+# so one --shm stack per host (or per mount namespace). What it measured: tests/bench/README.md.
 # Bad usage: exit 2.
 set -euo pipefail
 
@@ -66,7 +70,7 @@ set -euo pipefail
 # whole run.
 DAEMONS=(lmt-telemetry lmt-plant lmt-ephemeris lmt-axis-controller lmt-mirror-controller)
 # One of these for the whole domain (every mount); the others run once per mount.
-SHARED_DAEMONS=(lmt-telemetry lmt-weather lmt-web indiserver)
+SHARED_DAEMONS=(iox-roudi lmt-telemetry lmt-weather lmt-web indiserver)
 
 # Realtime scheduling (issue 11; tests/bench/README.md has what each lever measured): the plant's
 # step thread at SCHED_FIFO $PLANT_RT_PRIORITY with its memory locked, and every daemon's DDS receive
@@ -122,6 +126,8 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --indi PORT      also start indiserver on PORT with the INDI driver, its port kept to loopback by an
                    nftables table inet lmt_indi_PORT (needs root and nft; refused otherwise)  (up)
   --secure         DDS Security: every daemon with its identity from the keystore (up)
+  --shm            deliver between the processes through iceoryx's shared memory: iox-roudi started
+                   first (deploy/iceoryx/roudi_config.toml), stopped last; one per host (up)
   --keystore DIR   the keystore (default <run-dir>/keystore, made by deploy/pki.sh init if absent) (up)
   --rotate-mb N    lmt-telemetry starts the next file at N MiB (default $ROTATE_MB; 0: never)   (up)
   --keep-gib G     and keeps at most G GiB of rotated files, the oldest deleted (default $KEEP_GIB; 0: all) (up)
@@ -160,6 +166,7 @@ web_token_file=""
 weather_source=""
 indi_port=""
 secure=0
+shm=0
 keystore=""
 mount_configs=()
 record_flags=0
@@ -172,6 +179,7 @@ while [ $# -gt 0 ]; do
       [ -z "$colocate" ] || [ "$colocate" = "$want" ] || usage_error "--colocate and --separate: one or the other"
       colocate="$want"; shift; continue ;;
     --secure) secure=1; shift; continue ;;
+    --shm) shm=1; shift; continue ;;
     --keystore) [ $# -ge 2 ] || usage_error "$1: missing value"; keystore="$2"; shift 2; continue ;;
     --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config | --web | --web-token-file | --weather | --indi | --rotate-mb | --keep-gib | --min-free-mb)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
@@ -288,6 +296,14 @@ if [ -n "$keystore" ] && [ "$secure" = 0 ]; then usage_error "--keystore: only w
 if [ "$secure" = 1 ]; then
   [ "$action" = up ] || usage_error "--secure: only with up"
   keystore="${keystore:-$run_dir/keystore}"
+fi
+# --shm: iox-roudi (iceoryx's RouDi, which owns the shared memory) first, stopped last; down and
+# status include it when it was started.
+if [ "$shm" = 1 ]; then
+  [ "$action" = up ] || usage_error "--shm: only with up (down and status follow the run's pid files)"
+fi
+if [ "$shm" = 1 ] || { [ "$action" != up ] && [ -f "$run_dir/pids/iox-roudi.pid" ]; }; then
+  DAEMONS=(iox-roudi "${DAEMONS[@]}")
 fi
 # lmt-web goes last (after the loop is up); down and status include it when it was started.
 if [ -n "$weather_source" ] || { [ "$action" != up ] && [ -f "$run_dir/pids/lmt-weather.pid" ]; }; then
@@ -583,7 +599,7 @@ do_up() {
     fi
   done
   for name in "${DAEMONS[@]}" lmtctl; do
-    [ "$name" = indiserver ] && continue
+    [ "$name" = indiserver ] || [ "$name" = iox-roudi ] && continue
     if [ ! -x "$bin/$name" ]; then
       echo "stack.sh: $bin/$name is missing or not executable (build it, or point LMT_BIN at the executables)" >&2
       exit 1
@@ -624,6 +640,23 @@ do_up() {
   fi
   [ -n "$scenario" ] && args+=(--scenario "$scenario")
   [ -n "$duration" ] && args+=(--duration "$duration")
+  if [ "$shm" = 1 ]; then
+    command -v iox-roudi >/dev/null || { echo "stack.sh: --shm: iox-roudi is not installed (deploy/setup.sh: package iceoryx)" >&2; exit 1; }
+    local other
+    other=""
+    for p in $(pgrep -x iox-roudi || true); do  # a zombie (exited, not yet reaped) is gone
+      [ "$(awk '{print $3}' "/proc/$p/stat" 2>/dev/null || echo gone)" = Z ] || other="$p"
+    done
+    if [ -n "$other" ]; then
+      echo "stack.sh: --shm: an iox-roudi already runs on this host (pid $other). RouDi is host-wide (its sockets" \
+        "in /tmp, its memory in /dev/shm): one shared-memory stack per host, or each in a mount namespace of its own" \
+        "(tests/integration/shm_stack.sh). Nothing was started." >&2
+      exit 1
+    fi
+    # Every process started from here on (the daemons, lmt-web, the checks' lmtctl) delivers
+    # through RouDi's shared memory to the others on this host.
+    export CYCLONEDDS_URI="${CYCLONEDDS_URI:-file://$repo/deploy/cyclonedds.xml},file://$repo/deploy/cyclonedds-shm.xml"
+  fi
 
   trap 'up_failed "interrupted"' INT TERM
   local log inst mount part
@@ -637,6 +670,11 @@ do_up() {
     cmd=()
     if [ "$name" = indiserver ]; then
       continue  # started after the loop is up (below)
+    elif [ "$name" = iox-roudi ]; then
+      # -l error: its warnings name every transient-local reader whose history request (the
+      # recorder's 256) exceeds the writer's iceoryx history (kShmMaxHistory), once per match.
+      cmd=(iox-roudi -c "$repo/deploy/iceoryx/roudi_config.toml" -l error)
+      prefix=()
     elif [ "$name" = lmt-drive ]; then
       # PLANT_ARGS -- AXIS_CONTROLLER_ARGS [-- MIRROR_CONTROLLER_ARGS], each as the daemon's own.
       for part in "${DRIVE_PARTS[@]}"; do
@@ -657,6 +695,14 @@ do_up() {
     echo "$pid" >"$pids_dir/$inst.pid"
     started+=("$inst")
     echo "stack.sh: started $inst (pid $pid), log $log"
+    if [ "$name" = iox-roudi ]; then  # the daemons register with it when they make their participants
+      local roudi_deadline=$(($(now_ms) + 10000))
+      until grep -q "RouDi is ready for clients" "$log" 2>/dev/null; do
+        alive "$pid" || up_failed "iox-roudi (pid $pid) exited (status $(exit_status "$pid")) before it was ready"
+        [ "$(now_ms)" -ge "$roudi_deadline" ] && up_failed "iox-roudi not ready within 10 s"
+        sleep 0.1
+      done
+    fi
   done
 
   # Every daemon logs a line with the word "ready" when it is up.

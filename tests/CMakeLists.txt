@@ -237,6 +237,10 @@ if(NOT LMT_SANITIZE)
   target_compile_definitions(test_fleet PRIVATE LMT_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   add_dependencies(test_fleet lmt-plant lmt-ephemeris lmt-axis-controller lmt-telemetry lmt-report lmt-sim lmtctl)
   gtest_discover_tests(test_fleet PROPERTIES LABELS integration TIMEOUT 300 RUN_SERIAL TRUE)
+  # stack.sh up --shm (issue 26): the loop over iceoryx's shared memory, in a network and a mount
+  # namespace of its own (its own lo, /tmp and /dev/shm: RouDi's), against loopback UDP (domain 188).
+  add_test(NAME shm_stack COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/shm_stack.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+  set_tests_properties(shm_stack PROPERTIES LABELS integration TIMEOUT 240 RUN_SERIAL TRUE)
   add_test(NAME fleet_stack_sh COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/integration/fleet_stack_sh.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
   set_tests_properties(fleet_stack_sh PROPERTIES LABELS integration TIMEOUT 120 RUN_SERIAL TRUE)
 endif()

@@ -4,10 +4,14 @@
 #include <sched.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <mutex>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "dds/security.hpp"
 #include "util/config.hpp"
@@ -53,6 +57,11 @@ void use_loopback_config() {
   ::setenv("CYCLONEDDS_URI", value.c_str(), 1);
 }
 
+bool shared_memory() {
+  const char* uri = std::getenv("CYCLONEDDS_URI");
+  return uri != nullptr && std::string(uri).find("cyclonedds-shm.xml") != std::string::npos;
+}
+
 bool use_realtime_receive_thread() {
   if (!may_create_fifo_thread()) {
     spdlog::warn("--rt-recv: this process may not create SCHED_FIFO threads; Cyclone's receive thread keeps normal "
@@ -64,6 +73,47 @@ bool use_realtime_receive_thread() {
 }
 
 namespace {
+/// This process's threads (their kernel ids), from /proc/self/task.
+std::vector<pid_t> own_threads() {
+  std::vector<pid_t> ids;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/proc/self/task", ec))
+    ids.push_back(static_cast<pid_t>(std::strtol(e.path().filename().c_str(), nullptr, 10)));
+  return ids;
+}
+
+std::string thread_name(pid_t tid) {
+  std::ifstream f("/proc/self/task/" + std::to_string(tid) + "/comm");
+  std::string name;
+  std::getline(f, name);
+  return name;
+}
+
+/// Over shared memory Cyclone 0.10 hands each sample to its reader on iceoryx's listener thread,
+/// which iceoryx starts with the participant's domain and neither names nor lets Cyclone's
+/// Threads configuration schedule: at normal priority it waits behind everything else, as the
+/// receive thread would without --rt-recv (bench_loop: 20-54 misses in 30 000 steps against 0-17
+/// over UDP). With --rt-recv the threads the first participant started that Cyclone did not name
+/// (iceoryx's listener; its KeepAlive is named) get the receive thread's SCHED_FIFO 70.
+void schedule_iceoryx_listener(const std::vector<pid_t>& before) {
+  if (!realtime_receive || !shared_memory()) return;
+  // Cyclone names its threads (gc, tev, recv, dq.builtins, dq.user) and iceoryx its KeepAlive; the
+  // listener keeps its creator's name, the process's. (In lmt-drive a thread another part starts
+  // meanwhile would look the same: its parts make their participants before their loops.)
+  const std::string process = thread_name(static_cast<pid_t>(::getpid()));
+  for (pid_t tid : own_threads()) {
+    if (std::find(before.begin(), before.end(), tid) != before.end()) continue;
+    const std::string name = thread_name(tid);
+    if (name != process) continue;  // Cyclone's own (named), or not this process's
+    sched_param p{};
+    p.sched_priority = 70;
+    if (::sched_setscheduler(tid, SCHED_FIFO, &p) == 0)
+      spdlog::info("iceoryx listener thread {} at SCHED_FIFO 70 (shared memory, --rt-recv)", tid);
+    else
+      spdlog::warn("iceoryx listener thread {}: SCHED_FIFO 70 not permitted; it keeps normal scheduling", tid);
+  }
+}
+
 void on_deadline(dds_entity_t, const dds_requested_deadline_missed_status_t st, void* arg) {
   static_cast<Listeners*>(arg)->deadline_missed(st);
 }
@@ -102,8 +152,11 @@ Participant::Participant(dds_domainid_t domain) {
   use_loopback_config();
   Qos qos;
   const bool secured = apply_security(qos.get());  // DDS Security: dds/security.hpp
+  static bool first = true;
+  const std::vector<pid_t> before = first ? own_threads() : std::vector<pid_t>{};
   h_ = check(dds_create_participant(domain, secured ? qos.get() : nullptr, nullptr),
              secured ? "dds_create_participant (secured; Cyclone's log above says why)" : "dds_create_participant");
+  if (std::exchange(first, false)) schedule_iceoryx_listener(before);
 }
 
 }  // namespace lmt::dds

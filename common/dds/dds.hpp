@@ -41,6 +41,15 @@ void use_loopback_config();
 /// the participant). Returns whether the fragment is in force.
 bool use_realtime_receive_thread();
 
+/// Whether this process's DDS configuration turns on Cyclone's shared-memory transport (iceoryx:
+/// CYCLONEDDS_URI names deploy/cyclonedds-shm.xml, as deploy/stack.sh up --shm sets it). The QoS
+/// profiles (dds/qos.hpp) then keep to what iceoryx can carry: a writer's history of at most
+/// kShmMaxHistory samples and no deadline.
+bool shared_memory();
+/// iceoryx 2.0's largest publisher history (iox_cfg_max_publisher_history): a transient-local
+/// writer with more stays off shared memory.
+constexpr int kShmMaxHistory = 16;
+
 /// Owns one DDS entity handle; deleting it deletes its children too.
 class Entity {
  public:

@@ -2,6 +2,7 @@
 
 #include <string>
 
+#include "dds/dds.hpp"
 #include "util/config.hpp"
 
 namespace lmt::dds::qos {
@@ -37,7 +38,10 @@ Qos durable_keep_last(int depth, int max_instances = kMaxMountInstances) {
 
 Qos axis_state(bool realtime) {
   Qos q = reliable_keep_last(kStreamDepth);
-  if (realtime) dds_qset_deadline(q.get(), DDS_MSECS(2));
+  // A realtime reader asks for a state every 2 ms (a writer in lockstep, without it, does not
+  // match: the daemons' modes differ). iceoryx carries no deadline: over shared memory
+  // (dds::shared_memory) the plant's own loop statistics count the late steps instead.
+  if (realtime && !shared_memory()) dds_qset_deadline(q.get(), DDS_MSECS(2));
   dds_qset_liveliness(q.get(), DDS_LIVELINESS_AUTOMATIC, DDS_MSECS(500));  // a lost plant is seen in 0.5 s
   return q;
 }
@@ -65,9 +69,11 @@ Qos loop_command_reader(bool realtime) {
 
 namespace {
 Qos with_history(Qos q) {
+  // A recorder that was held gets the samples it missed from the writer's history, up to
+  // kStreamDepth; over shared memory iceoryx keeps at most kShmMaxHistory.
   dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
-  dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, kStreamDepth, DDS_LENGTH_UNLIMITED,
-                              DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+  dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, shared_memory() ? kShmMaxHistory : kStreamDepth,
+                              DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
   return q;
 }
 }  // namespace
@@ -161,7 +167,11 @@ Qos topic(std::string_view name, bool realtime) {
 Qos recording(std::string_view topic) {
   Qos q;
   dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
-  dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
+  // iceoryx carries keep-last readers only: over shared memory the recorder keeps the streams'
+  // last kStreamDepth samples per instance (a second at 1 kHz; it drains every 5 ms), of which
+  // iceoryx's queue holds 256 before it hands them over.
+  if (shared_memory()) dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, kStreamDepth);
+  else dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
   bound_instances(q, kMaxMarkInstances);  // EventMark's keys are the most numerous
   if (topic != "OperatorCommand" && topic != "CommandAck") dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
   return q;

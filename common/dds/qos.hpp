@@ -91,8 +91,9 @@ Qos event_marks();
 Qos topic(std::string_view name, bool realtime);
 
 /// The telemetry recorder's reader of a topic: reliable, keep-all (nothing dropped on the
-/// reader's side); transient-local where the topic's writers offer it (every topic but
-/// OperatorCommand and CommandAck), so that it receives what was written before it matched.
+/// reader's side; over shared memory, dds::shared_memory, keep-last 1000, what iceoryx carries);
+/// transient-local where the topic's writers offer it (every topic but OperatorCommand and
+/// CommandAck), so that it receives what was written before it matched.
 Qos recording(std::string_view topic);
 
 }  // namespace lmt::dds::qos

@@ -111,7 +111,7 @@ class PlantDaemon {
             .requested_incompatible_qos =
                 [](const dds_requested_incompatible_qos_status_t& st) {
                   spdlog::error("an AxisCommand writer has an incompatible QoS (policy {}, {} so far): is every "
-                                "daemon in the same --mode?",
+                                "daemon in the same --mode, and all over shared memory or none (deploy/cyclonedds-shm.xml)?",
                                 st.last_policy_id, st.total_count);
                 },
             .data_available = [this] { loop_guard_.notify(); }}),

@@ -92,7 +92,7 @@ class AxisControllerDaemon : public sv::Outputs {
             .requested_incompatible_qos =
                 [](const dds_requested_incompatible_qos_status_t& st) {
                   spdlog::error("an AxisState writer has an incompatible QoS (policy {}): is every daemon in the "
-                                "same --mode?",
+                                "same --mode, and all over shared memory or none (deploy/cyclonedds-shm.xml)?",
                                 st.last_policy_id);
                 },
             .data_available = [this] { loop_guard_.notify(); }}),
