@@ -109,7 +109,11 @@ TEST_P(Lockstep, ReproducesTheBatchRunToOneNanoradian) {
 
 INSTANTIATE_TEST_SUITE_P(EachLaw, Lockstep,
                          ::testing::Values(std::pair{"tida-pbc", 111}, std::pair{"idc", 112},
-                                           std::pair{"nbc-stsm", 113}),
+                                           std::pair{"nbc-stsm", 113},
+                                           // issue 24's laws with integral action (and anti-windup on
+                                           // this saturated manoeuvre): the same equivalence
+                                           std::pair{"tida-pbc-i", 115}, std::pair{"idc-i", 116},
+                                           std::pair{"nbc-stsm-d", 117}),
                          [](const auto& info) {
                            std::string n = info.param.first;
                            for (auto& c : n)
