@@ -12,7 +12,6 @@
 #include "client/command.hpp"
 #include "client/format.hpp"
 #include "service/operator_args.hpp"
-#include "vocab/fault.hpp"
 
 namespace lmt::client {
 namespace {
@@ -376,9 +375,9 @@ NightPlanRun::Action NightPlanRun::status(const bus::ControllerStatus& st, std::
   // What stops the plan is the mount going into FAULT or its estop latching while the plan runs:
   // a mount in FAULT when the plan starts is the plan's to reset (or its commands are refused),
   // and a status still in FAULT just after the plan's reset is not a new fault.
-  // The estop is the status's flag or a FAULT whose code is the estop (FaultCode's order is the
-  // IDL's): a controller may hear the plant's latch before it hears the operator's estop.
-  const bool estop = st.estop || (st.mode == bus::kModeFault && st.fault_code == static_cast<int>(FaultCode::estop));
+  // The controller shows the plant's estop latch as ESTOP at once, whoever pressed it
+  // (AxisSupervisor::latch_estop): its flag is the one source here.
+  const bool estop = st.estop;
   const bool bad = estop || st.mode == bus::kModeFault;
   const bool was_bad = last_bad_.value_or(true);
   last_bad_ = bad;

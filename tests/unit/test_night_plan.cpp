@@ -9,10 +9,8 @@
 
 #include "client/night_plan.hpp"
 #include "util/time.hpp"
-#include "vocab/fault.hpp"
 
 using lmt::ConfigError;
-using lmt::FaultCode;
 using lmt::client::NightPlan;
 using lmt::client::NightPlanRun;
 using lmt::client::NightPlanStep;
@@ -283,15 +281,6 @@ TEST(NightPlan, AFaultOrAnEstopWhileItRunsStopsItButNotThePlansOwnEstopUntilItsR
   EXPECT_EQ(run.state().state, bus::PlanRunState::stopped);
   EXPECT_EQ(run.state().reason, "step 1/2 (track Vega): the mount's emergency stop latched; nothing more sent");
   EXPECT_TRUE(tick(run, 3 * kS).empty());
-  // A FAULT whose code is the estop (the plant's latch heard before the estop flag) is the estop.
-  NightPlanRun heard(NightPlan::from_json(OJson::parse(R"([{"name": "track", "args": {"star": "Vega"}},
-      {"after": "previous", "name": "park"}])"), "p.json"), "lmt1", "r2", "alice");
-  tick(heard, 0);
-  heard.status(status(false, bus::kModeSlewing), kS);
-  auto latched = status(false, bus::kModeFault);
-  latched.fault_code = static_cast<int>(FaultCode::estop);
-  heard.status(latched, 2 * kS);
-  EXPECT_EQ(heard.state().reason, "step 1/2 (track Vega): the mount's emergency stop latched; nothing more sent");
   // Started in FAULT: the plan's reset clears it (no edge, no stop); a fault later stops it.
   NightPlanRun mine(NightPlan::from_json(OJson::parse(R"([{"name": "reset"},
       {"after": "previous", "name": "estop"}, {"after": "previous", "name": "reset"},
