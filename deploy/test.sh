@@ -25,8 +25,10 @@ fuzz_log=build/fuzz/ctest-fuzz.log
 setsid ctest --test-dir build/fuzz -L fuzz --output-on-failure >"$fuzz_log" 2>&1 &
 fuzz_pid=$!  # its own process group: ctest and the fuzzer, stopped together if the build fails
 trap 'kill -- -"$fuzz_pid" 2>/dev/null || true' EXIT
+# -g1: the line tables a sanitizer's stack trace needs, without the full debug information, which
+# costs this tree a fifth of its compile time (gcc 12: test_control.cpp 73 s with -g, 61 s with -g1).
 cmake -S . -B build/asan $(generator build/asan) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DLMT_SANITIZE=ON -DLMT_BUILD_BENCH=OFF \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g"
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1"
 nice -n 10 cmake --build build/asan -j "$jobs" --target unit_tests
 status=0
 wait "$fuzz_pid" || status=1

@@ -220,6 +220,11 @@ lmt::testing::CommandResult track_without_controller(Stack& st, std::vector<std:
   args.insert(args.begin(), {"--timeout", "1"});
   return st.lmtctl(args);
 }
+/// `args` with --no-wait: the tests that look only at a track's acceptance, not at its join's end.
+std::vector<std::string> no_wait(std::vector<std::string> args) {
+  args.insert(args.begin(), "--no-wait");
+  return args;
+}
 bool track_in_progress(const lmt::testing::CommandResult& r) { return r.status == 3 && r.out.find("IN_PROGRESS") != std::string::npos; }
 
 TEST(Pointing, ATrackThroughTheKeyholeIsRejectedWithItsWindowAndThePreviousTrackKeepsStreaming) {
@@ -244,7 +249,7 @@ TEST(Pointing, ATrackThroughTheKeyholeIsRejectedWithItsWindowAndThePreviousTrack
     ASSERT_TRUE(st.wait_log(d, "ready")) << d << ":\n" << st.log(d);
   ASSERT_TRUE(w.wait([](Watch& x) { return x.status().seen; }, 10));
 
-  auto r = st.lmtctl(track_args(fine, 900.0));
+  auto r = st.lmtctl(no_wait(track_args(fine, 900.0)));
   ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-ephemeris");
   ASSERT_TRUE(w.wait([](Watch& x) { return x.track_ids().size() == 1 && x.refs().size() > 100; }, 10));
   const std::uint64_t first = w.track_ids()[0];
@@ -278,7 +283,7 @@ TEST(Pointing, ATrackThroughTheKeyholeIsRejectedWithItsWindowAndThePreviousTrack
 
   // What the message says works does: a duration ending before the window (less the seconds
   // that passed since the message: its figure was counted from then).
-  r = st.lmtctl(track_args(hole, suggested - 5));
+  r = st.lmtctl(no_wait(track_args(hole, suggested - 5)));
   ASSERT_EQ(r.status, 0) << r.out << r.err;
   ASSERT_TRUE(w.wait([](Watch& x) { return x.track_ids().size() == 2; }, 5));
   const TimeNs t0 = w.track(w.track_ids()[1]).front().t_ns, end = t0 + seconds_to_ns(suggested - 5);
@@ -295,7 +300,8 @@ TEST(Pointing, ATrackIsRefusedWhileParkedAndWhileTheEmergencyStopIsLatched) {
   Watch w(141);
   // Park 10 deg above the mount's start (0, 0): a quick park.
   const fs::path cfg = config_copy(st, "config", [](Json& l) { l["park"] = {{"az_deg", 0.0}, {"alt_deg", 10.0}}; });
-  const Target star = on_meridian(after_start(600), -30.0);
+  // 60 deg north of the zenith at its culmination (azimuth 0, altitude 30): a short slew from the park.
+  const Target star = on_meridian(after_start(600), 60.0);
   st.start("lmt-plant", {"--mode", "realtime", "--start", kStart});
   st.start("lmt-ephemeris", {"--mode", "realtime"});
   st.start("lmt-axis-controller", {"--mode", "realtime", "--config-dir", cfg.string()});
@@ -317,7 +323,7 @@ TEST(Pointing, ATrackIsRefusedWhileParkedAndWhileTheEmergencyStopIsLatched) {
   ASSERT_EQ(st.lmtctl({"unpark"}).status, 0);
   ASSERT_TRUE(w.wait([](Watch& x) { return !x.status().parked; }, 5));
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the ephemeris has it too
-  r = st.lmtctl(track_args(star, 300.0));
+  r = st.lmtctl(no_wait(track_args(star, 300.0)));
   ASSERT_EQ(r.status, 0) << r.out << r.err << st.log("lmt-ephemeris");
   // The track is joined by a planned slew first (from the park position at the zenith).
   ASSERT_TRUE(w.wait([](Watch& x) { return x.status().mode == "TRACKING"; }, 90));
@@ -336,7 +342,7 @@ TEST(Pointing, ATrackIsRefusedWhileParkedAndWhileTheEmergencyStopIsLatched) {
   ASSERT_EQ(st.lmtctl({"reset"}).status, 0);
   ASSERT_TRUE(w.wait([](Watch& x) { return !x.status().estop; }, 5));
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the ephemeris has it too
-  r = st.lmtctl(track_args(star, 300.0));
+  r = st.lmtctl(no_wait(track_args(star, 300.0)));
   ASSERT_EQ(r.status, 0) << r.out << r.err;
   ASSERT_TRUE(w.wait([](Watch& x) { return x.status().mode == "SLEWING" || x.status().mode == "TRACKING"; }, 5))
       << st.log("lmt-axis-controller");

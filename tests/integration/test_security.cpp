@@ -425,7 +425,8 @@ TEST(Secured, EachDaemonKilledAndRestartedAuthenticatesAgainAndTheMountTracks) {
         << d << " restarted; mode " << obs.last().mode << "\n" << st.log(label) << obs.event_text();
     // The restarted daemon is authenticated and matched: it answers, or it hears the plant.
     if (d == "lmt-mirror-controller") {
-      r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "mirror", "focal-length", "1.0"}));
+      // Accepted is the answer that proves it (--no-wait): the spin-up itself takes minutes.
+      r = st.lmtctl(as(ks, "operator", {"--timeout", "20", "--no-wait", "mirror", "focal-length", "1.0"}));
       EXPECT_EQ(r.status, 0) << r.out << r.err << st.log(label);
     } else if (d == "lmt-telemetry") {
       EXPECT_TRUE(st.wait_log(label, "AxisState: 1 writer matched", 20)) << st.log(label);
