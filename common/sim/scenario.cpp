@@ -207,4 +207,15 @@ astro::ReferenceTrajectory make_reference(const Scenario& scenario, const Enviro
       scenario.duration_s, min_alt);
 }
 
+model::AxisState initial_state(const Scenario& scenario, const astro::ReferenceTrajectory& reference) {
+  if (!(scenario.start_on_track && scenario.direct_track())) return scenario.x0;
+  const auto r0 = reference.at(0.0);
+  return model::AxisState{r0.q, r0.qd};
+}
+
+model::AxisState initial_state(const Scenario& scenario, const Environment& env) {
+  if (!(scenario.start_on_track && scenario.direct_track())) return scenario.x0;
+  return initial_state(scenario, make_reference(scenario, env));
+}
+
 }  // namespace lmt::sim

@@ -103,4 +103,11 @@ astro::Star resolve_target(const Target& target, const astro::Catalogue& catalog
 /// below the altitude limit at any instant of the run.
 astro::ReferenceTrajectory make_reference(const Scenario& scenario, const Environment& env);
 
+/// The mount's state at t = 0: the scenario's x0 or, with "start_on_track" and no timeline, the
+/// reference's position and rate at t = 0 (the axes at rest nowhere: already on the track).
+/// lmt-sim's ClosedLoop and lmt-plant start from it alike.
+model::AxisState initial_state(const Scenario& scenario, const astro::ReferenceTrajectory& reference);
+/// The same, computing the reference only when the scenario starts on the track.
+model::AxisState initial_state(const Scenario& scenario, const Environment& env);
+
 }  // namespace lmt::sim

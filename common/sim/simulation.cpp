@@ -193,10 +193,7 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
             return c;
           }(),
           controller_model_, desk_, log_),
-      plant_(env.telescope.params, scenario.plant,
-             scenario.start_on_track && scenario.direct_track()
-                 ? model::AxisState{reference.at(0.0).q, reference.at(0.0).qd}
-                 : scenario.x0),
+      plant_(env.telescope.params, scenario.plant, initial_state(scenario, reference)),
       interlock_(false),
       metrics_(scenario.metrics),
       h_(scenario.step_s) {

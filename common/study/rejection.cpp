@@ -219,27 +219,44 @@ Rejection analyse_rejection(const sim::Scenario& s, const sim::Environment& env,
       (i == 0 ? r.wind_asd_q1 : r.wind_asd_q2).push_back(std::sqrt(S / static_cast<double>(k1 - k0)));
     }
   }
-  auto wind_var = [&](const control::LawResponse& lr, const control::AxisLoop& a, int i) {
+  auto wind_var = [&](const control::LawResponse& lr, const control::AxisLoop& a, int i,
+                      const control::LoadTwistLinear& twist = {}) {
     return response_mean_square(X[i], w.mean[i], kWindGrid_s,
-                                [&](double om) { return control::disturbance_response(lr, a, om); });
+                                [&](double om) { return control::disturbance_response(lr, a, om, false, twist); });
+  };
+  r.load_twist_compensation = s.load_twist.has_value();
+  // With the scenario's load-twist compensation (a mode on the axis): the law's response to its
+  // reference closes the compensation's loop (control::LoadTwistLinear), as in
+  // predicted_wind_on_sky_arcsec.
+  auto twist_of = [&](const std::string& law, const Json& gains, int i, const control::AxisLoop& a,
+                      control::LawResponse& rr) -> control::LoadTwistLinear {
+    if (!s.load_twist || a.stiffness <= 0) return {};
+    rr = control::linearise(maker(law, gains, env.telescope.params), i, x0, s.step_s, 400, 1e-9, true);
+    return {&rr, a.stiffness, s.load_twist->filter_hz[i]};
   };
   for (const auto& law : laws) {
     LawRejection lrj;
     lrj.law = law;
-    double var = 0;
+    double var = 0, var_without = 0;
     for (int i = 0; i < 2; ++i) {
       const auto lr = control::linearise(maker(law, d.gains, env.telescope.params), i, x0, s.step_s);
       const auto a = axis_loop(s, env, i, alt, s.plant.delay_steps);
-      for (double f : r.f_hz) (i == 0 ? lrj.gain_q1 : lrj.gain_q2).push_back(std::abs(control::disturbance_response(lr, a, 2 * kPi * f)));
-      const double v = wind_var(lr, a, i);
+      control::LawResponse rr;
+      const control::LoadTwistLinear twist = twist_of(law, d.gains, i, a, rr);
+      for (double f : r.f_hz)
+        (i == 0 ? lrj.gain_q1 : lrj.gain_q2).push_back(std::abs(control::disturbance_response(lr, a, 2 * kPi * f, false, twist)));
+      const double v = wind_var(lr, a, i, twist);
       lrj.wind_rms_arcsec[i] = std::sqrt(v) * kArcsec;
-      var += (i == 0 ? std::pow(std::cos(alt), 2) : 1.0) * v;
+      const double weight = i == 0 ? std::pow(std::cos(alt), 2) : 1.0;
+      var += weight * v;
+      var_without += weight * (r.load_twist_compensation ? wind_var(lr, a, i) : v);
       const auto [kp, ki] = pi_gains(lr);
       lrj.kp[i] = kp;
       lrj.ki[i] = ki;
       lrj.stick_slip_arcsec[i] = breakaway_error(kp, ki, drop[i], r.track_rate_rad_s[i]) * kArcsec;
     }
     lrj.wind_rms_on_sky_arcsec = std::sqrt(var) * kArcsec;
+    lrj.wind_rms_on_sky_without_compensation_arcsec = std::sqrt(var_without) * kArcsec;
     r.laws.push_back(std::move(lrj));
   }
   for (double f : {1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0, 64.0, 96.0, 128.0, 192.0, 256.0}) {
@@ -255,7 +272,8 @@ Rejection analyse_rejection(const sim::Scenario& s, const sim::Environment& env,
       ideal.inertia = a.inertia;
       ideal.gravity_gradient = a.gravity_gradient;
       const double weight = i == 0 ? std::pow(std::cos(alt), 2) : 1.0;
-      var += weight * wind_var(lr, a, i);
+      control::LawResponse rr;
+      var += weight * wind_var(lr, a, i, twist_of("idc-i", df_design.gains, i, a, rr));
       var_ideal += weight * wind_var(lr, ideal, i);
       if (i == 1) {
         auto a3 = a;
@@ -282,11 +300,13 @@ Json to_json(const Rejection& r) {
          {"wind_mean_nm", {r.wind_mean_nm[0], r.wind_mean_nm[1]}},
          {"track_rate_rad_s", {r.track_rate_rad_s[0], r.track_rate_rad_s[1]}},
          {"target_on_sky_arcsec", r.target_arcsec},
-         {"structural_twist_floor_on_sky_arcsec", r.twist_floor_on_sky_arcsec}};
+         {"structural_twist_floor_on_sky_arcsec", r.twist_floor_on_sky_arcsec},
+         {"load_twist_compensation", r.load_twist_compensation}};
   Json laws = Json::object();
   for (const auto& l : r.laws)
     laws[l.law] = {{"wind_rms_arcsec", {l.wind_rms_arcsec[0], l.wind_rms_arcsec[1]}},
                    {"wind_rms_on_sky_arcsec", l.wind_rms_on_sky_arcsec},
+                   {"wind_rms_on_sky_without_compensation_arcsec", l.wind_rms_on_sky_without_compensation_arcsec},
                    {"stick_slip_breakaway_arcsec", {l.stick_slip_arcsec[0], l.stick_slip_arcsec[1]}},
                    {"kp_nm_per_rad", {l.kp[0], l.kp[1]}},
                    {"ki_nm_per_rad_s", {l.ki[0], l.ki[1]}}};

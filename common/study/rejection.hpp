@@ -33,7 +33,8 @@ struct LawRejection {
   std::string law;
   std::vector<double> gain_q1, gain_q2;  ///< |q_tube / d_tube| on the report's frequency grid (rad per N m)
   Eigen::Vector2d wind_rms_arcsec = Eigen::Vector2d::Zero();  ///< predicted per axis
-  double wind_rms_on_sky_arcsec = 0;
+  double wind_rms_on_sky_arcsec = 0;  ///< with the scenario's load-twist compensation when it has one
+  double wind_rms_on_sky_without_compensation_arcsec = 0;  ///< the same loop without it (equal without one)
   Eigen::Vector2d stick_slip_arcsec = Eigen::Vector2d::Zero();  ///< e_b per axis (0 without LuGre)
   Eigen::Vector2d kp = Eigen::Vector2d::Zero(), ki = Eigen::Vector2d::Zero();  ///< N m/rad, N m/(rad s)
 };
@@ -57,10 +58,14 @@ struct Rejection {
   std::vector<LawRejection> laws;
   std::vector<BandwidthPoint> sweep;            ///< idc-i (the integral laws share one linearisation)
   /// The structural mode's floor: the wind's mean and its gusts below the mode twist the spring by
-  /// d / k whatever the motor side does (the encoder does not see the twist): on the sky
+  /// d / k whatever the motor side does (the encoder does not see the twist; without the load-twist
+  /// compensation, which feeds the twist forward): on the sky
   /// sqrt(cos^2 alt rms(d1)^2/k1^2 + rms(d2)^2/k2^2), rms(d)^2 = mean^2 + sd^2.
   double twist_floor_on_sky_arcsec = 0;
   double target_arcsec = 0.1;
+  /// The scenario's load-twist compensation is in the laws' loops (gains, wind figures, the sweep's
+  /// realistic loop): control::LoadTwistLinear.
+  bool load_twist_compensation = false;
 };
 
 /// Axis i's linearised loop on the scenario's plant at altitude q2 with `delay` steps of latency.

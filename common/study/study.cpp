@@ -42,12 +42,16 @@ Json array2(const std::array<double, 2>& a) {
   return Json::array({v(a[0]), v(a[1])});
 }
 
-// Sees every step of a run: the error of the true state and the commanded torque on the steady part.
+// Sees every step of a run: the error of the true state and the commanded torque on the steady
+// part; the whole run's transient through sim::TrackingMetrics (the same definitions as lmt-sim's
+// summary.json).
 class Collector final : public sim::StepObserver {
  public:
-  Collector(double steady_from_s, const Eigen::Vector2d& q0) : steady_from_(steady_from_s), q_(q0) {}
+  Collector(double steady_from_s, const Eigen::Vector2d& q0)
+      : steady_from_(steady_from_s), q_(q0), transient_(transient_config(steady_from_s)) {}
   void step(long, double t, const model::AxisState&, const control::Reference& r, const Eigen::Vector2d& u,
             const sim::ClosedLoop& loop) override {
+    transient_.add(t, loop.sky(r.q), q_, u);
     if (t >= steady_from_) {  // q_ is the true position at t (saved after the previous step)
       for (std::size_t i = 0; i < 2; ++i) {
         const double e = std::abs(loop.sky(r.q)[static_cast<int>(i)] - q_[static_cast<int>(i)]) * kArcsecPerRad;
@@ -78,12 +82,24 @@ class Collector final : public sim::StepObserver {
       m.p99_arcsec[i] = e[k];
       if (!std::isfinite(mx) || !std::isfinite(m.torque_rms_nm[i])) m.finite = false;
     }
+    const auto axes = transient_.result();
+    for (std::size_t i = 0; i < 2; ++i) {
+      m.max_abs_error_deg[i] = axes[i].max_abs_error_deg;
+      m.overshoot_deg[i] = axes[i].overshoot_deg;
+      m.settling_time_s[i] = axes[i].settling_time_s.value_or(NAN);
+    }
     return m;
   }
 
  private:
+  static sim::MetricsConfig transient_config(double steady_from_s) {
+    sim::MetricsConfig c;
+    c.steady_from_s = steady_from_s;
+    return c;
+  }
   double steady_from_;
   Eigen::Vector2d q_;
+  sim::TrackingMetrics transient_;
   std::array<std::vector<double>, 2> err_;
   std::array<double, 2> sum_u2_{};
 };
@@ -111,6 +127,7 @@ Condition condition_from_json(const Json& j, const std::string& context) {
   if (r.has("bandwidth_hz")) c.bandwidth_hz = r.number("bandwidth_hz", Range{0.0, 100.0, true, false});
   if (r.has("gains")) c.gains = r.object("gains");
   c.seeds = static_cast<int>(r.integer_or("seeds", 1, 10000, 1));
+  if (r.has("limits")) c.limits = r.boolean_or("limits", true);
   r.finish();
   return c;
 }
@@ -170,6 +187,7 @@ RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Envi
   if (plant.contains("wind")) plant["wind"]["seed"] = mix(run.seed) & 0x7fffffffffffffffull;
   j["plant"] = plant;
   const std::string context = study.name + ": condition '" + c.name + "'";
+  if (c.limits) j["limits"] = *c.limits;
   run.scenario = sim::Scenario::from_json(j, context);
   run.env = env;
   if (c.u_max_nm) run.env.telescope.limits.u_max = *c.u_max_nm;
@@ -216,7 +234,7 @@ RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Envi
 
 RunMetrics run_one(const RunSetup& setup, const astro::ReferenceTrajectory& reference, const std::string& law,
                    double steady_from_s) {
-  Collector collector(steady_from_s, setup.scenario.x0.q);
+  Collector collector(steady_from_s, sim::initial_state(setup.scenario, reference).q);  // where the run starts
   sim::RunOptions o;
   o.observer = &collector;
   const sim::RunResult r = sim::run_closed_loop(setup.scenario, setup.env, reference, law, o);
@@ -224,6 +242,21 @@ RunMetrics run_one(const RunSetup& setup, const astro::ReferenceTrajectory& refe
   m.steps = r.steps;
   m.wall_s = r.wall_time_s;
   if (!r.final_state.q.allFinite()) m.finite = false;
+  // Braked: the soft limits' brake (the controller's, RunResult::limit_trip) or the first fault
+  // the plant's interlock latched (an ERROR Event of lmt-plant: end-stop, speed or acceleration
+  // envelope), whichever came first.
+  if (r.limit_trip) {
+    m.braked_at_s = r.limit_trip->first;
+    m.braked_why = r.limit_trip->second;
+  }
+  for (const auto& e : r.events)
+    if (e.source == "lmt-plant" && e.severity == supervisor::Severity::error) {
+      if (std::isnan(m.braked_at_s) || e.t_s < m.braked_at_s) {
+        m.braked_at_s = e.t_s;
+        m.braked_why = e.code + ": " + e.text;
+      }
+      break;
+    }
   return m;
 }
 
@@ -294,6 +327,20 @@ StudyResult run_study(const Study& study, const sim::Environment& env, unsigned 
       c.p99_arcsec[i] = std::max(c.p99_arcsec[i], m.p99_arcsec[i]);
       c.max_arcsec[i] = std::max(c.max_arcsec[i], m.max_arcsec[i]);
       if (!m.finite) c.max_arcsec[i] = c.p99_arcsec[i] = INFINITY;
+      c.max_abs_error_deg[i] = std::max(c.max_abs_error_deg[i], m.max_abs_error_deg[i]);
+      c.overshoot_deg[i] = std::max(c.overshoot_deg[i], m.overshoot_deg[i]);
+      // The worst run's settling time; NaN (never settled) wins.
+      if (std::isnan(m.settling_time_s[i]) || std::isnan(c.settling_time_s[i]))
+        c.settling_time_s[i] = NAN;
+      else
+        c.settling_time_s[i] = std::max(c.settling_time_s[i], m.settling_time_s[i]);
+    }
+    if (!std::isnan(m.braked_at_s)) {
+      ++c.braked;
+      if (std::isnan(c.first_braked_s) || m.braked_at_s < c.first_braked_s) {
+        c.first_braked_s = m.braked_at_s;
+        c.first_braked_why = m.braked_why;
+      }
     }
     ++c.runs;
     if (!m.finite) ++c.diverged;
@@ -309,9 +356,22 @@ StudyResult run_study(const Study& study, const sim::Environment& env, unsigned 
   return result;
 }
 
+namespace {
+/// A condition in which the limits braked a run ranks nothing: its error is that of an axis held
+/// by the brake, not of a law tracking.
+bool ranked(const Study& study, const StudyResult& result, const Condition& c) {
+  for (const auto& law : study.laws)
+    if (result.cells.at(law).at(c.name).braked > 0) return false;
+  return true;
+}
+}  // namespace
+
 std::vector<std::pair<std::string, double>> overall_ranking(const Study& study, const StudyResult& result) {
   std::map<std::string, double> rank_sum;
+  int n = 0;
   for (const auto& c : study.conditions) {
+    if (!ranked(study, result, c)) continue;
+    ++n;
     std::vector<std::pair<double, std::string>> order;
     for (const auto& law : study.laws) {
       const CellResult& r = result.cells.at(law).at(c.name);
@@ -321,7 +381,7 @@ std::vector<std::pair<std::string, double>> overall_ranking(const Study& study, 
     for (std::size_t k = 0; k < order.size(); ++k) rank_sum[order[k].second] += static_cast<double>(k + 1);
   }
   std::vector<std::pair<std::string, double>> out;
-  for (const auto& law : study.laws) out.emplace_back(law, rank_sum[law] / static_cast<double>(study.conditions.size()));
+  for (const auto& law : study.laws) out.emplace_back(law, n ? rank_sum[law] / n : NAN);
   std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
   return out;
 }
@@ -339,6 +399,7 @@ Json to_json(const Study& study, const StudyResult& result) {
     if (c.u_max_nm) cj["u_max_nm"] = {(*c.u_max_nm)[0], (*c.u_max_nm)[1]};
     if (c.bandwidth_hz) cj["bandwidth_hz"] = *c.bandwidth_hz;
     if (!c.gains.empty()) cj["gains"] = c.gains;
+    if (c.limits) cj["limits"] = *c.limits;
     conds.push_back(cj);
   }
   j["conditions"] = conds;
@@ -348,7 +409,12 @@ Json to_json(const Study& study, const StudyResult& result) {
       const CellResult& r = result.cells.at(law).at(c.name);
       res[law][c.name] = {{"rms_arcsec", array2(r.rms_arcsec)}, {"p99_arcsec", array2(r.p99_arcsec)},
                           {"max_arcsec", array2(r.max_arcsec)}, {"torque_rms_nm", array2(r.torque_rms_nm)},
+                          {"max_abs_error_deg", array2(r.max_abs_error_deg)},
+                          {"overshoot_deg", array2(r.overshoot_deg)},
+                          {"settling_time_s", array2(r.settling_time_s)},  // null: a run never settled
+                          {"braked", r.braked},
                           {"runs", r.runs},                     {"diverged", r.diverged}};
+      if (r.braked) res[law][c.name]["first_braked"] = {{"t_s", r.first_braked_s}, {"why", r.first_braked_why}};
     }
   j["results"] = res;
   Json rank = Json::array();
@@ -394,8 +460,45 @@ std::string to_markdown(const Study& study, const StudyResult& result) {
     }
     o << "\n";
   }
-  o << "## Ranking\n\nPer condition, the laws ordered by their worse axis's RMS:\n\n";
+  o << "## The transient: overshoot / largest error (deg), 1 % settling time (s), azimuth ; altitude\n\n"
+    << "Over the whole run (not only t >= " << study.steady_from_s
+    << " s): the worst run's; 'never': a run still outside the 1 % band at its end; with the limits on, "
+       "the runs the soft limits or the interlock braked (after which the axis is held, not tracking).\n\n";
+  o << "| condition | limits |";
+  for (const auto& law : study.laws) o << " " << law << " |";
+  o << "\n|---|---|";
+  for (std::size_t k = 0; k < study.laws.size(); ++k) o << "---|";
+  o << "\n";
+  const auto settle = [](double t) { return std::isnan(t) ? std::string("never") : fmt_num(t); };
   for (const auto& c : study.conditions) {
+    o << "| " << c.name << " | " << (c.limits ? (*c.limits ? "on" : "off") : "scenario's") << " |";
+    for (const auto& law : study.laws) {
+      const CellResult& r = result.cells.at(law).at(c.name);
+      for (std::size_t a = 0; a < 2; ++a)
+        o << (a ? " ;" : "") << " " << fmt_num(r.overshoot_deg[a]) << " / " << fmt_num(r.max_abs_error_deg[a]) << ", "
+          << settle(r.settling_time_s[a]);
+      if (r.braked) o << "; braked in " << r.braked << " of " << r.runs << " runs, first at " << fmt_num(r.first_braked_s) << " s";
+      o << " |";
+    }
+    o << "\n";
+  }
+  bool any_braked = false;
+  for (const auto& c : study.conditions)
+    for (const auto& law : study.laws) {
+      const CellResult& r = result.cells.at(law).at(c.name);
+      if (!r.braked) continue;
+      if (!any_braked) o << "\nWhy the limits braked (the first run of each):\n\n";
+      any_braked = true;
+      o << "* " << law << " / " << c.name << " at " << fmt_num(r.first_braked_s) << " s: " << r.first_braked_why << "\n";
+    }
+  o << "\n## Ranking\n\nPer condition, the laws ordered by their worse axis's RMS:\n\n";
+  int n_ranked = 0;
+  for (const auto& c : study.conditions) {
+    if (!ranked(study, result, c)) {
+      o << "* " << c.name << ": not ranked (the limits braked)\n";
+      continue;
+    }
+    ++n_ranked;
     std::vector<std::pair<double, std::string>> order;
     for (const auto& law : study.laws) {
       const CellResult& r = result.cells.at(law).at(c.name);
@@ -406,7 +509,7 @@ std::string to_markdown(const Study& study, const StudyResult& result) {
     for (std::size_t k = 0; k < order.size(); ++k) o << (k ? " <" : "") << " " << order[k].second;
     o << "\n";
   }
-  o << "\nOverall (mean rank over " << study.conditions.size() << " conditions):";
+  o << "\nOverall (mean rank over " << n_ranked << " conditions):";
   for (const auto& [law, mean] : overall_ranking(study, result)) o << " " << law << " " << fmt_num(mean) << ";";
   o << "\n\nConditions and why their values were chosen:\n\n";
   for (const auto& c : study.conditions) o << "* **" << c.name << "** (" << c.seeds << " seeds): " << c.why << "\n";

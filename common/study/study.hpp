@@ -27,6 +27,9 @@ struct Condition {
   std::optional<double> bandwidth_hz;       ///< gains of every law from control::bandwidth_gains
   Json gains = Json::object();        ///< per-law gains merged over controllers.json (after the design)
   int seeds = 1;                      ///< runs; each run's noise, gusts and mismatch from its own seed
+  /// "limits": the controller's soft limits and the plant's end-stops on or off, instead of the
+  /// scenario's (the paper's scenario has them off; issue 24: saturation measured with them on).
+  std::optional<bool> limits;
 };
 
 /// The study file (deploy/studies/*.json).
@@ -63,9 +66,17 @@ std::uint64_t run_seed(std::uint64_t study_seed, const std::string& condition, i
 RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Environment& env, const Condition& c,
                   int index);
 
-/// Per axis, over the steady part: |reference - q| (true state) in arcsec and the commanded torque.
+/// Per axis, over the steady part: |reference - q| (true state) in arcsec and the commanded torque;
+/// over the whole run, the transient (sim::AxisMetrics' definitions): the largest |error|, the
+/// overshoot past the reference against the first error, and the paper's 1 % settling time
+/// (NaN: still outside the band at the end).
 struct RunMetrics {
   std::array<double, 2> rms_arcsec{}, p99_arcsec{}, max_arcsec{}, torque_rms_nm{};
+  std::array<double, 2> max_abs_error_deg{}, overshoot_deg{}, settling_time_s{};
+  /// With the limits on: when the soft limits or the plant's interlock (its first latched fault)
+  /// braked the mount (NaN: never), and why.
+  double braked_at_s = NAN;
+  std::string braked_why;
   bool finite = true;  ///< false: the run diverged (a non-finite state)
   long steps = 0;
   double wall_s = 0;
@@ -74,9 +85,14 @@ struct RunMetrics {
 RunMetrics run_one(const RunSetup& setup, const astro::ReferenceTrajectory& reference, const std::string& law,
                    double steady_from_s);
 
-/// Aggregate of a condition's runs for one law: RMS pooled over runs, p99 and max the worst run's.
+/// Aggregate of a condition's runs for one law: RMS pooled over runs; p99, max and the transient
+/// the worst run's (a settling time NaN when a run never settled).
 struct CellResult {
   std::array<double, 2> rms_arcsec{}, p99_arcsec{}, max_arcsec{}, torque_rms_nm{};
+  std::array<double, 2> max_abs_error_deg{}, overshoot_deg{}, settling_time_s{};
+  int braked = 0;              ///< runs the limits braked
+  double first_braked_s = NAN; ///< the earliest of them, and why
+  std::string first_braked_why;
   int runs = 0;
   int diverged = 0;
 };
@@ -95,7 +111,7 @@ StudyResult run_study(const Study& study, const sim::Environment& env, unsigned 
 
 /// study.json: {"laws", "conditions": [{"name", "why", ...}], "results": {LAW: {COND: {...}}}, "speed"}.
 Json to_json(const Study& study, const StudyResult& result);
-/// study.md: a table per axis (RMS, p99, max in arcsec; torque RMS) and the ranking.
+/// study.md: a table per axis (RMS, p99, max in arcsec; torque RMS), the transient's table and the ranking.
 std::string to_markdown(const Study& study, const StudyResult& result);
 /// The ranking: per condition, laws ordered by their worse axis RMS; overall by mean rank.
 std::vector<std::pair<std::string, double>> overall_ranking(const Study& study, const StudyResult& result);

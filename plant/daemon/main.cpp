@@ -84,7 +84,7 @@ class PlantDaemon {
         shutdown_(shutdown),
         env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
         state_file_(std::move(state_file)),
-        scenario_(load_scenario(o, start, state_file_)),
+        scenario_(load_scenario(o, start, state_file_, env_)),
         plant_(env_.telescope.params, scenario_.plant, scenario_.x0),
         u_max_(env_.telescope.limits.u_max),
         limits_(env_.telescope.limits),
@@ -182,11 +182,13 @@ class PlantDaemon {
 
  private:
   static sim::Scenario load_scenario(const service::DaemonOptions& o, std::optional<TimeNs> start,
-                                     const std::optional<std::filesystem::path>& state_file) {
+                                     const std::optional<std::filesystem::path>& state_file, const sim::Environment& env) {
     if (o.scenario) {
       if (start) throw ConfigError("--start: not with --scenario (the scenario gives the start)");
       if (state_file) throw ConfigError("--state-file: not with --scenario (the scenario gives the initial state)");
-      return sim::Scenario::load(*o.scenario);
+      sim::Scenario s = sim::Scenario::load(*o.scenario);
+      s.x0 = sim::initial_state(s, env);  // "start_on_track": on the track at t = 0, as lmt-sim starts it
+      return s;
     }
     // No scenario: start now (or at --start), the ideal plant, at rest at q = (0, 0) or where the
     // state file says the axes were (the mount does not move while its daemon is down).

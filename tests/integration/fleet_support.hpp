@@ -69,18 +69,4 @@ inline sim::RunResult batch_run(const Json& sc, const std::string& law) {
   return sim::run_closed_loop(s, env(), ref, law, {});
 }
 
-/// Catalogue stars between lo and hi deg altitude at the site now and 15 min on (as star_up_now).
-inline std::vector<std::string> stars_up_now(const astro::Site& site, double lo_deg = 35, double hi_deg = 70) {
-  astro::ErfaObserver obs(site);
-  const TimeNs now = Clock::wall_now();
-  std::vector<std::string> out;
-  for (const auto& s : env().catalogue.stars()) {
-    const auto p0 = obs.observe(s, now), p1 = obs.observe(s, now + 900 * kNsPerSecond);
-    if (p0.alt_rad > lo_deg * kRad && p0.alt_rad < hi_deg * kRad && p1.alt_rad > lo_deg * kRad &&
-        p1.alt_rad < hi_deg * kRad)
-      out.push_back(s.name);
-  }
-  return out;
-}
-
 }  // namespace lmt::testing

@@ -46,6 +46,7 @@ class Observer {
     std::uint64_t seq = 0;
     TimeNs t_ns = 0;
     Eigen::Vector2d q = Eigen::Vector2d::Zero(), qd = Eigen::Vector2d::Zero();
+    Eigen::Vector2d q_tube = Eigen::Vector2d::Zero();  ///< the optics' side (q without a structural mode)
     bool braked = false, fault = false;
     std::uint64_t deadline_misses = 0, overruns = 0;
     double p50 = 0, p99 = 0;
@@ -151,6 +152,7 @@ class Observer {
         last_.seq = s.seq;
         last_.t_ns = s.t_ns;
         last_.q = {s.q[0], s.q[1]};
+        last_.q_tube = {s.q_tube[0], s.q_tube[1]};
         last_.qd = {s.qd[0], s.qd[1]};
         last_.braked = s.braked;
         last_.fault = s.fault;
@@ -214,17 +216,30 @@ class Observer {
   std::thread thread_;
 };
 
-/// A catalogue star between 35 and 70 deg altitude at the seed's site now, for realtime runs.
-inline std::string star_up_now(double lo_deg = 35, double hi_deg = 70) {
-  astro::ErfaObserver obs(env().site);
+/// The catalogue stars between lo_deg and hi_deg altitude at `site` now and for the next 15
+/// minutes, for realtime runs: nearest first to where lmt-plant starts without a state file, q =
+/// (0, 0), by the larger of the two axes' moves (both have the same rate limits, so that is the
+/// slew's length; the azimuth the nearest turn from 0). The join is then a short slew, not one
+/// whose length depends on the hour at which the test runs.
+inline std::vector<std::string> stars_up_now(const astro::Site& site, double lo_deg = 35, double hi_deg = 70) {
+  astro::ErfaObserver obs(site);
   const TimeNs now = Clock::wall_now();
+  std::vector<std::pair<double, std::string>> up;
   for (const auto& s : env().catalogue.stars()) {
     const auto p0 = obs.observe(s, now), p1 = obs.observe(s, now + 900 * kNsPerSecond);
     if (p0.alt_rad > lo_deg * kRad && p0.alt_rad < hi_deg * kRad && p1.alt_rad > lo_deg * kRad &&
         p1.alt_rad < hi_deg * kRad)
-      return s.name;
+      up.emplace_back(std::max(std::abs(std::remainder(p0.az_rad, 2 * std::numbers::pi)), p0.alt_rad), s.name);
   }
-  return "";
+  std::stable_sort(up.begin(), up.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<std::string> out;
+  for (auto& u : up) out.push_back(std::move(u.second));
+  return out;
+}
+/// The nearest of stars_up_now at the seed's site ("" when none is up).
+inline std::string star_up_now(double lo_deg = 35, double hi_deg = 70) {
+  const auto up = stars_up_now(env().site, lo_deg, hi_deg);
+  return up.empty() ? "" : up.front();
 }
 inline std::string star_down_now() {
   astro::ErfaObserver obs(env().site);

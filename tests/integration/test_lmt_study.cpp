@@ -34,10 +34,13 @@ TEST(LmtStudy, AReducedShippedStudyWritesTheSchemaTheTablesAndTheFigures) {
   const auto r = run("--study " + study("robustness").string() + " --out " + out.path.string() +
                        " --seeds 1 --duration 21 --threads 2");
   ASSERT_EQ(r.status, 0) << r.out;
-  EXPECT_NE(r.out.find("[42/42]"), std::string::npos) << "progress of the 3 x 14 runs";
+  const std::size_t n = lmt::load_json_file(study("robustness"))["conditions"].size();  // one run each (--seeds 1)
+  ASSERT_GE(n, 15u);
+  const std::string all = "[" + std::to_string(3 * n) + "/" + std::to_string(3 * n) + "]";
+  EXPECT_NE(r.out.find(all), std::string::npos) << "progress of the 3 x " << n << " runs";
   const lmt::Json j = lmt::load_json_file(out.path / "study.json");
   EXPECT_EQ(j["laws"].size(), 3u);
-  EXPECT_EQ(j["conditions"].size(), 14u);
+  EXPECT_EQ(j["conditions"].size(), n);
   for (const auto& law : j["laws"])
     for (const auto& c : j["conditions"]) {
       const lmt::Json& cell = j["results"][law.get<std::string>()][c["name"].get<std::string>()];

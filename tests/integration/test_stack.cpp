@@ -35,28 +35,35 @@ namespace fs = std::filesystem;
 
 // ---- lockstep equivalence -------------------------------------------------------------------
 
+/// `scenario` (deploy/scenarios) with `law` for `seconds`: written to the test's directory, run
+/// by the plant, the ephemeris and the axis controller in lockstep until the observer has seen
+/// its last step, and by lmt-sim's closed loop. Returns lmt-sim's result.
+sim::RunResult lockstep_and_batch(Stack& st, Observer& obs, const char* scenario, const char* law, double seconds) {
+  Json sc = load_json_file(default_deploy_dir() / "scenarios" / scenario);
+  sc["controller"] = law;
+  sc["duration_s"] = seconds;
+  const auto file = st.dir() / "scenario.json";
+  std::ofstream(file) << sc.dump(2);
+  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
+    st.start(d, {"--mode", "lockstep", "--scenario", file.string()});
+  const auto steps = static_cast<std::uint64_t>(std::llround(seconds * 1000));
+  EXPECT_TRUE(obs.wait([&](const Observer::Last& l) { return l.seq >= steps; }, 120))
+      << "stack reached step " << obs.last().seq << "\n" << st.log("lmt-plant") << st.log("lmt-axis-controller");
+  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
+  return sim::run_closed_loop(s, env(), sim::make_reference(s, env()), law, {});
+}
+
 class Lockstep : public ::testing::TestWithParam<std::pair<const char*, int>> {};
 
 TEST_P(Lockstep, ReproducesTheBatchRunToOneNanoradian) {
   const auto [law, domain] = GetParam();
   Stack st(domain, std::string("lockstep-") + law);
-  Json sc = load_json_file(default_deploy_dir() / "scenarios" / "regulus-2023-03-01.json");
-  sc["controller"] = law;
-  sc["duration_s"] = 20.0;
-  const auto file = st.dir() / "scenario.json";
-  std::ofstream(file) << sc.dump(2);
-
   Observer obs(domain);
   bus::Bus bus(domain, false);
   dds::Reader<lmt_SkyReadout> sky(bus.participant, bus.sky_readout(), dds::qos::sky_readout());
-  for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"})
-    st.start(d, {"--mode", "lockstep", "--scenario", file.string()});
-  ASSERT_TRUE(obs.wait([](const Observer::Last& l) { return l.seq >= 20000; }, 120))
-      << "stack reached step " << obs.last().seq << "\n" << st.log("lmt-plant") << st.log("lmt-axis-controller");
-
-  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
-  const auto ref = sim::make_reference(s, env());
-  const sim::RunResult batch = sim::run_closed_loop(s, env(), ref, law, {});
+  const sim::RunResult batch = lockstep_and_batch(st, obs, "regulus-2023-03-01.json", law, 20.0);
+  ASSERT_FALSE(::testing::Test::HasFailure());
+  const sim::Scenario s = sim::Scenario::load(st.dir() / "scenario.json");
   const auto d = obs.last();
   const double dq = (d.q - batch.final_state.q).cwiseAbs().maxCoeff();
   const double dqd = (d.qd - batch.final_state.qd).cwiseAbs().maxCoeff();
@@ -114,6 +121,41 @@ INSTANTIATE_TEST_SUITE_P(EachLaw, Lockstep,
                                            // this saturated manoeuvre): the same equivalence
                                            std::pair{"tida-pbc-i", 115}, std::pair{"idc-i", 116},
                                            std::pair{"nbc-stsm-d", 117}),
+                         [](const auto& info) {
+                           std::string n = info.param.first;
+                           for (auto& c : n)
+                             if (c == '-') c = '_';
+                           return n;
+                         });
+
+// The realistic mount (regulus-realistic: the 15 Hz structural mode, the drive's lag, stick-slip,
+// the encoder-differenced velocity, one step of latency, the wind) with the load-twist
+// compensation in the controller, each integral law: the stack's final state is lmt-sim's to
+// 1e-9 as on the paper's plant. The tube side (AxisState.q_tube) as well: the optics' error is
+// what the comparison of RESULTS.md section 6 is about.
+class LockstepRealistic : public ::testing::TestWithParam<std::pair<const char*, int>> {};
+
+TEST_P(LockstepRealistic, TheRealisticMountWithItsCompensationReproducesTheBatchRun) {
+  const auto [law, domain] = GetParam();
+  Stack st(domain, std::string("lockstep-realistic-") + law);
+  ASSERT_TRUE(load_json_file(default_deploy_dir() / "scenarios" / "regulus-realistic.json").contains("load_twist_compensation"));
+  Observer obs(domain);
+  const sim::RunResult batch = lockstep_and_batch(st, obs, "regulus-realistic.json", law, 5.0);
+  ASSERT_FALSE(::testing::Test::HasFailure());
+  const auto d = obs.last();
+  ASSERT_EQ(d.seq, 5000u);
+  // AxisState.q is the encoder's reading (motor side, quantised) and qd the velocity differenced
+  // from it; q_tube is the plant's true tube side, which is lmt-sim's final state.
+  const double dtube = (d.q_tube - batch.final_state.q).cwiseAbs().maxCoeff();
+  std::printf("%s, regulus-realistic: stack vs lmt-sim after 5000 steps: tube |dq| = %.3e rad "
+              "(encoder - tube: %.3e rad)\n",
+              law, dtube, (d.q - d.q_tube).cwiseAbs().maxCoeff());
+  EXPECT_LE(dtube, 1e-9);
+  EXPECT_GT((d.q - d.q_tube).cwiseAbs().maxCoeff(), 1e-6);  // the mode is on: the tube is not the encoder
+}
+
+INSTANTIATE_TEST_SUITE_P(EachIntegralLaw, LockstepRealistic,
+                         ::testing::Values(std::pair{"idc-i", 118}, std::pair{"nbc-stsm-d", 119}),
                          [](const auto& info) {
                            std::string n = info.param.first;
                            for (auto& c : n)

@@ -428,8 +428,12 @@ TEST(Rejection, TheWindsErrorIsTheLinearPredictionOfEachLawsDisturbanceResponse)
 
 TEST(Rejection, TheModesTwistBoundsTheWindsErrorWhateverTheBandwidth) {
   // Above the mode's reach the loop holds the motor side and the gusts twist the spring:
-  // the predicted error tends to sd(d) / k from above, however high the design's bandwidth.
-  const study::Rejection r = study::analyse_rejection(realistic(), env(), {"idc-i"}, 163.84);
+  // the predicted error tends to sd(d) / k from above, however high the design's bandwidth
+  // (without the load-twist compensation, which feeds the twist forward: the next test).
+  sim::Scenario off = realistic();
+  off.load_twist.reset();
+  const study::Rejection r = study::analyse_rejection(off, env(), {"idc-i"}, 163.84);
+  EXPECT_FALSE(r.load_twist_compensation);
   ASSERT_GT(r.twist_floor_on_sky_arcsec, 0);
   for (const auto& b : r.sweep) {
     EXPECT_GT(b.wind_on_sky_arcsec, 0.9 * r.twist_floor_on_sky_arcsec) << b.bandwidth_hz << " Hz";
@@ -438,6 +442,38 @@ TEST(Rejection, TheModesTwistBoundsTheWindsErrorWhateverTheBandwidth) {
   EXPECT_GT(r.twist_floor_on_sky_arcsec, 100 * r.target_arcsec);
   // the stick-slip bound falls with the loop's stiffness: K_P ~ w^2, K_I ~ w^3
   EXPECT_GT(r.sweep.front().stick_slip_alt_arcsec, r.sweep.back().stick_slip_alt_arcsec);
+}
+
+// lmt-rejection on the shipped regulus-realistic (its load-twist compensation on): each law's
+// wind figure is the compensated loop's, the one the simulation is checked against
+// (LoadTwist.TheWindsErrorWithItIsTheLinearPredictionOfTheCompensatedLoop), and below the same
+// loop's without it; the design's sweep follows the compensation too (at the scenario's 3 Hz
+// below the uncompensated sweep's figure).
+TEST(Rejection, TheShippedRealisticScenariosAnalysisIncludesItsLoadTwistCompensation) {
+  const sim::Scenario s = realistic();
+  ASSERT_TRUE(s.load_twist);
+  sim::Scenario off = s;
+  off.load_twist.reset();
+  const double record = 163.84;
+  const study::Rejection r = study::analyse_rejection(s, env(), {"idc-i", "tida-pbc-i"}, record);
+  const study::Rejection r_off = study::analyse_rejection(off, env(), {"idc-i", "tida-pbc-i"}, record);
+  EXPECT_TRUE(r.load_twist_compensation);
+  ASSERT_EQ(r.laws.size(), 2u);
+  for (std::size_t k = 0; k < r.laws.size(); ++k) {
+    const auto& l = r.laws[k];
+    const double predicted = study::predicted_wind_on_sky_arcsec(s, env(), l.law, 0.0, record);
+    std::printf("%-10s wind on the sky: %.2f\" with the compensation (predicted %.2f\"), %.2f\" without\n", l.law.c_str(),
+                l.wind_rms_on_sky_arcsec, predicted, l.wind_rms_on_sky_without_compensation_arcsec);
+    EXPECT_NEAR(l.wind_rms_on_sky_arcsec / predicted, 1.0, 1e-9) << l.law;
+    EXPECT_NEAR(l.wind_rms_on_sky_without_compensation_arcsec / r_off.laws[k].wind_rms_on_sky_arcsec, 1.0, 1e-9) << l.law;
+    EXPECT_LT(l.wind_rms_on_sky_arcsec, 0.6 * l.wind_rms_on_sky_without_compensation_arcsec) << l.law;
+  }
+  ASSERT_EQ(r.sweep.size(), r_off.sweep.size());
+  for (std::size_t k = 0; k < r.sweep.size(); ++k) {
+    if (r.sweep[k].bandwidth_hz == 3.0) {
+      EXPECT_LT(r.sweep[k].wind_on_sky_arcsec, r_off.sweep[k].wind_on_sky_arcsec);
+    }
+  }
 }
 
 TEST(ZohFloor, ThePdLawsIdealErrorIsTheHoldsGravityBiasOverTheirStiffness) {

@@ -155,6 +155,7 @@ TEST(Study, BadStudyFilesAreRejectedNamingTheField) {
       {Json{{"conditions", {{{"name", "a b"}, {"_why", "x"}}}}}, "study.conditions[0].name"},
       {Json{{"conditions", {{{"name", "a"}, {"_why", "x"}, {"bandwdith_hz", 3}}}}}, "unknown field(s): bandwdith_hz"},
       {Json{{"duration_s", 10}, {"steady_from_s", 20}}, "study.steady_from_s"},
+      {Json{{"conditions", {{{"name", "a"}, {"_why", "x"}, {"limits", "on"}}}}}, "study.conditions[0].limits"},
   };
   for (const auto& c : cases) {
     Json j = base;
@@ -175,6 +176,52 @@ TEST(Study, BadStudyFilesAreRejectedNamingTheField) {
     EXPECT_NE(std::string(e.what()).find("bad-gains"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("omega_rad_s"), std::string::npos) << e.what();
   }
+}
+
+// The transient over the whole run is lmt-sim's (sim::run_closed_loop's summary) on the same
+// run: the largest error, the overshoot and the 1 % settling time per axis; a condition's
+// "limits" overrides the scenario's, and with them on a saturated start from rest is braked
+// (the study records when and why) where without them it overshoots.
+TEST(Study, TheTransientIsLmtSimsAndTheLimitsOfAConditionBrakeASaturatedStart) {
+  const Study s = small_study({Json{{"name", "saturation"}, {"_why", "x"}, {"u_max_nm", {8.0, 2.0}}},
+                               Json{{"name", "saturation-limits"}, {"_why", "x"}, {"u_max_nm", {8.0, 2.0}}, {"limits", true}}});
+  ASSERT_EQ(s.conditions[1].limits, std::optional<bool>(true));
+  for (const char* law : {"idc", "nbc-stsm"}) {
+    const RunSetup off = make_run(s, scenario_json(), env(), s.conditions[0], 0);
+    EXPECT_FALSE(off.scenario.limits);  // the paper's scenario: limits off
+    const RunMetrics m = run_one(off, reference(s), law, 5);
+    const sim::RunResult r = sim::run_closed_loop(off.scenario, off.env, reference(s), law, {});
+    for (std::size_t i = 0; i < 2; ++i) {
+      EXPECT_DOUBLE_EQ(m.max_abs_error_deg[i], r.axes[i].max_abs_error_deg) << law << " axis " << i;
+      EXPECT_DOUBLE_EQ(m.overshoot_deg[i], r.axes[i].overshoot_deg) << law << " axis " << i;
+      if (r.axes[i].settling_time_s)
+        EXPECT_DOUBLE_EQ(m.settling_time_s[i], *r.axes[i].settling_time_s) << law << " axis " << i;
+      else
+        EXPECT_TRUE(std::isnan(m.settling_time_s[i])) << law << " axis " << i;
+    }
+    EXPECT_GT(m.max_abs_error_deg[0], 90.0) << law;  // from rest at q = 0 onto Regulus, 100 deg of azimuth away
+    EXPECT_TRUE(std::isnan(m.braked_at_s)) << law;
+
+    const RunSetup on = make_run(s, scenario_json(), env(), s.conditions[1], 0);
+    EXPECT_TRUE(on.scenario.limits);
+    const RunMetrics b = run_one(on, reference(s), law, 5);
+    ASSERT_FALSE(std::isnan(b.braked_at_s)) << law << ": a saturated start from rest with the limits on was not braked";
+    EXPECT_FALSE(b.braked_why.empty()) << law;
+    std::printf("%s: limits off: overshoot %.2f / %.3f deg; on: braked at %.3f s: %s\n", law, m.overshoot_deg[0],
+                m.overshoot_deg[1], b.braked_at_s, b.braked_why.c_str());
+  }
+  const StudyResult res = run_study(s, env(), 2);
+  const Json j = to_json(s, res);
+  const Json& cell = j["results"]["idc"]["saturation-limits"];
+  EXPECT_EQ(cell["braked"], 1);
+  EXPECT_TRUE(cell["first_braked"].contains("why"));
+  EXPECT_EQ(j["results"]["idc"]["saturation"]["braked"], 0);
+  EXPECT_EQ(j["conditions"][1]["limits"], true);
+  const std::string md = to_markdown(s, res);
+  EXPECT_NE(md.find("## The transient"), std::string::npos);
+  EXPECT_NE(md.find("braked in 1 of 1 runs"), std::string::npos) << md;
+  EXPECT_NE(md.find("* saturation-limits: not ranked (the limits braked)"), std::string::npos) << md;
+  EXPECT_NE(md.find("mean rank over 1 conditions"), std::string::npos) << md;
 }
 
 TEST(Study, EveryShippedStudyLoadsAndEachOfItsConditionsMakesARun) {
