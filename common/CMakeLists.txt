@@ -23,8 +23,12 @@ target_link_libraries(lmt_astro PUBLIC lmt_util Eigen3::Eigen PkgConfig::ERFA)
 
 # sim: scenarios, the closed loop plant + controller bank + reference, and the Table 2 metrics.
 # lmt-sim runs it in one process; the daemons run the same pieces across DDS.
-add_library(lmt_simulation sim/scenario.cpp sim/simulation.cpp sim/metrics.cpp sim/record.cpp)
-target_link_libraries(lmt_simulation PUBLIC lmt_bus lmt_control lmt_astro lmt_plant lmt_mirror lmt_telemetry lmt_motion lmt_supervisor lmt_tracking Threads::Threads)
+# The configuration and how it makes the components (config/): what the daemons load. It knows
+# nothing of the batch simulator, which is built on it.
+add_library(lmt_config config/scenario.cpp config/metrics_config.cpp config/assembly.cpp)
+target_link_libraries(lmt_config PUBLIC lmt_control lmt_astro lmt_plant lmt_mirror lmt_motion lmt_supervisor lmt_operator)
+add_library(lmt_simulation sim/simulation.cpp sim/metrics.cpp sim/record.cpp)
+target_link_libraries(lmt_simulation PUBLIC lmt_config lmt_bus lmt_telemetry lmt_tracking Threads::Threads)
 
 # dds: RAII over the Cyclone DDS C API and every QoS profile (the only DDS code in common/).
 add_library(lmt_dds dds/dds.cpp dds/qos.cpp dds/security.cpp)

@@ -39,7 +39,7 @@ struct Site {
   /// "pointing_model": the mount's pointing model (pointing_model.hpp), a MODEL.json file (relative
   /// to site.json's directory) or the model's object inline. Empty: none (the identity). Applied
   /// between the observed place and the axis angles by the ephemeris (tracking::make_place,
-  /// sim::make_reference) and the axis controller's slews; the observed place itself is the sky's.
+  /// config::make_reference) and the axis controller's slews; the observed place itself is the sky's.
   std::shared_ptr<const PointingModel> pointing_model;
 
   /// UT1-UTC and the pole at t: the table's where it covers t, else the constants.

@@ -1,6 +1,6 @@
 #pragma once
 // A night plan: a timeline of operator commands run against the live stack by `lmtctl plan FILE`
-// (services/lmtctl), what lmt-sim runs from a scenario's "commands" (sim/scenario.hpp), with
+// (services/lmtctl), what lmt-sim runs from a scenario's "commands" (config/scenario.hpp), with
 // steps that wait for the previous one and pauses of their own. Transport-free: NightPlanRun is
 // told the time, each ack of its commands and the mount's state, and says what to send next, what
 // to print and how the plan stands (bus::PlanState, which lmtctl publishes and lmt-web shows).

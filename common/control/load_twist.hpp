@@ -5,7 +5,7 @@
 // The encoder sits on the motor side of the two-mass mode and the optics on the tube side. At
 // rest the spring k between them carries the tube's load: k (q_m - q_t) = g(q_t) - d (gravity
 // less the tube's external load, wind). The pointing model's static-flexure term
-// (sim::static_flexure) puts g(q*)/k into the motor-side reference; the part -d/k is what this
+// (config::static_flexure) puts g(q*)/k into the motor-side reference; the part -d/k is what this
 // class estimates and adds, from the motor side's balance: the spring's torque is the drive's
 // torque plus the motor-side friction (a LuGre observer driven by the encoder, below), less the
 // motor side's own inertia torque (small, left out). The twist so estimated is clamped and

@@ -27,7 +27,7 @@ struct TrackArgs {
 /// (astro::to_icrs). The star of coordinates is named "RA <deg> Dec <deg>" in ICRS degrees.
 TrackArgs parse_track(const Json& args, const astro::Catalogue& catalogue, TimeNs now);
 /// The same checks, without a clock, for those who only need to know whether the owner would
-/// accept it (the drive, sim::drive_action).
+/// accept it (the drive, config::drive_action).
 void check_track(const Json& args, const astro::Catalogue& catalogue);
 
 /// `pointing-sync`: what the mount is centred on, given as `track` gives a target (a star, a body,

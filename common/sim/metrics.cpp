@@ -9,23 +9,13 @@ constexpr double kDeg = 180.0 / std::numbers::pi;
 constexpr double kArcsec = kDeg * 3600.0;
 }  // namespace
 
-MetricsConfig MetricsConfig::from_json(const Json& j, const std::string& context) {
-  ObjectReader r(j, context);
-  MetricsConfig c;
-  c.settling_fraction = r.number_or("settling_fraction", Range{0.0, 1.0, true, false}, c.settling_fraction);
-  c.steady_from_s = r.number_or("steady_from_s", Range::non_negative(), c.steady_from_s);
-  c.recovery_band_arcsec = r.number_or("recovery_band_arcsec", Range::positive(), c.recovery_band_arcsec);
-  r.finish();
-  return c;
-}
-
 double wrap_pi(double a) {
   if (a > -std::numbers::pi && a <= std::numbers::pi) return a;  // the common case, no division
   a = std::remainder(a, 2.0 * std::numbers::pi);                 // [-pi, pi]
   return a == -std::numbers::pi ? std::numbers::pi : a;
 }
 
-TrackingMetrics::TrackingMetrics(MetricsConfig config) : config_(config) {}
+TrackingMetrics::TrackingMetrics(config::MetricsConfig config) : config_(config) {}
 
 void TrackingMetrics::add(double t, const Eigen::Vector2d& reference, const Eigen::Vector2d& q,
                           const Eigen::Vector2d& u) {

@@ -7,18 +7,11 @@
 
 #include <Eigen/Core>
 
+#include "config/metrics_config.hpp"
 #include "util/config.hpp"
 
 namespace lmt::sim {
 
-struct MetricsConfig {
-  double settling_fraction = 0.01;     ///< the paper's criterion: |e| within 1 % of |reference|
-  double steady_from_s = 30.0;         ///< steady part: t >= max(settling time, this)
-  double recovery_band_arcsec = 1.0;   ///< after a disturbance: back within this band
-  std::optional<double> disturbance_on_s;   ///< set from the scenario's disturbances
-  std::optional<double> disturbance_off_s;
-  static MetricsConfig from_json(const Json& j, const std::string& context);
-};
 
 struct AxisMetrics {
   std::optional<double> settling_time_s;  ///< empty: still outside the band at the end of the run
@@ -51,12 +44,12 @@ double wrap_pi(double a);
 
 class TrackingMetrics {
  public:
-  explicit TrackingMetrics(MetricsConfig config);
+  explicit TrackingMetrics(config::MetricsConfig config);
   /// One sample: e = reference - q per axis (the paper's phi - q1, theta - q2), both unwrapped.
   void add(double t, const Eigen::Vector2d& reference, const Eigen::Vector2d& q, const Eigen::Vector2d& u);
   std::array<AxisMetrics, 2> result() const;
   OnSkyMetrics on_sky() const;
-  const MetricsConfig& config() const { return config_; }
+  const config::MetricsConfig& config() const { return config_; }
 
  private:
   struct Axis {
@@ -78,7 +71,7 @@ class TrackingMetrics {
     bool last_violated = false;      ///< the last sample was outside the settling band
     bool out_at_off = false;         ///< the last sample inside the disturbance was out of band
   };
-  MetricsConfig config_;
+  config::MetricsConfig config_;
   std::array<Axis, 2> axes_{};
   double sky_sum_sq_ = 0, sky_max_ = 0;
   long sky_n_ = 0;

@@ -46,7 +46,7 @@ void bind_text(const Statement& st, int col, const std::string& v) {
 
 // ---- writing -------------------------------------------------------------------------------------
 
-RunRecorder::RunRecorder(const fs::path& file, const Scenario& scenario, const Json& scenario_json,
+RunRecorder::RunRecorder(const fs::path& file, const config::Scenario& scenario, const Json& scenario_json,
                          const astro::ReferenceTrajectory& reference, std::string target, std::string controller,
                          std::string mount_id)
     : file_(file), start_(scenario.start), mount_id_(std::move(mount_id)), target_(std::move(target)) {
@@ -263,10 +263,10 @@ Record::Record(const fs::path& db, RecordOptions options) : path_(db) {
   if (meta_.contains("scenario")) {
     const Json& j = meta_["scenario"];
     if (!j.is_object()) throw ConfigError(db.string() + ": _meta scenario is not a JSON object");
-    meta_scenario_ = Scenario::from_json(j, db.filename().string() + " _meta scenario");
+    meta_scenario_ = config::Scenario::from_json(j, db.filename().string() + " _meta scenario");
   }
   if (options.scenario) {
-    scenario_ = Scenario::from_json(*options.scenario, options.scenario_context);
+    scenario_ = config::Scenario::from_json(*options.scenario, options.scenario_context);
     scenario_source_ = options.scenario_context;
   } else if (meta_scenario_) {
     scenario_ = *meta_scenario_;

@@ -45,7 +45,7 @@ class RunRecorder final : public StepObserver {
   /// Creates `file` and writes _meta (source "lmt-sim", scenario, controller, complete = false)
   /// and the TrackReference samples. The file must not exist: a record is never appended to
   /// (ConfigError); a directory that does not exist is a TelemetryError naming it.
-  RunRecorder(const std::filesystem::path& file, const Scenario& scenario, const Json& scenario_json,
+  RunRecorder(const std::filesystem::path& file, const config::Scenario& scenario, const Json& scenario_json,
               const astro::ReferenceTrajectory& reference, std::string target, std::string controller,
               std::string mount_id = "lmt1");
   ~RunRecorder() override;
@@ -199,7 +199,7 @@ class Record {
   /// _meta as one object (values that are JSON text parsed).
   const Json& meta() const { return meta_; }
   /// The metrics' configuration: --scenario, else _meta's, else one made from the record.
-  const Scenario& scenario() const { return scenario_; }
+  const config::Scenario& scenario() const { return scenario_; }
   /// Where scenario() came from: "--scenario FILE", "_meta", or "none (defaults)".
   const std::string& scenario_source() const { return scenario_source_; }
   /// The daemons ran a scenario (_meta has one): the controller's scenario time arithmetic applies.
@@ -246,8 +246,8 @@ class Record {
   std::filesystem::path path_;
   std::unique_ptr<telemetry::Database> db_;
   Json meta_ = Json::object();
-  std::optional<Scenario> meta_scenario_;
-  Scenario scenario_;
+  std::optional<config::Scenario> meta_scenario_;
+  config::Scenario scenario_;
   std::string scenario_source_;
   std::string mount_id_;
   double h_ = 0.001;

@@ -115,56 +115,6 @@ MirrorMetrics MirrorLoop::result() const {
   return m;
 }
 
-supervisor::SupervisorConfig supervisor_config(const Environment& env, const Scenario* scenario) {
-  supervisor::SupervisorConfig c;
-  c.telescope = env.telescope;
-  c.controllers = scenario ? controllers_for(*scenario, env) : env.controllers;  // a scenario's gain design
-  c.pointing_model = env.site.pointing_model;  // slews given on the sky go through it
-  c.latitude_deg = env.site.latitude_deg;      // guide / jog: RA/Dec to az/alt
-  if (scenario) {
-    if (scenario->controller) c.controllers.initial = *scenario->controller;
-    c.step_s = scenario->step_s;
-    c.direct_track = scenario->direct_track();
-    c.limits = scenario->limits;
-    if (scenario->load_twist)
-      c.load_twist = load_twist_config(plant::MountPlant(env.telescope.params, scenario->plant, model::AxisState{}),
-                                       *scenario);
-  }
-  return c;
-}
-
-void arm_interlock(plant::Interlock& interlock, const Environment& env, bool limits, double step_s) {
-  if (!limits) return;
-  const motion::SoftLimits soft(env.telescope.limits);
-  interlock.set_end_stops(soft.end_stop_lo(), soft.end_stop_hi());
-  interlock.set_soft_limits(soft.lo(), soft.hi());
-  interlock.set_envelope(plant::Envelope::from_limits(env.telescope.limits, step_s));
-}
-
-plant::OperatorAction drive_action(const std::string& name, const std::string& args, const Environment& env,
-                                   std::string& why) {
-  why.clear();
-  const plant::OperatorAction a = plant::operator_action(name);
-  if (a == plant::OperatorAction::none) return a;
-  try {
-    if (args.size() > supervisor::CommandDesk::kMaxArgsBytes)
-      throw ConfigError(fmt::format("{} arguments: {} bytes; allowed at most {}", name, args.size(),
-                                    supervisor::CommandDesk::kMaxArgsBytes));
-    const Json j = args.empty() ? Json::object() : parse_json_text(args, name + " arguments");
-    if (!j.is_object()) throw ConfigError(name + " arguments: expected a JSON object");
-    if (name == "slew") service::parse_slew(j, env.telescope.limits);
-    else if (name == "track") service::check_track(j, env.catalogue);
-    else service::parse_no_args(j, name);
-  } catch (const ConfigError& e) {
-    why = e.what();
-    return plant::OperatorAction::none;
-  }
-  return a;
-}
-
-std::string operator_label(const std::string& name, const std::string& id, const std::string& sender) {
-  return fmt::format("the operator's '{}' (command {} from {})", name, bounded(id, 64), bounded(sender, 64));
-}
 
 void ClosedLoop::Log::event(TimeNs, supervisor::Severity severity, const std::string& code, const std::string& text) {
   events.push_back({t_s, "lmt-axis-controller", severity, code, text});
@@ -174,7 +124,7 @@ void ClosedLoop::Log::plant_event(const std::optional<plant::InterlockEvent>& e)
   if (e) events.push_back({t_s, "lmt-plant", static_cast<supervisor::Severity>(e->level), e->code, e->text});
 }
 
-ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const astro::ReferenceTrajectory& reference,
+ClosedLoop::ClosedLoop(const config::Scenario& scenario, const config::Environment& env, const astro::ReferenceTrajectory& reference,
                        std::string_view controller)
     : scenario_(scenario),
       env_(env),
@@ -188,18 +138,18 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
       controller_model_(env.telescope.params),
       supervisor_(
           [&] {
-            supervisor::SupervisorConfig c = supervisor_config(env, &scenario);
+            supervisor::SupervisorConfig c = config::supervisor_config(env, &scenario);
             c.controllers.initial = std::string(controller);
             return c;
           }(),
           controller_model_, desk_, log_),
-      plant_(env.telescope.params, scenario.plant, initial_state(scenario, reference)),
+      plant_(env.telescope.params, scenario.plant, config::initial_state(scenario, reference)),
       interlock_(false),
       metrics_(scenario.metrics),
       h_(scenario.step_s) {
   log_.track_acks = &track_acks_;
   if (scenario.mirror_focal_length_m) mirror_.emplace(env.mirror, *scenario.mirror_focal_length_m);
-  arm_interlock(interlock_, env, scenario.limits, scenario.step_s);
+  config::arm_interlock(interlock_, env, scenario.limits, scenario.step_s);
   interlock_.set_controller("lmt-axis-controller");
   if (!scenario.direct_track()) {
     tracking::PlaceModel places{env.site, scenario.ephemeris};
@@ -224,37 +174,8 @@ ClosedLoop::ClosedLoop(const Scenario& scenario, const Environment& env, const a
   }
 }
 
-Eigen::Vector2d static_flexure(const plant::MountPlant& plant, const Eigen::Vector2d& q) {
-  const Eigen::Vector2d& k = plant.structure_stiffness();
-  if (!k.any()) return Eigen::Vector2d::Zero();
-  return plant.model().gravity(q).cwiseQuotient(k);  // the tube's static sag under gravity
-}
 
-std::optional<control::LoadTwistConfig> load_twist_config(const plant::MountPlant& plant, const Scenario& scenario) {
-  if (!scenario.load_twist) return std::nullopt;
-  const plant::Structure& st = scenario.plant.structure;
-  control::LoadTwistConfig c;
-  c.stiffness_nm_per_rad = plant.structure_stiffness();
-  c.filter_hz = scenario.load_twist->filter_hz;
-  c.max_rad = scenario.load_twist->max_arcsec * std::numbers::pi / (180.0 * 3600.0);
-  for (int i = 0; i < 2; ++i) {
-    if (st.frequency_hz[i] <= 0) continue;
-    const double r = st.motor_inertia_fraction[i];
-    const double f_max = st.frequency_hz[i] * std::sqrt(0.25 * r * (1.0 - r));
-    if (c.filter_hz[i] > f_max)
-      throw ConfigError(fmt::format("{}: load_twist_compensation.filter_hz[{}] = {} Hz: allowed at most {:.3g} Hz with "
-                                    "the {} Hz mode (motor inertia fraction {}): (f_c / f_mode)^2 / (r (1 - r)) <= 0.25",
-                                    scenario.name, i, c.filter_hz[i], f_max, st.frequency_hz[i], r));
-  }
-  if (scenario.plant.friction.enabled()) {
-    auto p = std::make_shared<const plant::MountPlant>(plant);
-    c.friction = [p](const Eigen::Vector2d& qd) { return p->friction(qd); };
-  }
-  c.lugre = scenario.plant.lugre;
-  return c;
-}
-
-Eigen::Vector2d ClosedLoop::flexure(const Eigen::Vector2d& q) const { return static_flexure(plant_, q); }
+Eigen::Vector2d ClosedLoop::flexure(const Eigen::Vector2d& q) const { return config::static_flexure(plant_, q); }
 
 Eigen::Vector2d ClosedLoop::sky(const Eigen::Vector2d& q_encoder) const {
   if (!plant_.structure_stiffness().any()) return q_encoder;
@@ -273,7 +194,7 @@ void ClosedLoop::feed_timeline() {
     std::string why;
     const std::string args = c.args.dump();
     log_.plant_event(interlock_.operator_command(
-        drive_action(c.name, args, env_, why), operator_label(c.name, c.id, supervisor::CommandDesk::kTimeline)));
+        config::drive_action(c.name, args, env_, why), config::operator_label(c.name, c.id, supervisor::CommandDesk::kTimeline)));
     desk_.handle(c.id, supervisor::CommandDesk::kTimeline, c.name, args, supervisor::CommandDesk::kTimeline);
   }
 }
@@ -342,7 +263,7 @@ const Eigen::Vector2d& ClosedLoop::step() {
   return u_;
 }
 
-RunResult run_closed_loop(const Scenario& scenario, const Environment& env, const astro::ReferenceTrajectory& reference,
+RunResult run_closed_loop(const config::Scenario& scenario, const config::Environment& env, const astro::ReferenceTrajectory& reference,
                           std::string_view controller, const RunOptions& options) {
   ClosedLoop loop(scenario, env, reference, controller);
   std::unique_ptr<CsvWriter> csv;
@@ -388,7 +309,7 @@ RunResult run_closed_loop(const Scenario& scenario, const Environment& env, cons
   return res;
 }
 
-std::vector<RunResult> run_all(const Scenario& scenario, const Environment& env,
+std::vector<RunResult> run_all(const config::Scenario& scenario, const config::Environment& env,
                                const astro::ReferenceTrajectory& reference, const std::vector<std::string>& controllers,
                                const RunOptions& options, const std::filesystem::path& out_dir, unsigned threads) {
   std::vector<RunResult> results(controllers.size());
@@ -414,7 +335,7 @@ std::vector<RunResult> run_all(const Scenario& scenario, const Environment& env,
   return results;
 }
 
-Json summary_json(const Scenario& scenario, const std::vector<RunResult>& results) {
+Json summary_json(const config::Scenario& scenario, const std::vector<RunResult>& results) {
   Json j;
   j["scenario"] = scenario.name;
   j["start_utc"] = format_utc_iso8601(scenario.start, 3);
@@ -493,7 +414,7 @@ Json summary_json(const Scenario& scenario, const std::vector<RunResult>& result
 namespace {
 
 /// A timeline's run: each command's final acknowledgement per law, the Events, the final state.
-std::string format_timeline(const Scenario& scenario, const std::vector<RunResult>& results) {
+std::string format_timeline(const config::Scenario& scenario, const std::vector<RunResult>& results) {
   std::ostringstream o;
   o << fmt::format("{}: {} steps of {:.4g} s, {} operator commands\n", scenario.name, scenario.steps(), scenario.step_s,
                    scenario.commands.size());
@@ -518,7 +439,7 @@ std::string format_timeline(const Scenario& scenario, const std::vector<RunResul
 
 }  // namespace
 
-std::string format_table(const Scenario& scenario, const std::vector<RunResult>& results) {
+std::string format_table(const config::Scenario& scenario, const std::vector<RunResult>& results) {
   if (!scenario.direct_track()) return format_timeline(scenario, results);
   std::ostringstream o;
   char buf[256];

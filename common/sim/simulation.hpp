@@ -11,7 +11,9 @@
 
 #include "motion/limits.hpp"
 #include "plant/interlock.hpp"
-#include "sim/scenario.hpp"
+#include "config/assembly.hpp"
+#include "config/scenario.hpp"
+#include "sim/metrics.hpp"
 #include "supervisor/axis_supervisor.hpp"
 #include "tracking/track_manager.hpp"
 
@@ -112,20 +114,6 @@ struct RunResult {
   std::vector<EventRecord> events;
 };
 
-/// The pointing model's static-flexure term of a plant with a structural mode (TPOINT's tube
-/// flexure, Wallace 2002): g(q) / k, the tube's static sag under gravity, by which the motor side
-/// (the encoder) must stand off the sky position for the tube to point at it. Zero without a mode.
-/// lmt-sim's ClosedLoop and lmt-axis-controller add it to the track's samples alike.
-Eigen::Vector2d static_flexure(const plant::MountPlant& plant, const Eigen::Vector2d& q);
-
-/// The scenario's "load_twist_compensation" for this plant (control::LoadTwist): the mode's
-/// stiffness, the filter, the clamp, and the friction model the plant's friction ("friction" and
-/// LuGre's steady sliding, -(g(v) sign v + sigma2 v)) at the reference's velocity, as the
-/// pointing model would have it fitted. Empty when the scenario has none. The filter must keep
-/// the loop it closes small, (f_c / f_mode)^2 / (r (1 - r)) <= 0.25 (common/control/README.md):
-/// ConfigError naming the key otherwise. Used by supervisor_config, so lmt-sim's ClosedLoop and
-/// lmt-axis-controller run it alike.
-std::optional<control::LoadTwistConfig> load_twist_config(const plant::MountPlant& plant, const Scenario& scenario);
 
 /// One law, the plant and the reference wired together through the mount's supervisor, as the
 /// daemons are (docs/ARCHITECTURE.md §1): step() is one control period: measure -> supervisor (reference,
@@ -134,7 +122,7 @@ std::optional<control::LoadTwistConfig> load_twist_config(const plant::MountPlan
 /// its commands reach the supervisor at the step where their t_s falls.
 class ClosedLoop {
  public:
-  ClosedLoop(const Scenario& scenario, const Environment& env, const astro::ReferenceTrajectory& reference,
+  ClosedLoop(const config::Scenario& scenario, const config::Environment& env, const astro::ReferenceTrajectory& reference,
              std::string_view controller);
   ClosedLoop(const ClosedLoop&) = delete;
   ClosedLoop& operator=(const ClosedLoop&) = delete;
@@ -194,8 +182,8 @@ class ClosedLoop {
   double do_track(const std::string& id, const Json& args);
   void feed_track_samples();
 
-  const Scenario& scenario_;
-  const Environment& env_;
+  const config::Scenario& scenario_;
+  const config::Environment& env_;
   Log log_;
   Clock clock_{Clock::Source::sim};  ///< the run's sim time, for the desk (set before each timeline command)
   supervisor::CommandDesk desk_;
@@ -217,40 +205,24 @@ class ClosedLoop {
   long stall_steps_ = 0, stalled_steps_ = 0;  ///< stall(): steps left, steps without an answer
 };
 
-/// The drive's interlock as lmt-plant and lmt-sim arm it: with the scenario's "limits", the
-/// hard end-stops, the soft limits (where inward-only ends) and the envelope at `step_s`.
-void arm_interlock(plant::Interlock& interlock, const Environment& env, bool limits, double step_s);
-
-/// What an operator's command means to the plant's drive (plant::operator_action), once it
-/// passes the checks its owner makes of it (the command desk's bounds, service::parse_*): a
-/// command its owner would refuse stops and re-arms nothing. `why` says what was wrong (empty:
-/// valid, or none of the drive's business).
-plant::OperatorAction drive_action(const std::string& name, const std::string& args, const Environment& env,
-                                   std::string& why);
-/// How the plant's Events name an operator's command.
-std::string operator_label(const std::string& name, const std::string& id, const std::string& sender);
-
-/// The supervisor's configuration for a run: telescope.json, controllers.json and, when given,
-/// the scenario's law, step, limits and whether it drives the law straight onto its target.
-supervisor::SupervisorConfig supervisor_config(const Environment& env, const Scenario* scenario);
 
 /// Runs one law (its gains from env.controllers) through the whole scenario.
-RunResult run_closed_loop(const Scenario& scenario, const Environment& env, const astro::ReferenceTrajectory& reference,
+RunResult run_closed_loop(const config::Scenario& scenario, const config::Environment& env, const astro::ReferenceTrajectory& reference,
                           std::string_view controller, const RunOptions& options);
 
 /// Runs several laws, each on its own thread, at most `threads` at a time.
-std::vector<RunResult> run_all(const Scenario& scenario, const Environment& env,
+std::vector<RunResult> run_all(const config::Scenario& scenario, const config::Environment& env,
                                const astro::ReferenceTrajectory& reference, const std::vector<std::string>& controllers,
                                const RunOptions& options, const std::filesystem::path& out_dir, unsigned threads);
 
 /// summary.json of the schema (plus rms_error_arcsec and the literal from-settling RMS).
-Json summary_json(const Scenario& scenario, const std::vector<RunResult>& results);
+Json summary_json(const config::Scenario& scenario, const std::vector<RunResult>& results);
 
 /// The paper's Table 2 per law: [axis][0] RMS steady-state error (deg), [axis][1] settling time
 /// 1 % (s). For comparison columns only.
 const std::map<std::string, std::array<std::array<double, 2>, 2>>& paper_table2();
 
 /// A table like the paper's Table 2, for a terminal.
-std::string format_table(const Scenario& scenario, const std::vector<RunResult>& results);
+std::string format_table(const config::Scenario& scenario, const std::vector<RunResult>& results);
 
 }  // namespace lmt::sim

@@ -57,7 +57,7 @@ struct WindRecord {
   std::array<std::vector<double>, 2> x;
   Vec2 mean = Vec2::Zero();
 };
-WindRecord wind_record(const sim::Scenario& s, const sim::Environment& env, double from_s,
+WindRecord wind_record(const config::Scenario& s, const config::Environment& env, double from_s,
                                                double to_s) {
   if (!s.plant.wind.enabled()) throw ConfigError("plant.wind: the rejection analysis needs a scenario with wind");
   plant::MountPlant p(env.telescope.params, s.plant, model::AxisState{});
@@ -121,14 +121,14 @@ struct Design {
   double altitude_rad;
 };
 
-Design design(sim::Scenario s, const sim::Environment& env, std::optional<double> bandwidth_hz) {
+Design design(config::Scenario s, const config::Environment& env, std::optional<double> bandwidth_hz) {
   if (bandwidth_hz) s.bandwidth_hz = Eigen::Vector2d::Constant(*bandwidth_hz);
-  return {sim::controllers_for(s, env).gains, s.design_altitude_deg * kPi / 180.0};
+  return {config::controllers_for(s, env).gains, s.design_altitude_deg * kPi / 180.0};
 }
 
 }  // namespace
 
-control::AxisLoop axis_loop(const sim::Scenario& s, const sim::Environment& env, int i, double q2, int delay) {
+control::AxisLoop axis_loop(const config::Scenario& s, const config::Environment& env, int i, double q2, int delay) {
   const model::MountModel m(env.telescope.params);
   const plant::MountPlant p(env.telescope.params, s.plant, model::AxisState{});
   control::AxisLoop a;
@@ -145,7 +145,7 @@ control::AxisLoop axis_loop(const sim::Scenario& s, const sim::Environment& env,
   return a;
 }
 
-double predicted_wind_on_sky_arcsec(const sim::Scenario& s, const sim::Environment& env, const std::string& law,
+double predicted_wind_on_sky_arcsec(const config::Scenario& s, const config::Environment& env, const std::string& law,
                                     double from_s, double to_s) {
   const auto w = wind_record(s, env, from_s, to_s);
   const Design d = design(s, env, std::nullopt);
@@ -170,7 +170,7 @@ double predicted_wind_on_sky_arcsec(const sim::Scenario& s, const sim::Environme
   return std::sqrt(var) * kArcsec;
 }
 
-Rejection analyse_rejection(const sim::Scenario& s, const sim::Environment& env, const std::vector<std::string>& laws,
+Rejection analyse_rejection(const config::Scenario& s, const config::Environment& env, const std::vector<std::string>& laws,
                             double record_s) {
   Rejection r;
   r.scenario = s.name;
@@ -198,7 +198,7 @@ Rejection analyse_rejection(const sim::Scenario& s, const sim::Environment& env,
     r.twist_floor_on_sky_arcsec = std::sqrt(var) * kArcsec;
   }
   {
-    const auto ref = sim::make_reference(s, env);
+    const auto ref = config::make_reference(s, env);
     r.track_rate_rad_s = ref.at(s.metrics.steady_from_s).qd;
   }
   const Vec2 drop = s.plant.lugre.enabled() ? Vec2(s.plant.lugre.static_nm - s.plant.lugre.coulomb_nm) : Vec2::Zero();

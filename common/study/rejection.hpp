@@ -69,17 +69,17 @@ struct Rejection {
 };
 
 /// Axis i's linearised loop on the scenario's plant at altitude q2 with `delay` steps of latency.
-control::AxisLoop axis_loop(const sim::Scenario& s, const sim::Environment& env, int i, double q2, int delay);
+control::AxisLoop axis_loop(const config::Scenario& s, const config::Environment& env, int i, double q2, int delay);
 
 /// The analysis of the scenario (its plant, gain design and latency), the laws given.
 /// `record_s` of wind (longer: finer low frequencies). ConfigError if the scenario has no wind.
-Rejection analyse_rejection(const sim::Scenario& scenario, const sim::Environment& env,
+Rejection analyse_rejection(const config::Scenario& scenario, const config::Environment& env,
                             const std::vector<std::string>& laws, double record_s = 655.36);
 
 /// The predicted on-sky RMS of the wind's error of the loop at the scenario's design, for one
 /// law, over the wind record [from_s, to_s) (the window a simulation's metrics cover); with the
 /// scenario's load-twist compensation in the loop when it has one (control::LoadTwistLinear).
-double predicted_wind_on_sky_arcsec(const sim::Scenario& scenario, const sim::Environment& env,
+double predicted_wind_on_sky_arcsec(const config::Scenario& scenario, const config::Environment& env,
                                     const std::string& law, double from_s, double to_s);
 
 Json to_json(const Rejection& r);

@@ -92,8 +92,8 @@ class Collector final : public sim::StepObserver {
   }
 
  private:
-  static sim::MetricsConfig transient_config(double steady_from_s) {
-    sim::MetricsConfig c;
+  static config::MetricsConfig transient_config(double steady_from_s) {
+    config::MetricsConfig c;
     c.steady_from_s = steady_from_s;
     return c;
   }
@@ -174,7 +174,7 @@ std::uint64_t run_seed(std::uint64_t study_seed, const std::string& condition, i
   return mix(mix(study_seed) ^ fnv1a(condition) ^ mix(static_cast<std::uint64_t>(index) + 1));
 }
 
-RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Environment& env, const Condition& c,
+RunSetup make_run(const Study& study, const Json& scenario_json, const config::Environment& env, const Condition& c,
                   int index) {
   RunSetup run;
   run.seed = run_seed(study.seed, c.name, index);
@@ -188,7 +188,7 @@ RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Envi
   j["plant"] = plant;
   const std::string context = study.name + ": condition '" + c.name + "'";
   if (c.limits) j["limits"] = *c.limits;
-  run.scenario = sim::Scenario::from_json(j, context);
+  run.scenario = config::Scenario::from_json(j, context);
   run.env = env;
   if (c.u_max_nm) run.env.telescope.limits.u_max = *c.u_max_nm;
   if (c.mismatch > 0) {
@@ -206,7 +206,7 @@ RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Envi
   }
   // Gains: controllers.json < the scenario's gain_design < the condition's bandwidth < its gains.
   try {
-    run.env.controllers = sim::controllers_for(run.scenario, run.env);
+    run.env.controllers = config::controllers_for(run.scenario, run.env);
   } catch (const ConfigError& e) {
     throw ConfigError(context + ": " + e.what());
   }
@@ -234,7 +234,7 @@ RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Envi
 
 RunMetrics run_one(const RunSetup& setup, const astro::ReferenceTrajectory& reference, const std::string& law,
                    double steady_from_s) {
-  Collector collector(steady_from_s, sim::initial_state(setup.scenario, reference).q);  // where the run starts
+  Collector collector(steady_from_s, config::initial_state(setup.scenario, reference).q);  // where the run starts
   sim::RunOptions o;
   o.observer = &collector;
   const sim::RunResult r = sim::run_closed_loop(setup.scenario, setup.env, reference, law, o);
@@ -260,7 +260,7 @@ RunMetrics run_one(const RunSetup& setup, const astro::ReferenceTrajectory& refe
   return m;
 }
 
-StudyResult run_study(const Study& study, const sim::Environment& env, unsigned threads,
+StudyResult run_study(const Study& study, const config::Environment& env, unsigned threads,
                       const std::function<void(int, int, const std::string&)>& progress) {
   const Json scenario_json = load_json_file(study.scenario);
   // Every run built (and validated) before any runs.
@@ -277,8 +277,8 @@ StudyResult run_study(const Study& study, const sim::Environment& env, unsigned 
       for (std::size_t l = 0; l < study.laws.size(); ++l) jobs.push_back({l, c, i, s, {}});
     }
   // One reference for all: the target's track does not depend on the plant.
-  sim::Scenario base = jobs.front().setup.scenario;
-  const astro::ReferenceTrajectory reference = sim::make_reference(base, env);
+  config::Scenario base = jobs.front().setup.scenario;
+  const astro::ReferenceTrajectory reference = config::make_reference(base, env);
   if (study.start_on_track) {
     const auto r0 = reference.at(0.0);
     for (auto& j : jobs) j.setup.scenario.x0 = {r0.q, r0.qd};

@@ -49,8 +49,8 @@ struct Study {
 
 /// What one run (law, condition, seed) is: the scenario and the environment it runs with.
 struct RunSetup {
-  sim::Scenario scenario;
-  sim::Environment env;
+  config::Scenario scenario;
+  config::Environment env;
   std::uint64_t seed = 0;
   /// The factors the controllers' model parameters were scaled by (all 1 without mismatch).
   plant::ParamsScale controller_scale;
@@ -63,7 +63,7 @@ std::uint64_t run_seed(std::uint64_t study_seed, const std::string& condition, i
 /// Builds a run: the base scenario JSON with the condition's plant merged in and the run's seed
 /// in the encoder and the wind; the mismatch applied to the controllers' model (the plant stays
 /// the nominal mount); the torque limit and gains. ConfigError names the condition's field.
-RunSetup make_run(const Study& study, const Json& scenario_json, const sim::Environment& env, const Condition& c,
+RunSetup make_run(const Study& study, const Json& scenario_json, const config::Environment& env, const Condition& c,
                   int index);
 
 /// Per axis, over the steady part: |reference - q| (true state) in arcsec and the commanded torque;
@@ -106,7 +106,7 @@ struct StudyResult {
 };
 
 /// Runs every law x condition x seed on `threads` threads; `progress(done, total, line)` after each run.
-StudyResult run_study(const Study& study, const sim::Environment& env, unsigned threads,
+StudyResult run_study(const Study& study, const config::Environment& env, unsigned threads,
                       const std::function<void(int, int, const std::string&)>& progress = {});
 
 /// study.json: {"laws", "conditions": [{"name", "why", ...}], "results": {LAW: {COND: {...}}}, "speed"}.

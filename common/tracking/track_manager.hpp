@@ -61,7 +61,7 @@ struct Place {
   astro::PlaceFunction f;
 };
 
-/// The same place function sim::make_reference builds (common/sim/scenario.cpp).
+/// The same place function config::make_reference builds (common/config/scenario.cpp).
 Place make_place(const astro::Star& star, const PlaceModel& m);
 
 /// Where the target first goes below `min_alt_rad` within (0, duration_s], checked every 10 s and

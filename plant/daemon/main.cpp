@@ -58,8 +58,8 @@
 #include "service/loop_stats.hpp"
 #include "service/notify.hpp"
 #include "service/one_voice.hpp"
-#include "sim/scenario.hpp"
-#include "sim/simulation.hpp"
+#include "config/scenario.hpp"
+#include "config/assembly.hpp"
 #include "util/clock.hpp"
 #include "util/log.hpp"
 
@@ -82,7 +82,7 @@ class PlantDaemon {
               service::ShutdownSignal& shutdown)
       : opts_(o),
         shutdown_(shutdown),
-        env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
+        env_(config::Environment::load(o.config_dir, default_deploy_dir())),
         state_file_(std::move(state_file)),
         scenario_(load_scenario(o, start, state_file_, env_)),
         plant_(env_.telescope.params, scenario_.plant, scenario_.x0),
@@ -137,7 +137,7 @@ class PlantDaemon {
     shutdown_.on_signal([this] { guard_.trigger(); }, this);
     steps_limit_ = o.duration_s ? std::lround(*o.duration_s / scenario_.step_s)
                                 : (o.scenario ? scenario_.steps() : -1);
-    sim::arm_interlock(interlock_, env_, scenario_.limits, scenario_.step_s);
+    config::arm_interlock(interlock_, env_, scenario_.limits, scenario_.step_s);
     interlock_.set_time(plant_.t());
     stats_file_ = std::move(stats_file);
     explicit_start_ = start.has_value() || o.scenario.has_value();
@@ -181,18 +181,18 @@ class PlantDaemon {
   }
 
  private:
-  static sim::Scenario load_scenario(const service::DaemonOptions& o, std::optional<TimeNs> start,
-                                     const std::optional<std::filesystem::path>& state_file, const sim::Environment& env) {
+  static config::Scenario load_scenario(const service::DaemonOptions& o, std::optional<TimeNs> start,
+                                     const std::optional<std::filesystem::path>& state_file, const config::Environment& env) {
     if (o.scenario) {
       if (start) throw ConfigError("--start: not with --scenario (the scenario gives the start)");
       if (state_file) throw ConfigError("--state-file: not with --scenario (the scenario gives the initial state)");
-      sim::Scenario s = sim::Scenario::load(*o.scenario);
-      s.x0 = sim::initial_state(s, env);  // "start_on_track": on the track at t = 0, as lmt-sim starts it
+      config::Scenario s = config::Scenario::load(*o.scenario);
+      s.x0 = config::initial_state(s, env);  // "start_on_track": on the track at t = 0, as lmt-sim starts it
       return s;
     }
     // No scenario: start now (or at --start), the ideal plant, at rest at q = (0, 0) or where the
     // state file says the axes were (the mount does not move while its daemon is down).
-    sim::Scenario s;
+    config::Scenario s;
     s.name = "operator";
     s.start = start ? *start : Clock::wall_now() / 1'000'000 * 1'000'000;
     s.duration_s = 0;
@@ -343,7 +343,7 @@ class PlantDaemon {
     operator_reader_.take_each_with_info([&](const lmt_OperatorCommand& c, const dds_sample_info_t& info) {
       if (opts_.mount_id != c.mount_id) return;
       std::string why;
-      const auto action = sim::drive_action(c.name, c.args, env_, why);
+      const auto action = config::drive_action(c.name, c.args, env_, why);
       if (!why.empty()) {
         spdlog::warn("OperatorCommand '{}' ({}): not for the drive: {}", bounded(c.name, 64),
                      bounded(c.command_id, 64), why);
@@ -352,7 +352,7 @@ class PlantDaemon {
       if (action == plant::OperatorAction::none) return;
       const bool was_braked = interlock_.braked();
       report(interlock_.operator_command(
-          action, sim::operator_label(c.name, c.command_id,
+          action, config::operator_label(c.name, c.command_id,
                                       dds::writer_guid(operator_reader_.handle(), info.publication_handle) +
                                           ", operator " +
                                           supervisor::CommandDesk::operator_label(c.operator_name))));
@@ -369,8 +369,8 @@ class PlantDaemon {
     while (next_command_ < cmds.size() && cmds[next_command_].t_s <= static_cast<double>(k) * scenario_.step_s) {
       const auto& c = cmds[next_command_++];
       std::string why;
-      report(interlock_.operator_command(sim::drive_action(c.name, c.args.dump(), env_, why),
-                                         sim::operator_label(c.name, c.id, supervisor::CommandDesk::kTimeline)));
+      report(interlock_.operator_command(config::drive_action(c.name, c.args.dump(), env_, why),
+                                         config::operator_label(c.name, c.id, supervisor::CommandDesk::kTimeline)));
     }
   }
 
@@ -699,9 +699,9 @@ class PlantDaemon {
 
   service::DaemonOptions opts_;
   service::ShutdownSignal& shutdown_;
-  sim::Environment env_;
+  config::Environment env_;
   std::optional<std::filesystem::path> state_file_;
-  sim::Scenario scenario_;
+  config::Scenario scenario_;
   plant::MountPlant plant_;
   Eigen::Vector2d u_max_;
   motion::SoftLimits limits_;  ///< where the hard end-stops are

@@ -32,7 +32,7 @@
 #include "service/loop_guard.hpp"
 #include "service/notify.hpp"
 #include "service/one_voice.hpp"
-#include "sim/simulation.hpp"
+#include "config/assembly.hpp"
 #include "supervisor/alarms.hpp"
 #include "supervisor/axis_supervisor.hpp"
 #include "supervisor/state_continuity.hpp"
@@ -43,7 +43,7 @@ namespace sv = lmt::supervisor;
 namespace {
 
 /// The encoders' figures the state continuity allows for (a scenario's plant; ideal otherwise).
-sv::StateContinuity::Noise encoder_noise(const std::optional<sim::Scenario>& s) {
+sv::StateContinuity::Noise encoder_noise(const std::optional<config::Scenario>& s) {
   sv::StateContinuity::Noise n;
   if (!s) return n;
   const auto& e = s->plant.encoder;
@@ -69,8 +69,8 @@ class AxisControllerDaemon : public sv::Outputs {
   AxisControllerDaemon(const service::DaemonOptions& o, service::ShutdownSignal& shutdown)
       : opts_(o),
         shutdown_(shutdown),
-        env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
-        scenario_(o.scenario ? std::optional<sim::Scenario>(sim::Scenario::load(*o.scenario)) : std::nullopt),
+        env_(config::Environment::load(o.config_dir, default_deploy_dir())),
+        scenario_(o.scenario ? std::optional<config::Scenario>(config::Scenario::load(*o.scenario)) : std::nullopt),
         model_(env_.telescope.params),
         lockstep_(o.mode == "lockstep"),
         bus_(o.domain, o.mode == "realtime"),
@@ -107,7 +107,7 @@ class AxisControllerDaemon : public sv::Outputs {
         event_reader_(bus_.participant, bus_.event(), dds::qos::events()),
         alarm_writer_(optional_alarm_writer(bus_)),
         alarms_(o.mount_id),
-        supervisor_(sim::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),
+        supervisor_(config::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),
         continuity_(model_, env_.telescope.limits, scenario_ ? scenario_->step_s : sv::SupervisorConfig{}.step_s,
                     encoder_noise(scenario_), !scenario_ || scenario_->limits),
         guard_(bus_.participant),
@@ -237,7 +237,7 @@ class AxisControllerDaemon : public sv::Outputs {
       t.seq = r.seq;
       t.t_ns = r.t_ns;
       t.q = {r.q[0], r.q[1]};
-      if (flexure_plant_) t.q += sim::static_flexure(*flexure_plant_, t.q);  // as lmt-sim's ClosedLoop
+      if (flexure_plant_) t.q += config::static_flexure(*flexure_plant_, t.q);  // as lmt-sim's ClosedLoop
       t.qd = {r.qd[0], r.qd[1]};
       t.qdd = {r.qdd[0], r.qdd[1]};
       t.target = r.target;
@@ -427,8 +427,8 @@ class AxisControllerDaemon : public sv::Outputs {
   service::DaemonOptions opts_;
   service::ShutdownSignal& shutdown_;
   service::Notifier::Part notify_{"lmt-axis-controller"};  ///< systemd: READY=1, WATCHDOG=1 from the loop
-  sim::Environment env_;
-  std::optional<sim::Scenario> scenario_;
+  config::Environment env_;
+  std::optional<config::Scenario> scenario_;
   /// A scenario's plant with a structural mode: the pointing model's static-flexure term from it.
   std::optional<plant::MountPlant> flexure_plant_ =
       scenario_ && scenario_->plant.structure.enabled()

@@ -28,7 +28,7 @@
 #include "service/notify.hpp"
 #include "service/operator_args.hpp"
 #include "service/sim_clock_voice.hpp"
-#include "sim/scenario.hpp"
+#include "config/scenario.hpp"
 #include "supervisor/track_acks.hpp"
 #include "tracking/track_manager.hpp"
 #include "astro/sky.hpp"
@@ -55,25 +55,25 @@ enum Token : dds_attach_t { kSimClockToken = 1, kCommandToken = 2, kShutdownToke
 
 /// What the configuration decides, loaded and validated before any DDS entity exists.
 struct Setup {
-  sim::Environment env;
+  config::Environment env;
   tracking::PlaceModel places;
-  std::optional<sim::Scenario> scenario;
+  std::optional<config::Scenario> scenario;
   astro::Star scenario_star;
   double scenario_duration_s = 0;
 };
 
 Setup load_setup(const service::DaemonOptions& o, const std::optional<std::filesystem::path>& eop) {
   Setup s;
-  s.env = sim::Environment::load(o.config_dir, default_deploy_dir());
+  s.env = config::Environment::load(o.config_dir, default_deploy_dir());
   if (eop) s.env.site.load_eop(*eop, "--eop");
   s.places.site = s.env.site;
   if (!o.scenario) return s;
-  s.scenario = sim::Scenario::load(*o.scenario);
-  // As sim::make_reference: the scenario's model, its refraction overriding site.json.
+  s.scenario = config::Scenario::load(*o.scenario);
+  // As config::make_reference: the scenario's model, its refraction overriding site.json.
   s.places.model = s.scenario->ephemeris;
   if (s.scenario->refraction) s.places.site.refraction = *s.scenario->refraction;
   if (!s.scenario->direct_track()) return s;  // the timeline's tracks are commanded
-  s.scenario_star = sim::resolve_target(s.scenario->target, s.env.catalogue);
+  s.scenario_star = config::resolve_target(s.scenario->target, s.env.catalogue);
   s.scenario_duration_s = o.duration_s.value_or(s.scenario->duration_s);
   tracking::check_visible(s.scenario_star, s.places, s.env.telescope.limits.min_altitude_deg, s.scenario->start,
                           s.scenario_duration_s, kScenarioDurationRange, o.scenario->filename().string(),
@@ -347,9 +347,9 @@ class EphemerisDaemon {
   /// where its t_s falls (the first k with k h >= t_s), as lmt-sim gives it to the same manager.
   void feed_timeline() {
     if (!setup_.scenario || !clock_.started()) return;
-    const sim::Scenario& sc = *setup_.scenario;
+    const config::Scenario& sc = *setup_.scenario;
     while (next_command_ < sc.commands.size()) {
-      const sim::TimelineCommand& c = sc.commands[next_command_];
+      const config::TimelineCommand& c = sc.commands[next_command_];
       auto k = static_cast<long>(std::ceil(c.t_s / sc.step_s));
       while (k > 0 && static_cast<double>(k - 1) * sc.step_s >= c.t_s) --k;
       while (static_cast<double>(k) * sc.step_s < c.t_s) ++k;

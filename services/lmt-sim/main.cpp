@@ -50,8 +50,8 @@ lmt::Json eop_summary(const lmt::astro::Site& site, lmt::TimeNs from, lmt::TimeN
 int main(int argc, char** argv) {
   using namespace lmt;
   CommandLine cli = command_line();
-  sim::Scenario scenario;
-  sim::Environment env;
+  config::Scenario scenario;
+  config::Environment env;
   std::vector<std::string> laws;
   std::filesystem::path out;
   long csv_every = 100;
@@ -69,7 +69,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     const auto deploy_dir = default_deploy_dir();
-    env = sim::Environment::load(cli.str("config-dir", (deploy_dir / "config").string()), deploy_dir);
+    env = config::Environment::load(cli.str("config-dir", (deploy_dir / "config").string()), deploy_dir);
     if (const auto f = cli.str("eop")) env.site.load_eop(*f, "--eop");
     const auto scenario_file = cli.str("scenario");
     if (!scenario_file) throw ConfigError("--scenario FILE is required");
@@ -79,7 +79,7 @@ int main(int argc, char** argv) {
     csv_every = cli.integer("csv-every", 0, 1'000'000'000, 100);
     threads = static_cast<unsigned>(cli.integer("threads", 1, 256, std::max(1u, std::thread::hardware_concurrency())));
     setup_logging("lmt-sim", cli.str("log-level", "info"));
-    scenario = sim::Scenario::load(*scenario_file);
+    scenario = config::Scenario::load(*scenario_file);
     scenario_json = load_json_file(*scenario_file);
     const std::string which = !controller.empty() ? controller : scenario.controller.value_or("all");
     laws = which == "all" ? control::controller_names() : std::vector<std::string>{which};
@@ -109,7 +109,7 @@ int main(int argc, char** argv) {
     spdlog::info("axis angles: {}", env.site.describe_pointing_model());
     // Without a timeline the scenario's own track; with one, the timeline's tracks are made as
     // lmt-ephemeris makes them, when they are commanded.
-    const auto reference = scenario.direct_track() ? sim::make_reference(scenario, env)
+    const auto reference = scenario.direct_track() ? config::make_reference(scenario, env)
                                                    : astro::ReferenceTrajectory::empty(supervisor::Track::kPeriod_s);
     if (scenario.direct_track())
       spdlog::info("reference: {} samples at {} Hz", reference.samples().size(), 1.0 / reference.period_s());
@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
       try {
         recorder =
             std::make_unique<sim::RunRecorder>(*db, scenario, scenario_json, reference,
-                                               sim::resolve_target(scenario.target, env.catalogue).name, laws.front());
+                                               config::resolve_target(scenario.target, env.catalogue).name, laws.front());
       } catch (const ConfigError& e) {
         throw ConfigError(std::string("--db: ") + e.what());
       } catch (const telemetry::TelemetryError& e) {

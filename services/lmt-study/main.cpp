@@ -22,7 +22,7 @@ int main(int argc, char** argv) {
                    {"config-dir", "DIR", "telescope.json, controllers.json, site.json, mirror.json (default deploy/config)"},
                    {"log-level", "LEVEL", "trace, debug, info, warn, error, critical, off (default info)"}});
   study::Study s;
-  sim::Environment env;
+  config::Environment env;
   std::filesystem::path out;
   unsigned threads = 1;
   try {
@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
     const double duration = cli.number("duration", Range{0.0, 172800.0, true, false}, 0.0);
     setup_logging("lmt-study", cli.str("log-level", "info"));
     const auto deploy = default_deploy_dir();
-    env = sim::Environment::load(cli.str("config-dir", (deploy / "config").string()), deploy);
+    env = config::Environment::load(cli.str("config-dir", (deploy / "config").string()), deploy);
     s = study::Study::load(*file);
     for (auto& c : s.conditions) c.seeds = static_cast<int>(std::min<long>(c.seeds, max_seeds));
     const double bandwidth = cli.number("bandwidth", Range{0.0, 100.0, false, false}, 0.0);

@@ -26,8 +26,8 @@ int main(int argc, char** argv) {
     const double record = cli.number("record", Range{10.0, 10000.0, true, true}, 655.36);
     setup_logging("lmt-rejection", cli.str("log-level", "info"));
     const auto deploy = default_deploy_dir();
-    const auto env = sim::Environment::load(cli.str("config-dir", (deploy / "config").string()), deploy);
-    const auto s = sim::Scenario::load(*file);
+    const auto env = config::Environment::load(cli.str("config-dir", (deploy / "config").string()), deploy);
+    const auto s = config::Scenario::load(*file);
     const std::filesystem::path out = cli.str("out", (std::filesystem::path("out") / ("rejection-" + s.name)).string());
     const auto r = study::analyse_rejection(s, env, control::controller_names(), record);
     study::write_rejection(r, out);

@@ -29,7 +29,7 @@
 #include "service/events.hpp"
 #include "service/loop_guard.hpp"
 #include "service/notify.hpp"
-#include "sim/scenario.hpp"
+#include "config/scenario.hpp"
 
 using namespace lmt;
 
@@ -53,7 +53,7 @@ class MirrorControllerDaemon {
       : opts_(o),
         shutdown_(shutdown),
         state_file_(std::move(state_file)),
-        env_(sim::Environment::load(o.config_dir, default_deploy_dir())),
+        env_(config::Environment::load(o.config_dir, default_deploy_dir())),
         supervisor_(env_.mirror.params, env_.mirror.control, ready_hold_s),
         lockstep_(o.mode == "lockstep"),
         bus_(o.domain, o.mode == "realtime"),
@@ -198,7 +198,7 @@ class MirrorControllerDaemon {
   service::ShutdownSignal& shutdown_;
   service::Notifier::Part notify_{"lmt-mirror-controller"};  ///< systemd: READY=1, WATCHDOG=1 from the loop
   std::optional<std::filesystem::path> state_file_;
-  sim::Environment env_;
+  config::Environment env_;
   mirror::MirrorSupervisor supervisor_;
   bool lockstep_;
   bus::Bus bus_;

@@ -267,7 +267,7 @@ void write_report(const sim::Record& r, const fs::path& db, const fs::path& out,
   const double t_lo = std::max(r.track_time(first_ns), track.reference.samples().front().t_s);
   const double t_hi = std::min(r.track_time(last_ns), track.reference.samples().back().t_s);
   const double h = r.step_s();
-  const sim::Scenario& sc = r.scenario();
+  const config::Scenario& sc = r.scenario();
   Markers markers;
   for (const auto& sw : r.switches()) markers.switches.push_back({r.track_time(sw.t_ns), sw.to});
   for (const auto& e : r.events())
@@ -689,7 +689,7 @@ int main(int argc, char** argv) {
     if (const auto s = cli.str("scenario")) {
       options.scenario = load_json_file(*s);
       options.scenario_context = "--scenario " + *s;
-      sim::Scenario::from_json(*options.scenario, options.scenario_context);  // its errors name the flag
+      config::Scenario::from_json(*options.scenario, options.scenario_context);  // its errors name the flag
     }
     if (const auto m = cli.str("mount-id")) options.mount_id = *m;
     if (const auto t = cli.str("track")) {

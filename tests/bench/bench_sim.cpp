@@ -16,17 +16,17 @@ using namespace lmt;
 namespace {
 
 struct Fixture {
-  sim::Environment env;
-  sim::Scenario scenario;
+  config::Environment env;
+  config::Scenario scenario;
   astro::ReferenceTrajectory reference;
   static Fixture& get() {
     static Fixture f = [] {
       Fixture x;
       const auto deploy = default_deploy_dir();
-      x.env = sim::Environment::load(deploy / "config", deploy);
-      x.scenario = sim::Scenario::load(deploy / "scenarios" / "regulus-2023-03-01.json");
+      x.env = config::Environment::load(deploy / "config", deploy);
+      x.scenario = config::Scenario::load(deploy / "scenarios" / "regulus-2023-03-01.json");
       x.scenario.duration_s = 600;  // the loop wraps around this window
-      x.reference = sim::make_reference(x.scenario, x.env);
+      x.reference = config::make_reference(x.scenario, x.env);
       return x;
     }();
     return f;

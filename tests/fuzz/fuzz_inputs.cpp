@@ -37,7 +37,7 @@
 #include "mirror/spin_control.hpp"
 #include "model/params.hpp"
 #include "service/operator_args.hpp"
-#include "sim/scenario.hpp"
+#include "config/scenario.hpp"
 #include "supervisor/command_desk.hpp"
 #include "tracking/plausible.hpp"
 #include "util/cli.hpp"
@@ -461,7 +461,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     switch (target) {
       case 0: (void)model::TelescopeConfig::from_json(j, "telescope.json"); break;
       case 1: (void)control::ControllersConfig::from_json(j, "controllers.json"); break;
-      case 2: (void)sim::Scenario::from_json(j, "scenario"); break;
+      case 2: (void)config::Scenario::from_json(j, "scenario"); break;
       case 3: (void)mirror::MirrorConfig::from_json(j, "mirror.json"); break;
       case 4: (void)astro::Site::from_json(j, "site.json"); break;
       case 5: gains_command(j); break;

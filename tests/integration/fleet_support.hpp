@@ -64,8 +64,8 @@ inline Json lockstep_scenario(const fs::path& file, const std::string& law, doub
 
 /// lmt-sim's final state of that scenario (the batch run lockstep must reproduce).
 inline sim::RunResult batch_run(const Json& sc, const std::string& law) {
-  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
-  const auto ref = sim::make_reference(s, env());
+  const config::Scenario s = config::Scenario::from_json(sc, "scenario");
+  const auto ref = config::make_reference(s, env());
   return sim::run_closed_loop(s, env(), ref, law, {});
 }
 

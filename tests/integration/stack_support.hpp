@@ -15,15 +15,15 @@
 #include "astro/observer.hpp"
 #include "harness.hpp"
 #include "bus/bus.hpp"
-#include "sim/scenario.hpp"
+#include "config/scenario.hpp"
 #include "util/clock.hpp"
 
 namespace lmt::testing {
 
 constexpr double kRad = std::numbers::pi / 180.0;
 
-inline const sim::Environment& env() {
-  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+inline const config::Environment& env() {
+  static const config::Environment e = config::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
   return e;
 }
 

@@ -140,7 +140,7 @@ TEST(Fleet, TwoRealtimeMountsTrackTwoStarsAndACommandEstopOrFaultOnOneLeavesTheO
   site["longitude_deg"] = site["longitude_deg"].get<double>() + 3.0;
   site["latitude_deg"] = site["latitude_deg"].get<double>() + 2.0;
   std::ofstream(cfg2 / "site.json") << site.dump(2);
-  const sim::Environment env2 = sim::Environment::load(cfg2, default_deploy_dir());
+  const config::Environment env2 = config::Environment::load(cfg2, default_deploy_dir());
 
   const auto up1 = stars_up_now(env().site), up2 = stars_up_now(env2.site);
   std::string star1, star2;

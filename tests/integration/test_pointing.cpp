@@ -36,8 +36,8 @@ TimeNs plant_start() { return parse_utc_iso8601(kStart); }
 TimeNs after_start(double s) { return plant_start() + seconds_to_ns(s); }
 double secs(TimeNs a, TimeNs b) { return static_cast<double>(a - b) * 1e-9; }
 
-const sim::Environment& env() {
-  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+const config::Environment& env() {
+  static const config::Environment e = config::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
   return e;
 }
 

@@ -204,10 +204,10 @@ TEST(Report, DisturbanceRecordReproducesTheDeviationAndRecoveryAndDrawsTheWindow
 namespace {
 // Runs `law` on the scenario through the library, recording it into db as lmt-sim --db does.
 sim::RunResult record_run(const fs::path& db, const Json& sc_json, const std::string& law, sim::RunOptions o) {
-  const sim::Scenario sc = sim::Scenario::from_json(sc_json, "recorded scenario");
+  const config::Scenario sc = config::Scenario::from_json(sc_json, "recorded scenario");
   const auto deploy = default_deploy_dir();
-  const sim::Environment env = sim::Environment::load(deploy / "config", deploy);
-  const auto reference = sim::make_reference(sc, env);
+  const config::Environment env = config::Environment::load(deploy / "config", deploy);
+  const auto reference = config::make_reference(sc, env);
   sim::RunRecorder rec(db, sc, sc_json, reference, "Regulus", law);
   o.observer = &rec;
   const sim::RunResult direct = sim::run_closed_loop(sc, env, reference, law, o);

@@ -546,8 +546,8 @@ void secured_lockstep(int domain, bool colocated) {
     EXPECT_NE(st.log("lmt-axis-controller").find("DDS Security: identity 'drive'"), std::string::npos)
         << st.log("lmt-axis-controller");
   }
-  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
-  const auto ref = sim::make_reference(s, env());
+  const config::Scenario s = config::Scenario::from_json(sc, "scenario");
+  const auto ref = config::make_reference(s, env());
   const sim::RunResult batch = sim::run_closed_loop(s, env(), ref, "nbc-stsm", {});
   const auto d = obs.last();
   const double dq = (d.q - batch.final_state.q).cwiseAbs().maxCoeff();

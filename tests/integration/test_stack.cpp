@@ -49,8 +49,8 @@ sim::RunResult lockstep_and_batch(Stack& st, Observer& obs, const char* scenario
   const auto steps = static_cast<std::uint64_t>(std::llround(seconds * 1000));
   EXPECT_TRUE(obs.wait([&](const Observer::Last& l) { return l.seq >= steps; }, 120))
       << "stack reached step " << obs.last().seq << "\n" << st.log("lmt-plant") << st.log("lmt-axis-controller");
-  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
-  return sim::run_closed_loop(s, env(), sim::make_reference(s, env()), law, {});
+  const config::Scenario s = config::Scenario::from_json(sc, "scenario");
+  return sim::run_closed_loop(s, env(), config::make_reference(s, env()), law, {});
 }
 
 class Lockstep : public ::testing::TestWithParam<std::pair<const char*, int>> {};
@@ -63,7 +63,7 @@ TEST_P(Lockstep, ReproducesTheBatchRunToOneNanoradian) {
   dds::Reader<lmt_SkyReadout> sky(bus.participant, bus.sky_readout(), dds::qos::sky_readout());
   const sim::RunResult batch = lockstep_and_batch(st, obs, "regulus-2023-03-01.json", law, 20.0);
   ASSERT_FALSE(::testing::Test::HasFailure());
-  const sim::Scenario s = sim::Scenario::load(st.dir() / "scenario.json");
+  const config::Scenario s = config::Scenario::load(st.dir() / "scenario.json");
   const auto d = obs.last();
   const double dq = (d.q - batch.final_state.q).cwiseAbs().maxCoeff();
   const double dqd = (d.qd - batch.final_state.qd).cwiseAbs().maxCoeff();
@@ -183,7 +183,7 @@ TEST(Lockstep, APacedRunKeepsToItsRateAndStillReproducesTheBatchRun) {
   sc["duration_s"] = kSeconds;
   const auto file = st.dir() / "scenario.json";
   std::ofstream(file) << sc.dump(2);
-  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
+  const config::Scenario s = config::Scenario::from_json(sc, "scenario");
   const auto steps = static_cast<std::uint64_t>(std::llround(kSeconds / s.step_s));
 
   Observer obs(kDomain);
@@ -196,7 +196,7 @@ TEST(Lockstep, APacedRunKeepsToItsRateAndStillReproducesTheBatchRun) {
       << "stack reached step " << obs.last().seq << "\n" << st.log("lmt-plant");
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double rate = static_cast<double>(steps - k0) / wall_s;
-  const sim::RunResult batch = sim::run_closed_loop(s, env(), sim::make_reference(s, env()), "idc", {});
+  const sim::RunResult batch = sim::run_closed_loop(s, env(), config::make_reference(s, env()), "idc", {});
   const double dq = (obs.last().q - batch.final_state.q).cwiseAbs().maxCoeff();
   std::printf("paced at %.0f steps/s: %.0f steps/s over %.2f s; |dq| against lmt-sim %.3e rad\n", kRate, rate, wall_s,
               dq);
@@ -764,7 +764,7 @@ TEST(Ephemeris, APointingModelInSiteJsonShiftsTheTrackReferenceByItsPrediction) 
       << obs.event_text();
 
   // The batch's sky (deploy/config has no model) and the library's forward map of it.
-  const auto sky = sim::make_reference(sim::Scenario::from_json(sc, "scenario.json"), env());
+  const auto sky = config::make_reference(config::Scenario::from_json(sc, "scenario.json"), env());
   const astro::PointingModel m = astro::PointingModel::from_json(model, "model.json");
   double worst = 0, shift = 0;
   for (const auto& [k, q] : got) {

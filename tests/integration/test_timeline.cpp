@@ -71,7 +71,7 @@ void night_timeline(int kDomain, bool colocated) {
   sc["duration_s"] = sc["duration_s"].get<double>() + kLeadS;
   const auto file = st.dir() / "scenario.json";
   std::ofstream(file) << sc.dump(2);
-  const sim::Scenario s = sim::Scenario::from_json(sc, "scenario");
+  const config::Scenario s = config::Scenario::from_json(sc, "scenario");
 
   AckCollector acks(kDomain);
   Observer obs(kDomain);

@@ -12,7 +12,7 @@
 #include "service/sim_clock_voice.hpp"
 #include "plant/interlock.hpp"
 #include "plant/plant.hpp"
-#include "sim/scenario.hpp"
+#include "config/scenario.hpp"
 #include "supervisor/state_continuity.hpp"
 #include "tracking/plausible.hpp"
 #include "util/log.hpp"
@@ -293,8 +293,8 @@ TEST(ClockContinuity, LockstepBelievesAnyPaceButNotATimeOffItsSteps) {
 // ---- the followed state's continuity -----------------------------------------------------------
 
 namespace {
-const sim::Environment& env() {
-  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+const config::Environment& env() {
+  static const config::Environment e = config::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
   return e;
 }
 supervisor::StateContinuity::Noise deployed_like_noise() {

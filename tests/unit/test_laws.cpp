@@ -20,6 +20,7 @@
 
 using namespace lmt;
 using namespace lmt::sim;
+using namespace lmt::config;
 
 namespace {
 

@@ -15,6 +15,7 @@
 
 using namespace lmt;
 using namespace lmt::sim;
+using namespace lmt::config;
 using supervisor::AckState;
 
 namespace {

@@ -31,15 +31,15 @@ namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-const sim::Environment& env() {
-  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+const config::Environment& env() {
+  static const config::Environment e = config::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
   return e;
 }
 
-sim::Scenario realistic() { return sim::Scenario::load(default_deploy_dir() / "scenarios" / "regulus-realistic.json"); }
+config::Scenario realistic() { return config::Scenario::load(default_deploy_dir() / "scenarios" / "regulus-realistic.json"); }
 
 /// Axis i's loop on the scenario's plant at altitude q2 with `delay` steps of latency.
-AxisLoop axis_loop(const sim::Scenario& s, int i, double q2, int delay) { return study::axis_loop(s, env(), i, q2, delay); }
+AxisLoop axis_loop(const config::Scenario& s, int i, double q2, int delay) { return study::axis_loop(s, env(), i, q2, delay); }
 
 double m_D22() { return model::MountModel(env().telescope.params).D(Vec2(0, 1))(1, 1); }
 
@@ -66,8 +66,8 @@ struct LawMargins {
 const std::vector<LawMargins>& realistic_margins() {
   static const std::vector<LawMargins> out = [] {
     std::vector<LawMargins> v;
-    const sim::Scenario s = realistic();
-    const ControllersConfig cfg = sim::controllers_for(s, env());
+    const config::Scenario s = realistic();
+    const ControllersConfig cfg = config::controllers_for(s, env());
     model::AxisState x0;
     x0.q = {1.0, 55 * kDeg};
     for (const std::string& law : controller_names())
@@ -129,12 +129,12 @@ namespace {
 const std::vector<std::string> kIntegralLaws{"tida-pbc-i", "idc-i", "nbc-stsm-d"};
 
 // The realistic scenario with some of its parts removed and `delay` steps of latency, `seconds` long.
-sim::Scenario variant(const std::vector<std::string>& drop, int delay, double seconds) {
+config::Scenario variant(const std::vector<std::string>& drop, int delay, double seconds) {
   Json j = load_json_file(default_deploy_dir() / "scenarios" / "regulus-realistic.json");
   for (const auto& d : drop) j["plant"].erase(d);
   j["plant"]["delay_steps"] = delay;
   j["duration_s"] = seconds;
-  return sim::Scenario::from_json(j, "variant");
+  return config::Scenario::from_json(j, "variant");
 }
 
 // The largest peak of the torque's amplitude spectrum above 5 Hz relative to its RMS over the
@@ -176,8 +176,8 @@ struct LawRun {
 };
 
 // Runs `law`, recording the altitude torque over the last 2.048 s.
-LawRun run(const sim::Scenario& s, const std::string& law) {
-  const auto ref = sim::make_reference(s, env());
+LawRun run(const config::Scenario& s, const std::string& law) {
+  const auto ref = config::make_reference(s, env());
   struct Rec : sim::StepObserver {
     std::vector<double> u;
     long from = 0;
@@ -263,7 +263,7 @@ TEST(IntegralLaws, TheIntegralDoesNotWindUpUnderSaturation) {
 TEST(IntegralLaws, AConstantLoadLeavesNoSteadyErrorWhereThePdLawsKeepDOverK) {
   // 0.1 N m on both axes from t = 0 on the realistic sensors without friction, wind or mode: the
   // integral laws' error after 20 s is below 0.01", the paper's PD laws keep d / K.
-  sim::Scenario s = variant({"wind", "lugre", "structure"}, 1, 30.0);
+  config::Scenario s = variant({"wind", "lugre", "structure"}, 1, 30.0);
   plant::Disturbance d;
   d.axis[0] = d.axis[1] = true;
   d.t_on_s = 0;
@@ -291,9 +291,9 @@ TEST(IntegralLaws, NoLimitCycleUpTo3msOfLatencyWhereThePapersNbcStsmCycles) {
   // at the optics and its altitude torque has no dominant line above 5 Hz; the paper's implicit
   // nbc-stsm has (its dead-beat step cycles under the delay).
   for (int delay : {1, 2, 3}) {
-    const sim::Scenario s = variant({"wind", "lugre"}, delay, 12.0);
+    const config::Scenario s = variant({"wind", "lugre"}, delay, 12.0);
     for (const auto& law : kIntegralLaws) {
-      sim::Scenario sl = s;
+      config::Scenario sl = s;
       sl.metrics.steady_from_s = 8.0;
       const LawRun r = run(sl, law);
       std::printf("%-11s delay %d ms: on-sky RMS %.3e\" max %.3e\", torque line %.1f Hz at %.2f of the band's RMS %.2e N m\n",
@@ -302,7 +302,7 @@ TEST(IntegralLaws, NoLimitCycleUpTo3msOfLatencyWhereThePapersNbcStsmCycles) {
       EXPECT_LE(r.result.on_sky.rms_arcsec, 0.1) << law << " delay " << delay;
       EXPECT_FALSE(r.spectrum.limit_cycle()) << law << " delay " << delay << ": a line at " << r.spectrum.peak_hz << " Hz";
     }
-    sim::Scenario sl = s;
+    config::Scenario sl = s;
     sl.metrics.steady_from_s = 8.0;
     const LawRun paper = run(sl, "nbc-stsm");
     std::printf("nbc-stsm    delay %d ms: on-sky RMS %.3e\", torque line %.1f Hz at %.2f of the band's RMS %.2e N m\n", delay,
@@ -317,7 +317,7 @@ TEST(IntegralLaws, EverythingButTheWindTracksAtATenthOfAnArcsecondWithoutALimitC
   // t >= 20 s: every integral law at <= 0.1" on the sky (issue 24 item 6's target) with no
   // torque line of a limit cycle. (With the wind no law can: docs/RESULTS.md, lmt-rejection.)
   for (int delay : {1, 3}) {
-    const sim::Scenario s = variant({"wind"}, delay, 40.0);
+    const config::Scenario s = variant({"wind"}, delay, 40.0);
     for (const auto& law : kIntegralLaws) {
       const LawRun r = run(s, law);
       std::printf("%-11s delay %d ms: on-sky RMS %.3e\" max %.3e\", torque line %.1f Hz at %.2f, %.2e N m\n", law.c_str(),
@@ -330,7 +330,7 @@ TEST(IntegralLaws, EverythingButTheWindTracksAtATenthOfAnArcsecondWithoutALimitC
 }
 
 TEST(OnSky, TheErrorOnTheSkyWeighsAzimuthByTheCosineOfTheAltitude) {
-  sim::MetricsConfig mc;
+  config::MetricsConfig mc;
   mc.steady_from_s = 1.0;
   sim::TrackingMetrics m(mc);
   const double alt = 60 * kDeg, ea = 2.0 / 3600 * kDeg, eb = 1.5 / 3600 * kDeg;
@@ -349,7 +349,7 @@ TEST(Transient, OvershootAndTheLargestErrorCoverTheWholeRunNotOnlyTheSteadyPart)
   // sin w_d t): its overshoot is
   // e0 exp(-pi zeta / sqrt(1 - zeta^2)) past the reference, at t = pi / w_d, long before the
   // steady part; a run started on the track (e0 = 0) reports none.
-  sim::MetricsConfig mc;
+  config::MetricsConfig mc;
   mc.steady_from_s = 20.0;
   sim::TrackingMetrics m(mc), on_track(mc);
   const double e0 = 10 * kDeg, zeta = 0.3, w = 2 * std::numbers::pi, wd = w * std::sqrt(1 - zeta * zeta);
@@ -373,7 +373,7 @@ TEST(RealisticScenario, MeetsTheIssuesMinimumRealism) {
   // Issue 24: an encoder of at most 2^25 counts/rev with velocity from it, >= 1 step of latency,
   // a structural mode <= 20 Hz with damping <= 0.05, a drive <= 500 Hz, stick-slip at the study's
   // friction-low level, wind >= 5 m/s with the study's turbulence.
-  const sim::Scenario s = realistic();
+  const config::Scenario s = realistic();
   const plant::PlantConfig& p = s.plant;
   const Json study = load_json_file(default_deploy_dir() / "studies" / "robustness.json");
   Json low, wind;
@@ -413,7 +413,7 @@ TEST(Rejection, TheWindsErrorIsTheLinearPredictionOfEachLawsDisturbanceResponse)
   for (const bool rigid : {false, true}) {
     std::vector<std::string> drop{"lugre"};
     if (rigid) drop.insert(drop.end(), {"structure", "drive", "encoder", "velocity"});
-    sim::Scenario s = variant(drop, rigid ? 0 : 1, 20.0 + 163.84);  // 2^14 wind samples: a radix-2 DFT
+    config::Scenario s = variant(drop, rigid ? 0 : 1, 20.0 + 163.84);  // 2^14 wind samples: a radix-2 DFT
     s.metrics.steady_from_s = 20.0;
     s.load_twist.reset();  // the prediction is the laws' own disturbance response, uncompensated
     for (const std::string law : {"idc-i", "tida-pbc-i"}) {
@@ -430,7 +430,7 @@ TEST(Rejection, TheModesTwistBoundsTheWindsErrorWhateverTheBandwidth) {
   // Above the mode's reach the loop holds the motor side and the gusts twist the spring:
   // the predicted error tends to sd(d) / k from above, however high the design's bandwidth
   // (without the load-twist compensation, which feeds the twist forward: the next test).
-  sim::Scenario off = realistic();
+  config::Scenario off = realistic();
   off.load_twist.reset();
   const study::Rejection r = study::analyse_rejection(off, env(), {"idc-i"}, 163.84);
   EXPECT_FALSE(r.load_twist_compensation);
@@ -450,9 +450,9 @@ TEST(Rejection, TheModesTwistBoundsTheWindsErrorWhateverTheBandwidth) {
 // loop's without it; the design's sweep follows the compensation too (at the scenario's 3 Hz
 // below the uncompensated sweep's figure).
 TEST(Rejection, TheShippedRealisticScenariosAnalysisIncludesItsLoadTwistCompensation) {
-  const sim::Scenario s = realistic();
+  const config::Scenario s = realistic();
   ASSERT_TRUE(s.load_twist);
-  sim::Scenario off = s;
+  config::Scenario off = s;
   off.load_twist.reset();
   const double record = 163.84;
   const study::Rejection r = study::analyse_rejection(s, env(), {"idc-i", "tida-pbc-i"}, record);
@@ -487,10 +487,10 @@ TEST(ZohFloor, ThePdLawsIdealErrorIsTheHoldsGravityBiasOverTheirStiffness) {
   const model::MountModel m(env().telescope.params);
   const double h = 1e-3;
   for (const bool shipped : {true, false}) {
-    sim::Scenario s = variant({"encoder", "velocity", "drive", "structure", "lugre", "wind"}, 0, 40.0);
+    config::Scenario s = variant({"encoder", "velocity", "drive", "structure", "lugre", "wind"}, 0, 40.0);
     if (shipped) s.bandwidth_hz.reset();
-    const ControllersConfig cfg = sim::controllers_for(s, env());
-    const auto ref = sim::make_reference(s, env());
+    const ControllersConfig cfg = config::controllers_for(s, env());
+    const auto ref = config::make_reference(s, env());
     const auto mid = ref.at(30.0);
     const double gp = gravity_gradient(m, mid.q[1])[1], D22 = m.D(mid.q)(1, 1);
     const double dtau = gp * mid.qd[1] * h / 2;
@@ -588,17 +588,17 @@ namespace {
 
 // regulus-realistic without wind and friction, a constant load `d_nm` on the altitude tube from
 // t = 0, with or without its load_twist_compensation, 30 s, metrics over t >= 20 s.
-sim::Scenario tube_load(double d_nm, bool compensation, double seconds = 30.0) {
+config::Scenario tube_load(double d_nm, bool compensation, double seconds = 30.0) {
   Json j = load_json_file(default_deploy_dir() / "scenarios" / "regulus-realistic.json");
   j["plant"].erase("wind");
   j["plant"].erase("lugre");
   j["plant"]["disturbances"] = Json::array({{{"axes", {2}}, {"t_on_s", 0.0}, {"t_off_s", 1e4}, {"torque_nm", d_nm}}});
   if (!compensation) j.erase("load_twist_compensation");
   j["duration_s"] = seconds;
-  return sim::Scenario::from_json(j, "tube-load");
+  return config::Scenario::from_json(j, "tube-load");
 }
 
-double altitude_stiffness(const sim::Scenario& s) {
+double altitude_stiffness(const config::Scenario& s) {
   return plant::MountPlant(env().telescope.params, s.plant, model::AxisState{}).structure_stiffness()[1];
 }
 
@@ -670,7 +670,7 @@ TEST(LoadTwist, IsExactlyZeroWithoutAMode) {
     if (!comp) j.erase("load_twist_compensation");
     j["duration_s"] = 5.0;
     j["metrics"]["steady_from_s"] = 2.0;
-    const sim::Scenario s = sim::Scenario::from_json(j, "rigid");
+    const config::Scenario s = config::Scenario::from_json(j, "rigid");
     return run(s, "idc-i").result;
   };
   const sim::RunResult a = rigid(false), b = rigid(true);
@@ -697,8 +697,8 @@ TEST(LoadTwist, ABadConfigurationIsRefusedNamingTheKeyAndItsRange) {
   auto with = [](const Json& spec) {
     Json j = load_json_file(default_deploy_dir() / "scenarios" / "regulus-realistic.json");
     j["load_twist_compensation"] = spec;
-    const sim::Scenario s = sim::Scenario::from_json(j, "bad");
-    return sim::supervisor_config(env(), &s);  // the mode's bound is checked here
+    const config::Scenario s = config::Scenario::from_json(j, "bad");
+    return config::supervisor_config(env(), &s);  // the mode's bound is checked here
   };
   // A value out of range names the key and the range; a wrong type, a missing or an unknown key
   // names the key.
@@ -735,10 +735,10 @@ TEST(LoadTwist, TheIntegralLawsKeep6dBAnd40DegAt3msWithTheCompensationInTheirLoo
   // broken here at the torque command with the plant's (control::load_twist_loop_response) on
   // regulus-realistic's plant at 55 deg, 1 and 3 ms of latency. Its gain is below
   // (f_c / f_mode)^2 / (r (1 - r)) = 0.071: the margins move by less than that.
-  const sim::Scenario s = realistic();
+  const config::Scenario s = realistic();
   ASSERT_TRUE(s.load_twist);
   const plant::MountPlant p(env().telescope.params, s.plant, model::AxisState{});
-  const ControllersConfig cfg = sim::controllers_for(s, env());
+  const ControllersConfig cfg = config::controllers_for(s, env());
   model::AxisState x0;
   x0.q = {1.0, 55 * kDeg};
   for (const auto& law : kIntegralLaws)
@@ -767,10 +767,10 @@ TEST(LoadTwist, TheWindsErrorWithItIsTheLinearPredictionOfTheCompensatedLoop) {
   // linear model has none), the compensation on: the simulated on-sky RMS over [20, 183.84)
   // against control::disturbance_response with the compensation's loop (T / (1 - M)) applied to
   // the same wind record; and well below the uncompensated prediction.
-  sim::Scenario s = variant({"lugre"}, 1, 20.0 + 163.84);
+  config::Scenario s = variant({"lugre"}, 1, 20.0 + 163.84);
   s.metrics.steady_from_s = 20.0;
   ASSERT_TRUE(s.load_twist);
-  sim::Scenario off = s;
+  config::Scenario off = s;
   off.load_twist.reset();
   for (const std::string law : {"idc-i", "tida-pbc-i"}) {
     const LawRun r = run(s, law);

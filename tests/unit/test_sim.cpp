@@ -13,6 +13,7 @@
 
 using namespace lmt;
 using namespace lmt::sim;
+using namespace lmt::config;
 
 namespace {
 

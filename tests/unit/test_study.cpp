@@ -15,8 +15,8 @@ using namespace lmt::study;
 
 namespace {
 
-const sim::Environment& env() {
-  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+const config::Environment& env() {
+  static const config::Environment e = config::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
   return e;
 }
 
@@ -33,7 +33,7 @@ const Json& scenario_json() {
 
 const astro::ReferenceTrajectory& reference(const Study& s) {
   static const astro::ReferenceTrajectory r = [&] {
-    return sim::make_reference(make_run(s, scenario_json(), env(), s.conditions.front(), 0).scenario, env());
+    return config::make_reference(make_run(s, scenario_json(), env(), s.conditions.front(), 0).scenario, env());
   }();
   return r;
 }

@@ -23,8 +23,8 @@ constexpr double kRad = std::numbers::pi / 180.0;
 constexpr double kArcsec = kRad / 3600.0;
 constexpr TimeNs kStart = 1'677'729'600'000'000'000;  // 2023-03-02T04:00:00Z
 
-const sim::Environment& env() {
-  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+const config::Environment& env() {
+  static const config::Environment e = config::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
   return e;
 }
 
@@ -54,7 +54,7 @@ struct Rig : Outputs {
                std::shared_ptr<const astro::PointingModel> pointing = nullptr)
       : sup(
             [&] {
-              auto c = sim::supervisor_config(env(), nullptr);
+              auto c = config::supervisor_config(env(), nullptr);
               if (pointing) c.pointing_model = pointing;
               return c;
             }(),
@@ -104,8 +104,8 @@ struct Rig : Outputs {
     const std::size_t before = acks.size();
     // The plant hears the operator itself, as lmt-plant and lmt-sim's ClosedLoop do.
     std::string why;
-    interlock.operator_command(sim::drive_action(name, args.dump(), env(), why),
-                               sim::operator_label(name, id, "operator"));
+    interlock.operator_command(config::drive_action(name, args.dump(), env(), why),
+                               config::operator_label(name, id, "operator"));
     desk.handle(id, "operator", name, args.dump());
     return {acks.begin() + static_cast<long>(before), acks.end()};
   }

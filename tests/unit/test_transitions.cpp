@@ -39,8 +39,8 @@ constexpr double kRad = std::numbers::pi / 180.0;
 constexpr TimeNs kStart = 1'677'729'600'000'000'000;  // 2023-03-02T04:00:00Z
 using Probe = AxisSupervisorProbe;
 
-const sim::Environment& env() {
-  static const sim::Environment e = sim::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
+const config::Environment& env() {
+  static const config::Environment e = config::Environment::load(default_deploy_dir() / "config", default_deploy_dir());
   return e;
 }
 
@@ -54,7 +54,7 @@ struct Bench : Outputs {
   std::vector<Ack> acks;
   CommandDesk desk{[this](const Ack& a) { acks.push_back(a); }, clock};
   model::MountModel model{env().telescope.params};
-  AxisSupervisor sup{sim::supervisor_config(env(), nullptr), model, desk, *this};
+  AxisSupervisor sup{config::supervisor_config(env(), nullptr), model, desk, *this};
   std::vector<Ev> events;
   std::vector<Status> statuses;
   std::function<void()> at_next_status;  ///< run once, inside the next status the supervisor publishes

@@ -1,4 +1,4 @@
-#include "sim/scenario.hpp"
+#include "config/scenario.hpp"
 
 #include <fmt/format.h>
 
@@ -10,7 +10,7 @@
 
 #include "control/design.hpp"
 
-namespace lmt::sim {
+namespace lmt::config {
 namespace {
 constexpr double kRad = std::numbers::pi / 180.0;
 }
@@ -218,4 +218,4 @@ model::AxisState initial_state(const Scenario& scenario, const Environment& env)
   return initial_state(scenario, make_reference(scenario, env));
 }
 
-}  // namespace lmt::sim
+}  // namespace lmt::config

@@ -11,10 +11,10 @@
 #include "mirror/spin_control.hpp"
 #include "model/params.hpp"
 #include "plant/plant.hpp"
-#include "sim/metrics.hpp"
+#include "config/metrics_config.hpp"
 #include "util/time.hpp"
 
-namespace lmt::sim {
+namespace lmt::config {
 
 /// What to track: a catalogue star by name, a body, or RA/Dec given directly ("ra"/"dec" as
 /// astronomers write them or in degrees, or "ra_deg"/"dec_deg"; astro/coordinates.hpp), in ICRS
@@ -64,7 +64,7 @@ struct Scenario {
   double design_altitude_deg = 60.0;
   /// "load_twist_compensation": {"filter_hz": [f1, f2], "max_arcsec": X}: with a structural mode,
   /// the laws' motor-side reference leads the track by the twist the tube's load leaves
-  /// (control::LoadTwist; sim::load_twist_config). Empty: off.
+  /// (control::LoadTwist; config::load_twist_config). Empty: off.
   struct LoadTwistSpec {
     Eigen::Vector2d filter_hz = Eigen::Vector2d::Zero();
     double max_arcsec = 0;
@@ -110,4 +110,4 @@ model::AxisState initial_state(const Scenario& scenario, const astro::ReferenceT
 /// The same, computing the reference only when the scenario starts on the track.
 model::AxisState initial_state(const Scenario& scenario, const Environment& env);
 
-}  // namespace lmt::sim
+}  // namespace lmt::config
