@@ -15,7 +15,10 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
 units=(lmt.target lmt-separate.target lmt-telemetry.service lmt-weather.service lmt-plant.service lmt-ephemeris.service lmt-axis-controller.service
   lmt-mirror-controller.service lmt-drive.service lmt-indi.service lmt-web.service lmt-eop-refresh.service
-  lmt-eop-refresh.timer)
+  lmt-eop-refresh.timer lmt-roudi.service)
+# The daemons that take the shared-memory drop-in (shm.conf) with lmt-roudi.service.
+shm_units=(lmt-telemetry.service lmt-weather.service lmt-plant.service lmt-ephemeris.service lmt-axis-controller.service
+  lmt-mirror-controller.service)
 max_exposure=2.5
 
 if ! command -v systemd-analyze >/dev/null 2>&1; then
@@ -40,6 +43,14 @@ for unit in "${units[@]}"; do
     if [ ! -x /usr/bin/indiserver ]; then
       echo "verify.sh: /usr/bin/indiserver not installed; checking $unit with $(type -P true) as its ExecStart"
       sed -i -e "s#^ExecStart=/usr/bin/indiserver#ExecStart=$(type -P true)#" "$tmp/$unit"
+    fi
+    continue
+  fi
+  if [ "$unit" = lmt-roudi.service ]; then
+    # iox-roudi is Debian's (package iceoryx, /usr/bin).
+    if [ ! -x /usr/bin/iox-roudi ]; then
+      echo "verify.sh: /usr/bin/iox-roudi not installed; checking $unit with $(type -P true) as its ExecStart"
+      sed -i -e "s#^ExecStart=/usr/bin/iox-roudi#ExecStart=$(type -P true)#" "$tmp/$unit"
     fi
     continue
   fi
@@ -70,7 +81,7 @@ done
 # The realtime settings the loop needs (issue 11): every service may raise its DDS receive
 # thread (LimitRTPRIO, --rt-recv); the plant (alone or in lmt-drive) its step thread and its locked memory.
 for unit in "${units[@]}"; do
-  case "$unit" in lmt-indi.service | lmt-web.service | lmt-eop-refresh.service | *.target | *.timer) continue ;; esac
+  case "$unit" in lmt-indi.service | lmt-web.service | lmt-eop-refresh.service | lmt-roudi.service | *.target | *.timer) continue ;; esac
   for want in '^LimitRTPRIO=[0-9]' '^CPUSchedulingPolicy=' '^ExecStart=.* --rt-recv'; do
     grep -q -- "$want" "$here/$unit" || { echo "verify.sh: $unit: no line matching '$want'" >&2; exit 1; }
   done
@@ -99,10 +110,13 @@ hardening=('^User=lmt$' '^Group=lmt$' '^UMask=0077$' '^NoNewPrivileges=yes$' '^C
 for unit in "${units[@]}"; do
   case "$unit" in *.service) ;; *) continue ;; esac
   for want in "${hardening[@]}"; do
+    # iox-roudi's unix sockets are in /tmp, and it speaks to no network (AF_UNIX alone).
+    [ "$unit" = lmt-roudi.service ] && case "$want" in '^PrivateTmp=yes$' | '^RestrictAddressFamilies='*) continue ;; esac
     grep -q -- "$want" "$here/$unit" || { echo "verify.sh: $unit: no line matching '$want'" >&2; exit 1; }
   done
   case "$unit" in
     lmt-eop-refresh.service) wants=('^Type=oneshot$') ;;
+    lmt-roudi.service) wants=('^Type=exec$' '^PrivateTmp=no$' '^RemoveIPC=no$' '^RestrictAddressFamilies=AF_UNIX$' '^ExecStart=/usr/bin/iox-roudi -c /etc/lmt/iceoryx/roudi_config.toml ') ;;
     lmt-indi.service) wants=('^Type=notify$' '^NotifyAccess=all$' '^WatchdogSec=[1-9]') ;;  # the driver, indiserver's child
     *) wants=('^Type=notify$' '^NotifyAccess=main$' '^WatchdogSec=[1-9]') ;;
   esac
@@ -146,6 +160,26 @@ for unit in "${units[@]}"; do
     exit 1
   fi
   printf 'verify.sh: exposure %-30s %s\n' "$unit" "$score"
+done
+
+# The shared-memory drop-in: what it must say, and each daemon with it merged still rated.
+shm="$here/shm.conf"
+for want in '^Requires=lmt-roudi.service$' '^After=lmt-roudi.service$' '^PrivateTmp=no$' '^RemoveIPC=no$' \
+  '^Environment=CYCLONEDDS_URI=file:///etc/lmt/cyclonedds.xml,file:///etc/lmt/cyclonedds-shm.xml$'; do
+  grep -q -- "$want" "$shm" || { echo "verify.sh: shm.conf: no line matching '$want'" >&2; exit 1; }
+done
+for unit in "${shm_units[@]}"; do
+  mkdir -p "$tmp/shm"
+  cat "$tmp/$unit" "$shm" >"$tmp/shm/$unit"  # later assignments win, as a drop-in's do
+  out="$tmp/security-shm-$unit.out"
+  systemd-analyze security --offline=true --no-pager "$tmp/shm/$unit" >"$out" 2>&1 || true
+  score="$(sed -n -e "s/^.*Overall exposure level for $unit: \([0-9][0-9.]*\) .*\$/\1/p" "$out")"
+  [ -n "$score" ] || { sed -e "s|$tmp/||g" "$out" >&2; echo "verify.sh: $unit with shm.conf: no exposure level" >&2; exit 1; }
+  if awk -v s="$score" -v m="$max_exposure" 'BEGIN { exit !(s > m) }'; then
+    echo "verify.sh: $unit with shm.conf: exposure $score, above $max_exposure" >&2
+    exit 1
+  fi
+  printf 'verify.sh: exposure %-30s %s (with shm.conf)\n' "$unit" "$score"
 done
 
 # verify exits non-zero on errors; warnings (printed) are failures too, so that they get fixed.
