@@ -145,6 +145,18 @@ control::AxisLoop axis_loop(const config::Scenario& s, const config::Environment
   return a;
 }
 
+namespace {
+/// With the scenario's load-twist compensation (a mode on the axis), the loop it closes: the law's
+/// response to its reference, linearised into `rr` (control::LoadTwistLinear); none otherwise.
+control::LoadTwistLinear twist_loop(const config::Scenario& s, const config::Environment& env, const std::string& law,
+                                    const Json& gains, int i, const model::AxisState& x0, const control::AxisLoop& a,
+                                    control::LawResponse& rr) {
+  if (!s.load_twist || a.stiffness <= 0) return {};
+  rr = control::linearise(maker(law, gains, env.telescope.params), i, x0, s.step_s, 400, 1e-9, true);
+  return {&rr, a.stiffness, s.load_twist->filter_hz[i]};
+}
+}  // namespace
+
 double predicted_wind_on_sky_arcsec(const config::Scenario& s, const config::Environment& env, const std::string& law,
                                     double from_s, double to_s) {
   const auto w = wind_record(s, env, from_s, to_s);
@@ -156,13 +168,8 @@ double predicted_wind_on_sky_arcsec(const config::Scenario& s, const config::Env
   for (int i = 0; i < 2; ++i) {
     const auto lr = control::linearise(maker(law, d.gains, env.telescope.params), i, x0, s.step_s);
     const auto a = axis_loop(s, env, i, alt, s.plant.delay_steps);
-    // With the scenario's load-twist compensation: the law's response to its reference too.
     control::LawResponse rr;
-    control::LoadTwistLinear twist;
-    if (s.load_twist && a.stiffness > 0) {
-      rr = control::linearise(maker(law, d.gains, env.telescope.params), i, x0, s.step_s, 400, 1e-9, true);
-      twist = {&rr, a.stiffness, s.load_twist->filter_hz[i]};
-    }
+    const control::LoadTwistLinear twist = twist_loop(s, env, law, d.gains, i, x0, a, rr);
     const double v = response_mean_square(dft(w.x[i]), w.mean[i], kWindGrid_s,
                                           [&](double om) { return control::disturbance_response(lr, a, om, false, twist); });
     var += (i == 0 ? std::pow(std::cos(alt), 2) : 1.0) * v;
@@ -225,15 +232,6 @@ Rejection analyse_rejection(const config::Scenario& s, const config::Environment
                                 [&](double om) { return control::disturbance_response(lr, a, om, false, twist); });
   };
   r.load_twist_compensation = s.load_twist.has_value();
-  // With the scenario's load-twist compensation (a mode on the axis): the law's response to its
-  // reference closes the compensation's loop (control::LoadTwistLinear), as in
-  // predicted_wind_on_sky_arcsec.
-  auto twist_of = [&](const std::string& law, const Json& gains, int i, const control::AxisLoop& a,
-                      control::LawResponse& rr) -> control::LoadTwistLinear {
-    if (!s.load_twist || a.stiffness <= 0) return {};
-    rr = control::linearise(maker(law, gains, env.telescope.params), i, x0, s.step_s, 400, 1e-9, true);
-    return {&rr, a.stiffness, s.load_twist->filter_hz[i]};
-  };
   for (const auto& law : laws) {
     LawRejection lrj;
     lrj.law = law;
@@ -242,7 +240,7 @@ Rejection analyse_rejection(const config::Scenario& s, const config::Environment
       const auto lr = control::linearise(maker(law, d.gains, env.telescope.params), i, x0, s.step_s);
       const auto a = axis_loop(s, env, i, alt, s.plant.delay_steps);
       control::LawResponse rr;
-      const control::LoadTwistLinear twist = twist_of(law, d.gains, i, a, rr);
+      const control::LoadTwistLinear twist = twist_loop(s, env, law, d.gains, i, x0, a, rr);
       for (double f : r.f_hz)
         (i == 0 ? lrj.gain_q1 : lrj.gain_q2).push_back(std::abs(control::disturbance_response(lr, a, 2 * kPi * f, false, twist)));
       const double v = wind_var(lr, a, i, twist);
@@ -273,7 +271,7 @@ Rejection analyse_rejection(const config::Scenario& s, const config::Environment
       ideal.gravity_gradient = a.gravity_gradient;
       const double weight = i == 0 ? std::pow(std::cos(alt), 2) : 1.0;
       control::LawResponse rr;
-      var += weight * wind_var(lr, a, i, twist_of("idc-i", df_design.gains, i, a, rr));
+      var += weight * wind_var(lr, a, i, twist_loop(s, env, "idc-i", df_design.gains, i, x0, a, rr));
       var_ideal += weight * wind_var(lr, ideal, i);
       if (i == 1) {
         auto a3 = a;

@@ -42,16 +42,12 @@ Json array2(const std::array<double, 2>& a) {
   return Json::array({v(a[0]), v(a[1])});
 }
 
-// Sees every step of a run: the error of the true state and the commanded torque on the steady
-// part; the whole run's transient through sim::TrackingMetrics (the same definitions as lmt-sim's
-// summary.json).
+// Sees every step of a run: the error of the true state and the commanded torque on the steady part.
 class Collector final : public sim::StepObserver {
  public:
-  Collector(double steady_from_s, const Eigen::Vector2d& q0)
-      : steady_from_(steady_from_s), q_(q0), transient_(transient_config(steady_from_s)) {}
+  Collector(double steady_from_s, const Eigen::Vector2d& q0) : steady_from_(steady_from_s), q_(q0) {}
   void step(long, double t, const model::AxisState&, const control::Reference& r, const Eigen::Vector2d& u,
             const sim::ClosedLoop& loop) override {
-    transient_.add(t, loop.sky(r.q), q_, u);
     if (t >= steady_from_) {  // q_ is the true position at t (saved after the previous step)
       for (std::size_t i = 0; i < 2; ++i) {
         const double e = std::abs(loop.sky(r.q)[static_cast<int>(i)] - q_[static_cast<int>(i)]) * kArcsecPerRad;
@@ -82,24 +78,12 @@ class Collector final : public sim::StepObserver {
       m.p99_arcsec[i] = e[k];
       if (!std::isfinite(mx) || !std::isfinite(m.torque_rms_nm[i])) m.finite = false;
     }
-    const auto axes = transient_.result();
-    for (std::size_t i = 0; i < 2; ++i) {
-      m.max_abs_error_deg[i] = axes[i].max_abs_error_deg;
-      m.overshoot_deg[i] = axes[i].overshoot_deg;
-      m.settling_time_s[i] = axes[i].settling_time_s.value_or(NAN);
-    }
     return m;
   }
 
  private:
-  static config::MetricsConfig transient_config(double steady_from_s) {
-    config::MetricsConfig c;
-    c.steady_from_s = steady_from_s;
-    return c;
-  }
   double steady_from_;
   Eigen::Vector2d q_;
-  sim::TrackingMetrics transient_;
   std::array<std::vector<double>, 2> err_;
   std::array<double, 2> sum_u2_{};
 };
@@ -242,6 +226,13 @@ RunMetrics run_one(const RunSetup& setup, const astro::ReferenceTrajectory& refe
   m.steps = r.steps;
   m.wall_s = r.wall_time_s;
   if (!r.final_state.q.allFinite()) m.finite = false;
+  // The transient is the run's own (ClosedLoop's sim::TrackingMetrics: lmt-sim's summary.json);
+  // none of the three depends on the steady part's start.
+  for (std::size_t i = 0; i < 2; ++i) {
+    m.max_abs_error_deg[i] = r.axes[i].max_abs_error_deg;
+    m.overshoot_deg[i] = r.axes[i].overshoot_deg;
+    m.settling_time_s[i] = r.axes[i].settling_time_s.value_or(NAN);
+  }
   // Braked: the soft limits' brake (the controller's, RunResult::limit_trip) or the first fault
   // the plant's interlock latched (an ERROR Event of lmt-plant: end-stop, speed or acceleration
   // envelope), whichever came first.
