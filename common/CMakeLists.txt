@@ -54,13 +54,13 @@ target_link_libraries(lmt_tracking PUBLIC lmt_astro lmt_operator)
 # client: lmtctl's command building and output formatting, the recorders' board and the
 # commands sent, over the bus's domain types (no DDS: unit-tested).
 add_library(lmt_client client/command.cpp client/format.cpp client/samples.cpp client/night_plan.cpp)
-target_link_libraries(lmt_client PUBLIC lmt_util lmt_astro lmt_operator)  # lmt_operator: a plan's arguments checked as the owners do  # lmt_astro: --ra/--dec parsed by astro/coordinates
+target_link_libraries(lmt_client PUBLIC lmt_util lmt_astro lmt_operator lmt_bus lmt_schema)  # lmt_bus, lmt_schema: JSON from the IDL's reflection  # lmt_operator: a plan's arguments checked as the owners do  # lmt_astro: --ra/--dec parsed by astro/coordinates
 # The clients' remote of the mounts on a domain (lmtctl, lmt-web, the INDI driver).
 add_library(lmt_remote client/mount_remote.cpp)
 target_link_libraries(lmt_remote PUBLIC lmt_client lmt_bus)
 
 # service: what every daemon shares (flags, shutdown, topics, operator commands).
-add_library(lmt_service service/daemon.cpp service/colocation.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp service/one_voice.cpp service/sim_clock_voice.cpp
+add_library(lmt_service service/daemon.cpp service/component.cpp service/colocation.cpp service/commands.cpp service/events.cpp service/loop_stats.cpp service/one_voice.cpp service/sim_clock_voice.cpp
             service/realtime.cpp)
 target_link_libraries(lmt_service PUBLIC lmt_bus lmt_commands Threads::Threads)
 
@@ -94,8 +94,12 @@ foreach(_s IN LISTS _idl_structs)
   string(APPEND LMT_IDL_TOPICS "    {\"${_n}\", &lmt_${_n}_desc},\n")
 endforeach()
 configure_file(telemetry/topics.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp @ONLY)
-add_library(lmt_telemetry telemetry/schema.cpp telemetry/database.cpp telemetry/export.cpp telemetry/retention.cpp telemetry/health.cpp ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp)
-target_link_libraries(lmt_telemetry PUBLIC lmt_util lmt_idl CycloneDDS::ddsc SQLite::SQLite3)
+# The IDL's reflection (every topic's members, from the IDL text and idlc's descriptors) and any
+# sample as JSON from it: the recorder's tables and the clients' JSON, without SQLite.
+add_library(lmt_schema telemetry/schema.cpp telemetry/sample_json.cpp ${CMAKE_CURRENT_BINARY_DIR}/telemetry_topics.cpp)
+target_link_libraries(lmt_schema PUBLIC lmt_util lmt_idl CycloneDDS::ddsc)
+add_library(lmt_telemetry telemetry/database.cpp telemetry/export.cpp telemetry/retention.cpp telemetry/health.cpp)
+target_link_libraries(lmt_telemetry PUBLIC lmt_schema SQLite::SQLite3)
 
 # study: laws x conditions over the batch closed loop (lmt-study), reproducible by seed.
 add_library(lmt_study study/study.cpp study/rejection.cpp)

@@ -50,6 +50,8 @@ lmt_unit_test(test_keystore lmt_dds)
 target_compile_definitions(test_keystore PRIVATE LMT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 lmt_unit_test(test_defence lmt_service lmt_plausible lmt_simulation)
 lmt_unit_test(test_colocation lmt_service)
+lmt_unit_test(test_component lmt_service)
+lmt_unit_test(test_inlet lmt_service)
 lmt_unit_test(test_notify lmt_service)  # sd_notify against a socket the test binds
 
 if(LMT_BUILD_BENCH AND NOT LMT_SANITIZE)

@@ -1,6 +1,8 @@
 #include "client/format.hpp"
 
 #include "astro/coordinates.hpp"
+#include "bus/codec.hpp"
+#include "telemetry/sample_json.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -246,24 +248,14 @@ std::string recording_summary(const std::vector<bus::RecorderHealth>& rs) {
 }
 
 OJson recorder_json(const bus::RecorderHealth& r) {
-  return OJson{{"name", r.name},
-               {"state", recorder_state_name(r)},
-               {"reason", r.reason},
-               {"text", r.text},
-               {"rows_per_s", std::round(r.rows_per_s * 10) / 10},
-               {"rows_total", r.rows_total},
-               {"rows_pending", r.rows_pending},
-               {"lag_s", std::round(r.lag_s * 1000) / 1000},
-               {"gaps", r.gaps},
-               {"rows_missing", r.rows_missing},
-               {"disk_free_bytes", r.disk_free_bytes},
-               {"min_free_bytes", r.min_free_bytes},
-               {"file", r.file},
-               {"file_bytes", r.file_bytes},
-               {"files", r.files},
-               {"retained_bytes", r.retained_bytes},
-               {"files_deleted", r.files_deleted},
-               {"age_s", std::round(r.age_s * 1000) / 1000}};
+  // Every member of RecorderHealth from the IDL's reflection, as the recorder's table has them;
+  // then what only the listener knows: SILENT when unheard for a while, and how long ago.
+  lmt_RecorderHealth sample{};
+  bus::encode(r, sample);
+  OJson j = telemetry::sample_json(telemetry::topic("RecorderHealth"), &sample);
+  j["state"] = recorder_state_name(r);
+  j["age_s"] = std::round(r.age_s * 1000) / 1000;
+  return j;
 }
 
 std::string recorders_text(const std::vector<bus::RecorderHealth>& rs) {

@@ -31,6 +31,9 @@ const char* recorder_state_name(const bus::RecorderHealth& r);
 /// The domain's recording as one word: NONE (no recorder heard), else the worst of the recorders
 /// (RECORDING < DEGRADED < SILENT < STOPPED).
 std::string recording_summary(const std::vector<bus::RecorderHealth>& rs);
+/// One recorder's health as JSON: every RecorderHealth member under its IDL name, from the IDL's
+/// reflection (telemetry/sample_json.hpp), its "state" as recorder_state_name says it (SILENT
+/// included), and "age_s", how long ago it was heard.
 OJson recorder_json(const bus::RecorderHealth& r);
 /// One line for a person ("  recorder: ...\n"); with no recorder, says that nothing is recorded.
 std::string recorders_text(const std::vector<bus::RecorderHealth>& rs);

@@ -58,7 +58,13 @@ std::optional<std::string> colocated_identity(const std::vector<ColocatedPart>& 
                           each(parts, identities));
       id = x;
     }
-  return id.value_or("drive");
+  if (id) return id;
+  // Parts of one kind (a fleet's ephemerides in one process) are that daemon's identity.
+  bool one_kind = true;
+  for (const auto& p : parts) one_kind = one_kind && p.program == parts.front().program;
+  const std::string& program = parts.front().program;
+  if (one_kind) return program.rfind("lmt-", 0) == 0 ? program.substr(4) : program;
+  return std::string("drive");
 }
 
 }  // namespace lmt::service

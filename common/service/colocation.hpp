@@ -17,8 +17,8 @@ struct ColocatedPart {
 /// Security per domain, and every participant of a process on one domain must authenticate
 /// alike, so the parts share one keystore and one identity: every part's --keystore (else
 /// $LMT_KEYSTORE) is the same directory, and every --identity given (else $LMT_IDENTITY) is the
-/// same name, `drive` by default (deploy/pki.sh grants it exactly the union of the plant's and
-/// the two controllers' topics). Returns the identity to run as, or nullopt when no part is
+/// same name, by default `drive` (deploy/pki.sh grants it exactly the union of the plant's and
+/// the two controllers' topics), or, when every part is the same daemon, that daemon's own. Returns the identity to run as, or nullopt when no part is
 /// secured; throws ConfigError naming the flag and the parts that differ. `env_keystore` and
 /// `env_identity` are the environment's values (empty: unset).
 std::optional<std::string> colocated_identity(const std::vector<ColocatedPart>& parts, const std::string& env_keystore,

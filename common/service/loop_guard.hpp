@@ -69,4 +69,18 @@ class LoopGuard {
   std::atomic<bool> pending_{false};
 };
 
+/// A controller's orderly stop of the answers its listener computes (its deactivate):
+/// `answering` set false under the guard, so that the drain touches nothing more; then the
+/// reader's listener cleared outside the guard (that returns once no answer runs any more, and an
+/// answer running may need the guard); then the guard taken again, for the last acts.
+template <class Reader>
+std::unique_lock<LoopGuard> stop_answering(LoopGuard& guard, bool& answering, Reader& reader) {
+  {
+    std::lock_guard lock(guard);
+    answering = false;
+  }
+  reader.clear_listener();
+  return std::unique_lock(guard);
+}
+
 }  // namespace lmt::service

@@ -29,7 +29,7 @@ namespace lmt::service {
 
 class Notifier {
  public:
-  static constexpr int kMaxParts = 8;
+  static constexpr int kMaxParts = 32;  ///< lmt-run: a fleet's components in one process
 
   /// Reads NOTIFY_SOCKET, WATCHDOG_USEC and WATCHDOG_PID now. `parent_watchdog`: also take a
   /// watchdog that systemd gave this process's parent (WATCHDOG_PID = the parent's pid: the INDI

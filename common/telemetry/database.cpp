@@ -8,45 +8,18 @@
 #include <string_view>
 #include <sstream>
 
+#include "telemetry/sample_read.hpp"
 #include "util/clock.hpp"
 #include "util/time.hpp"
 
 namespace lmt::telemetry {
 namespace fs = std::filesystem;
+using detail::integer_at;
+using detail::text_at;
 
 namespace {
 
 std::string quoted(const std::string& identifier) { return "\"" + identifier + "\""; }
-
-template <class T>
-T load(const void* sample, std::size_t offset) {
-  T v;
-  std::memcpy(&v, static_cast<const char*>(sample) + offset, sizeof v);
-  return v;
-}
-
-std::int64_t integer_at(const void* sample, const Field& f, std::size_t i) {
-  const std::size_t off = f.offset + i * f.size;
-  const bool sgn = f.kind == Kind::Int || f.kind == Kind::Enum;
-  switch (f.size) {
-    case 1: return sgn ? load<std::int8_t>(sample, off) : load<std::uint8_t>(sample, off);
-    case 2: return sgn ? load<std::int16_t>(sample, off) : load<std::uint16_t>(sample, off);
-    case 4: return sgn ? load<std::int32_t>(sample, off) : load<std::uint32_t>(sample, off);
-    default: return load<std::int64_t>(sample, off);  // uint64 above 2^63 is stored as its bit pattern
-  }
-}
-
-/// A text member's value: a char* (unbounded string; null: none) or, for string<N>, the char
-/// array in the sample, read to its NUL and never past its N + 1 bytes.
-std::optional<std::string_view> text_at(const void* sample, const Field& f) {
-  if (f.size == 0) {
-    const char* v = load<const char*>(sample, f.offset);
-    if (v == nullptr) return std::nullopt;
-    return std::string_view(v);
-  }
-  const char* v = static_cast<const char*>(sample) + f.offset;
-  return std::string_view(v, strnlen(v, f.size));
-}
 
 /// The SQLite column type of a member.
 std::string sql_type(Kind k) {
@@ -399,20 +372,20 @@ bool Recorder::write(const TopicSchema& t, const void* sample, std::string_view 
     for (std::size_t i = 0; i < f.count; ++i, ++col) {
       switch (f.kind) {
         case Kind::Text: {
-          const auto v = text_at(sample, f);
+          const auto v = detail::text_at(sample, f);
           if (v) sqlite3_bind_text(s, col, v->data(), static_cast<int>(v->size()), SQLITE_STATIC);
           else sqlite3_bind_null(s, col);
           break;
         }
         case Kind::Real:
           sqlite3_bind_double(s, col,
-                              f.size == 4 ? load<float>(sample, f.offset + 4 * i) : load<double>(sample, f.offset + 8 * i));
+                              detail::real_at(sample, f, i));
           break;
         case Kind::Bool:
-          sqlite3_bind_int(s, col, load<std::uint8_t>(sample, f.offset + i) ? 1 : 0);
+          sqlite3_bind_int(s, col, detail::load<std::uint8_t>(sample, f.offset + i) ? 1 : 0);
           break;
         default:
-          sqlite3_bind_int64(s, col, integer_at(sample, f, i));
+          sqlite3_bind_int64(s, col, detail::integer_at(sample, f, i));
       }
     }
   }

@@ -1,7 +1,8 @@
-# lmt-mirror-controller: the liquid mirror's spin law on DDS; owns mirror-focal-length, mirror-stop.
-# Its code compiled once, for lmt-mirror-controller and for lmt-drive (services/drive).
-add_library(lmt_mirror_controller_daemon OBJECT main.cpp)
+# The mirror controller component (service/component.hpp), for lmt-mirror-controller and for
+# lmt-drive (services/drive).
+add_library(lmt_mirror_controller_daemon mirror_controller.cpp)
+target_include_directories(lmt_mirror_controller_daemon PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(lmt_mirror_controller_daemon PUBLIC lmt_config lmt_service)
-add_executable(lmt-mirror-controller ${CMAKE_SOURCE_DIR}/common/service/entry_main.cpp)
-target_compile_definitions(lmt-mirror-controller PRIVATE LMT_ENTRY=mirror_controller_main)
+# lmt-mirror-controller: the liquid mirror's spin law on DDS; owns mirror-focal-length, mirror-stop.
+add_executable(lmt-mirror-controller main.cpp)
 target_link_libraries(lmt-mirror-controller PRIVATE lmt_mirror_controller_daemon)

@@ -71,3 +71,10 @@ TEST(Colocation, PartsThatDisagreeAreRefusedNamingEachPartsValue) {
                 "plant");
   EXPECT_NE(why.find("lmt-axis-controller: 'plant'"), std::string::npos) << why;
 }
+
+TEST(Colocation, PartsOfOneKindRunAsThatDaemonsIdentity) {
+  const std::vector<ColocatedPart> two{{"lmt-ephemeris", {"--keystore", "/k", "--mount-id", "a"}},
+                                       {"lmt-ephemeris", {"--keystore", "/k", "--mount-id", "b"}}};
+  EXPECT_EQ(colocated_identity(two, "", ""), "ephemeris");
+  EXPECT_EQ(colocated_identity(two, "", "other"), "other");
+}

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "client/command.hpp"
+#include "telemetry/schema.hpp"
 #include "control/controller.hpp"
 #include "client/format.hpp"
 #include "bus/codec.hpp"
@@ -350,11 +351,19 @@ TEST(LmtctlFormat, StatusShowsEachRecorderAndTheWorstOfThemAndSaysWhenNoneIsHear
   OJson j = status_json(m, "lmt1");
   EXPECT_EQ(j["recording"], "RECORDING");
   ASSERT_EQ(j["recorders"].size(), 1u);
-  EXPECT_EQ(j["recorders"][0]["name"], "lmt-telemetry@h");
+  EXPECT_EQ(j["recorders"][0]["recorder"], "lmt-telemetry@h");
   EXPECT_EQ(j["recorders"][0]["state"], "RECORDING");
   EXPECT_DOUBLE_EQ(j["recorders"][0]["rows_per_s"].get<double>(), 5030.4);
-  EXPECT_DOUBLE_EQ(j["recorders"][0]["lag_s"].get<double>(), 0.012);
+  EXPECT_DOUBLE_EQ(j["recorders"][0]["lag_s"].get<double>(), 0.0123);
   EXPECT_EQ(j["recorders"][0]["disk_free_bytes"], 3ull << 30);
+  EXPECT_DOUBLE_EQ(j["recorders"][0]["age_s"].get<double>(), 0.4);
+  // Every member of the IDL's RecorderHealth, by the IDL's name, in its order, then age_s: the
+  // JSON comes from the IDL's reflection, not from a list here.
+  std::vector<std::string> keys, members;
+  for (const auto& [k, v] : j["recorders"][0].items()) keys.push_back(k);
+  for (const auto& f : lmt::telemetry::topic("RecorderHealth").fields) members.push_back(f.name);
+  members.push_back("age_s");
+  EXPECT_EQ(keys, members);
   t = status_text(m, "lmt1");
   EXPECT_NE(t.find("recorder: RECORDING lmt-telemetry@h  5030 rows/s, lag 0.01 s, 0 gaps, disk free 3.00 GiB, "
                    "/run/telemetry/lmt-x-001.db (0.50 GiB, 2 files)"),

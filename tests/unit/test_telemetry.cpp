@@ -18,6 +18,7 @@
 #include "telemetry/export.hpp"
 #include "telemetry/health.hpp"
 #include "telemetry/retention.hpp"
+#include "telemetry/sample_json.hpp"
 #include "telemetry/schema.hpp"
 
 using namespace lmt;
@@ -677,4 +678,41 @@ TEST(Health, SaysDiskLowOnceRecoversAndSaysRecordingStoppedOnceWithTheRowsLost) 
   EXPECT_EQ(m.health().state, bus::kRecorderStopped);
   m.shutdown();
   EXPECT_EQ(m.health().reason, "recording_stopped");  // the cause stays
+}
+
+// Any sample as JSON from the reflection: every member under its IDL name in IDL order, arrays
+// as arrays, an enum by its enumerator's name (a value the IDL does not name as the number), a
+// null string as null, a bounded string read only to its bound.
+TEST(SampleJson, EveryMemberOfEveryTopicByItsIdlNameWithEnumsByName) {
+  for (const auto& t : topics()) {
+    std::vector<unsigned char> zero(t.descriptor->m_size, 0);
+    const auto j = sample_json(t, zero.data());
+    ASSERT_EQ(j.size(), t.fields.size()) << t.name;
+    std::size_t i = 0;
+    for (const auto& [k, v] : j.items()) {
+      const Field& f = t.fields[i++];
+      EXPECT_EQ(k, f.name) << t.name;
+      if (f.kind == Kind::Text) {
+        EXPECT_TRUE(f.size == 0 ? v.is_null() : v == "") << t.name << "." << k;
+      } else if (f.count > 1) {
+        EXPECT_EQ(v.size(), f.count) << t.name << "." << k;
+      } else if (f.kind == Kind::Enum) {
+        EXPECT_EQ(v, find_enum(f.enum_type)->enumerators[0]) << t.name << "." << k;
+      }
+    }
+  }
+  lmt_AxisState s{};
+  bus::put(s.mount_id, "lmt7", "mount_id");
+  s.seq = 18446744073709551615ull;
+  s.q[1] = -0.25;
+  s.braked = true;
+  s.fault_code = static_cast<lmt_FaultCode>(99);
+  const auto j = sample_json(topic("AxisState"), &s);
+  EXPECT_EQ(j["mount_id"], "lmt7");
+  EXPECT_EQ(j["seq"].get<std::uint64_t>(), 18446744073709551615ull);
+  EXPECT_EQ(j["q"], (nlohmann::ordered_json{0.0, -0.25}));
+  EXPECT_EQ(j["braked"], true);
+  EXPECT_EQ(j["fault_code"], 99) << "a value the IDL does not name";
+  s.fault_code = lmt_FAULT_OVERACCEL;
+  EXPECT_EQ(sample_json(topic("AxisState"), &s)["fault_code"], "FAULT_OVERACCEL");
 }

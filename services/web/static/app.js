@@ -407,7 +407,7 @@ function showSkyReadout(k) {
 function showRecording(summary, recorders) {
   if (summary === 'NONE') { setText('record', 'NONE: no recorder heard, nothing is being recorded', 'bad'); return; }
   const r = recorders.find(x => x.state === summary) || recorders[0];
-  let text = summary + ' ' + r.name + ', ' + fmt(r.rows_per_s, 0) + ' rows/s, lag ' + fmt(r.lag_s, 2) + ' s';
+  let text = summary + ' ' + r.recorder + ', ' + fmt(r.rows_per_s, 0) + ' rows/s, lag ' + fmt(r.lag_s, 2) + ' s';
   if (r.reason) text += ' (' + r.reason + (r.text ? ': ' + r.text : '') + ')';
   setText('record', text, summary === 'RECORDING' ? 'good' : 'bad');
 }

@@ -1,0 +1,106 @@
+// The two ends of a mount's stream (service/inlet.hpp) over real DDS on one host: an Outlet puts
+// its mount's key in what it writes and ends its instance; an Inlet takes only its mount's samples
+// and only its voice's, and tells an orderly end by the voice from one by another writer.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <functional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <unistd.h>
+
+#include "dds/qos.hpp"
+#include "service/inlet.hpp"
+#include "util/config.hpp"
+
+using namespace lmt;
+
+namespace {
+
+// A domain no integration test uses (test_bus shares it; the mounts here are this test's own).
+constexpr int kDomain = 231;
+
+bool until(const std::function<bool()>& done, std::chrono::seconds timeout = std::chrono::seconds(10)) {
+  const auto stop = std::chrono::steady_clock::now() + timeout;
+  while (!done()) {
+    if (std::chrono::steady_clock::now() > stop) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
+lmt_AxisCommand command(std::uint64_t seq) {
+  lmt_AxisCommand c{};
+  c.seq = seq;
+  return c;
+}
+
+}  // namespace
+
+TEST(Inlet, TakesOnlyItsMountsSamplesFromItsVoiceAndTellsTheVoicesEndFromAnothers) {
+  const std::string mount = "inlet-" + std::to_string(::getpid());
+  bus::Bus reader_bus(kDomain, false), voice_bus(kDomain, false), other_bus(kDomain, false);
+  service::Inlet<lmt_AxisCommand> in(reader_bus, dds::qos::loop_command_reader(false), mount, nullptr);
+  service::Outlet<lmt_AxisCommand> voice(voice_bus, dds::qos::axis_command_writer(), mount);
+  service::Outlet<lmt_AxisCommand> second(other_bus, dds::qos::axis_command_writer(), mount);
+  service::Outlet<lmt_AxisCommand> elsewhere(other_bus, dds::qos::axis_command_writer(), mount + "-b");
+  ASSERT_TRUE(until([&] { return in.reader().matched() == 3; }));
+
+  std::vector<std::uint64_t> seqs;
+  std::vector<bool> ends;
+  const auto take = [&] {
+    in.take([&](const lmt_AxisCommand& c, const dds_sample_info_t&) { seqs.push_back(c.seq); },
+            [&](const lmt_AxisCommand& key, const dds_sample_info_t&, bool by_voice) {
+              EXPECT_EQ(std::string(key.mount_id), mount);
+              ends.push_back(by_voice);
+            });
+  };
+  auto c = command(1);
+  voice.write(c);  // the first heard: the voice
+  EXPECT_EQ(std::string(c.mount_id), mount) << "the outlet puts its mount's key";
+  ASSERT_TRUE(until([&] {
+    take();
+    return !seqs.empty();
+  }));
+  c = command(2);
+  second.write(c);  // another writer of the same mount: refused
+  c = command(3);
+  elsewhere.write(c);  // another mount: not ours
+  c = command(4);
+  voice.write(c);
+  ASSERT_TRUE(until([&] {
+    take();
+    return seqs.size() >= 2;
+  }));
+  EXPECT_EQ(seqs, (std::vector<std::uint64_t>{1, 4}));
+  EXPECT_EQ(in.voice().refused(), 1u);
+  EXPECT_TRUE(until([&] { return in.voice_alive(); }));
+
+  second.end();  // not the voice's: no orderly stop
+  ASSERT_TRUE(until([&] {
+    take();
+    return !ends.empty();
+  }));
+  EXPECT_EQ(ends, (std::vector<bool>{false}));
+  c = command(5);
+  voice.write(c);  // alive again, then ended by its voice
+  voice.end();
+  ASSERT_TRUE(until([&] {
+    take();
+    return ends.size() == 2;
+  }));
+  EXPECT_EQ(ends, (std::vector<bool>{false, true}));
+  EXPECT_EQ(seqs.back(), 5u);
+}
+
+TEST(Outlet, RefusesAMountIdBeyondTheIdlsBoundNamingTheField) {
+  bus::Bus b(kDomain, false);
+  try {
+    service::Outlet<lmt_AxisCommand> o(b, dds::qos::axis_command_writer(), std::string(65, 'm'));
+    FAIL() << "a 65-byte mount id was taken";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("AxisCommand.mount_id: 65 bytes, at most 64"), std::string::npos) << e.what();
+  }
+}
