@@ -126,6 +126,8 @@ usage: deploy/stack.sh up|down|status [--domain N] [--mode realtime|lockstep] [-
   --indi PORT      also start indiserver on PORT with the INDI driver, its port kept to loopback by an
                    nftables table inet lmt_indi_PORT (needs root and nft; refused otherwise)  (up)
   --secure         DDS Security: every daemon with its identity from the keystore (up)
+  --fleet-ephemeris  with --mounts: one process (lmt-run) holds every mount's ephemeris, instead
+                   of one process per mount (up)
   --shm            deliver between the processes through iceoryx's shared memory: iox-roudi started
                    first (deploy/iceoryx/roudi_config.toml), stopped last; one per host (up)
   --keystore DIR   the keystore (default <run-dir>/keystore, made by deploy/pki.sh init if absent) (up)
@@ -167,6 +169,7 @@ weather_source=""
 indi_port=""
 secure=0
 shm=0
+fleet_ephemeris=0
 keystore=""
 mount_configs=()
 record_flags=0
@@ -180,6 +183,7 @@ while [ $# -gt 0 ]; do
       colocate="$want"; shift; continue ;;
     --secure) secure=1; shift; continue ;;
     --shm) shm=1; shift; continue ;;
+    --fleet-ephemeris) fleet_ephemeris=1; shift; continue ;;
     --keystore) [ $# -ge 2 ] || usage_error "$1: missing value"; keystore="$2"; shift 2; continue ;;
     --domain | --mode | --scenario | --duration | --start | --run-dir | --without | --mounts | --mount-config | --web | --web-token-file | --weather | --indi | --rotate-mb | --keep-gib | --min-free-mb)
       [ $# -ge 2 ] || usage_error "$1: missing value" ;;
@@ -333,6 +337,12 @@ if [ -n "$mounts_arg" ]; then
     seen="$seen$m,"
   done
 fi
+if [ "$fleet_ephemeris" = 1 ]; then
+  [ "$action" = up ] || usage_error "--fleet-ephemeris: only with up (down and status follow the run's pid files)"
+  [ "$fleet" = 1 ] || usage_error "--fleet-ephemeris: only with --mounts"
+elif [ "$fleet" = 1 ] && [ "$action" != up ] && [ -f "$pids_dir/lmt-ephemeris@fleet.pid" ]; then
+  fleet_ephemeris=1  # down / status of a run that had one
+fi
 declare -A mount_config=()
 for mc in "${mount_configs[@]+"${mount_configs[@]}"}"; do
   [ "$action" = up ] || usage_error "--mount-config: only with up"
@@ -358,9 +368,12 @@ for name in "${DAEMONS[@]}"; do is_shared "$name" && [ "$name" != lmt-web ] && [
 for m in "${mounts[@]}"; do
   for name in "${DAEMONS[@]}"; do
     is_shared "$name" && continue
+    [ "$name" = lmt-ephemeris ] && [ "$fleet_ephemeris" = 1 ] && continue  # one for the fleet, below
     if [ "$fleet" = 1 ]; then INSTANCES+=("$name@$m"); else INSTANCES+=("$name"); fi
   done
 done
+# --fleet-ephemeris: every mount's ephemeris in one process, after the mounts' loops.
+[ "$fleet_ephemeris" = 1 ] && [[ " ${DAEMONS[*]} " == *" lmt-ephemeris "* ]] && INSTANCES+=(lmt-ephemeris@fleet)
 for name in "${DAEMONS[@]}"; do [ "$name" = lmt-web ] && INSTANCES+=("$name"); done
 for name in "${DAEMONS[@]}"; do [ "$name" = indiserver ] && INSTANCES+=("$name"); done
 # down and status without --mounts: the instances recorded in the run directory, in start order.
@@ -400,6 +413,7 @@ alive() {
 # taken for the daemon.
 is_daemon() {
   local name="${1%%@*}" pid="$2" word
+  [ "$1" = lmt-ephemeris@fleet ] && name=lmt-run  # --fleet-ephemeris: every mount's in one lmt-run
   alive "$pid" || return 1
   while IFS= read -r -d '' word; do
     [ "${word##*/}" = "$name" ] && return 0
@@ -598,7 +612,9 @@ do_up() {
       exit 1
     fi
   done
-  for name in "${DAEMONS[@]}" lmtctl; do
+  local -a needed=("${DAEMONS[@]}" lmtctl)
+  [ "$fleet_ephemeris" = 1 ] && needed+=(lmt-run)
+  for name in "${needed[@]}"; do
     [ "$name" = indiserver ] || [ "$name" = iox-roudi ] && continue
     if [ ! -x "$bin/$name" ]; then
       echo "stack.sh: $bin/$name is missing or not executable (build it, or point LMT_BIN at the executables)" >&2
@@ -675,6 +691,15 @@ do_up() {
       # recorder's 256) exceeds the writer's iceoryx history (kShmMaxHistory), once per match.
       cmd=(iox-roudi -c "$repo/deploy/iceoryx/roudi_config.toml" -l error)
       prefix=()
+    elif [ "$inst" = lmt-ephemeris@fleet ]; then
+      # lmt-run ephemeris EPHEMERIS_ARGS(mount 1) -- ephemeris EPHEMERIS_ARGS(mount 2) ...
+      for m in "${mounts[@]}"; do
+        daemon_flags lmt-ephemeris "lmt-ephemeris@$m" "$m"
+        [ ${#cmd[@]} -gt 0 ] && cmd+=(--)
+        cmd+=(ephemeris "${args[@]}" "${extra[@]}")
+      done
+      cmd=("$bin/lmt-run" "${cmd[@]}")
+      prefix=()
     elif [ "$name" = lmt-drive ]; then
       # PLANT_ARGS -- AXIS_CONTROLLER_ARGS [-- MIRROR_CONTROLLER_ARGS], each as the daemon's own.
       for part in "${DRIVE_PARTS[@]}"; do
@@ -712,7 +737,9 @@ do_up() {
     for name in "${INSTANCES[@]}"; do
       [ "$name" = indiserver ] && continue
       pid="$(recorded_pid "$name")"
-      if grep -qw ready "$logs_dir/$name.log" 2>/dev/null; then continue; fi
+      if [ "$name" = lmt-ephemeris@fleet ]; then  # one "ready" per mount's part
+        [ "$(grep -c 'lmt-ephemeris ready' "$logs_dir/$name.log" 2>/dev/null)" -ge ${#mounts[@]} ] && continue
+      elif grep -qw ready "$logs_dir/$name.log" 2>/dev/null; then continue; fi
       alive "$pid" || up_failed "$name (pid $pid) exited (status $(exit_status "$pid")) before it was ready"
       pending+=("$name")
     done

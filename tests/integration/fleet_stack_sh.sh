@@ -68,4 +68,29 @@ dbs=("$run_dir"/telemetry/*.db)
 [ "${#dbs[@]}" -eq 1 ] && [ -f "${dbs[0]}" ] || fail "expected one record in $run_dir/telemetry"
 mounts=$("$bin/lmt-telemetry" export --db "${dbs[0]}" --topic ControllerStatus --format csv | cut -d, -f1 | sort -u | grep -c '^lmt[12]$')
 [ "$mounts" -eq 2 ] || fail "the record holds $mounts of the 2 mounts' status"
-echo "fleet_stack_sh: up --mounts, status --all, a slew of one mount, down, one record of both: ok"
+
+# --fleet-ephemeris: every mount's ephemeris in one process (lmt-run), each answering for its mount.
+st=0
+"$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" --fleet-ephemeris 2>"$run_dir/err" || st=$?
+[ "$st" -eq 2 ] && grep -q -- "--fleet-ephemeris: only with --mounts" "$run_dir/err" ||
+  fail "'up --fleet-ephemeris' without --mounts exited $st: $(cat "$run_dir/err")"
+"$repo/deploy/stack.sh" up --domain "$domain" --run-dir "$run_dir" --mounts lmt1,lmt2 --fleet-ephemeris
+n=$(ls "$run_dir"/pids/*.pid | wc -l)
+[ "$n" -eq 4 ] || fail "--fleet-ephemeris: expected 4 pid files (recorder, two drives, the fleet's ephemeris), found $n"
+fleet="$(tr '\0' ' ' <"/proc/$(cat "$run_dir/pids/lmt-ephemeris@fleet.pid")/cmdline")"
+for m in lmt1 lmt2; do
+  echo "$fleet" | grep -q -- "--mount-id $m " || fail "the fleet's ephemeris has no part for $m: $fleet"
+  ok=0
+  for _ in $(seq 50); do
+    "$bin/lmtctl" --domain "$domain" --mount-id "$m" --json status | grep -q '"sky":{' && { ok=1; break; }
+    sleep 0.2
+  done
+  [ "$ok" = 1 ] || fail "--fleet-ephemeris: no SkyReadout of $m (its ephemeris part)"
+done
+pids=$(cat "$run_dir"/pids/*.pid)
+"$repo/deploy/stack.sh" down --domain "$domain" --run-dir "$run_dir"
+for p in $pids; do
+  state=$(awk '{print $3}' "/proc/$p/stat" 2>/dev/null || echo gone)
+  if [ "$state" != gone ] && [ "$state" != Z ]; then fail "--fleet-ephemeris: process $p still running after down"; fi
+done
+echo "fleet_stack_sh: up --mounts, status --all, a slew of one mount, down, one record of both, --fleet-ephemeris: ok"
