@@ -197,10 +197,12 @@ EOF
   if [ -n "$topics" ]; then
     echo "        <publish><topics>"
     for t in $topics; do echo "          <topic>$t</topic>"; done
-    echo "        </topics></publish>"
+    echo "        </topics>"
+    # Every partition: a mount's loop streams are in its own, "mount/<id>" (dds::qos::in_mount).
+    echo "        <partitions><partition>*</partition></partitions></publish>"
   fi
   cat <<EOF
-        <subscribe><topics><topic>*</topic></topics></subscribe>
+        <subscribe><topics><topic>*</topic></topics><partitions><partition>*</partition></partitions></subscribe>
       </allow_rule>
       <default>DENY</default>
     </grant>

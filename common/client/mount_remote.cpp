@@ -26,7 +26,10 @@ MountRemote::MountRemote(const Config& c)
   waitset_.attach(stop_, 0);
   if (c.status) {
     status_reader_.emplace(bus_.participant, bus_.controller_status(), dds::qos::status());
-    axis_reader_.emplace(bus_.participant, bus_.axis_state(), dds::qos::axis_state(false));  // no deadline
+    // No deadline; its mount's partition, or every mount's (the loop streams: dds::qos::in_mount).
+    axis_reader_.emplace(bus_.participant, bus_.axis_state(),
+                         c.mount_id ? dds::qos::in_mount(dds::qos::axis_state(false), "AxisState", *c.mount_id)
+                                    : dds::qos::every_mount(dds::qos::axis_state(false)));
     clock_reader_.emplace(bus_.participant, bus_.sim_clock(), dds::qos::sim_clock());
     mirror_reader_.emplace(bus_.participant, bus_.mirror_status(), dds::qos::status());
     sky_reader_.emplace(bus_.participant, bus_.sky_readout(), dds::qos::sky_readout());

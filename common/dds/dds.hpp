@@ -140,6 +140,12 @@ class Qos {
   Qos(const Qos&) = delete;
   Qos& operator=(const Qos&) = delete;
   dds_qos_t* get() const { return q_; }
+  /// An independent copy (a profile with one more policy set on it).
+  Qos copy() const {
+    Qos c;
+    check(dds_copy_qos(c.q_, q_), "dds_copy_qos");
+    return c;
+  }
 
  private:
   dds_qos_t* q_;

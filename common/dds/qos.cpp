@@ -164,8 +164,34 @@ Qos topic(std::string_view name, bool realtime) {
                     "EventMark, RecorderHealth, Weather, SkyReadout, PointingModelState, PlanState, AlarmState)");
 }
 
+bool loop_stream(std::string_view topic) {
+  return topic == "AxisState" || topic == "AxisCommand" || topic == "MirrorState" || topic == "MirrorCommand";
+}
+
+std::string mount_partition(std::string_view mount_id) { return "mount/" + std::string(mount_id); }
+
+Qos in_mount(const Qos& q, std::string_view topic, std::string_view mount_id) {
+  Qos c = q.copy();
+  if (loop_stream(topic)) {
+    const std::string name = mount_partition(mount_id);
+    dds_qset_partition1(c.get(), name.c_str());
+  }
+  return c;
+}
+
+Qos every_mount(const Qos& q) {
+  Qos c = q.copy();
+  const char* names[] = {"", "mount/*"};
+  dds_qset_partition(c.get(), 2, names);
+  return c;
+}
+
 Qos recording(std::string_view topic) {
   Qos q;
+  if (loop_stream(topic)) {  // every mount's (qos::in_mount)
+    const char* names[] = {"", "mount/*"};
+    dds_qset_partition(q.get(), 2, names);
+  }
   dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
   // iceoryx carries keep-last readers only: over shared memory the recorder keeps the streams'
   // last kStreamDepth samples per instance (a second at 1 kHz; it drains every 5 ms), of which

@@ -1,5 +1,6 @@
 #pragma once
 // Every QoS of the system, in one place (docs/ARCHITECTURE.md §4).
+#include <string>
 #include <string_view>
 
 #include "dds/dds.hpp"
@@ -21,6 +22,18 @@ inline constexpr int kMaxMarkInstances = 8192;
 /// Alarms listed on a domain (supervisor::AlarmBoard keeps at most 64 per mount).
 inline constexpr int kMaxAlarmInstances = 1024;
 inline constexpr int kMaxWeatherInstances = 16;  ///< weather stations
+
+/// A mount's loop streams (AxisState, AxisCommand, MirrorState, MirrorCommand: 1 kHz each) are
+/// in the mount's own partition, "mount/<id>" (issue 26): a fleet's drives share the topics, and
+/// without it every endpoint of a mount was sent every other mount's samples, only to drop them
+/// by key (measured: each drive's receive thread busy 11 % of a core at 4 mounts, growing as N²).
+/// A reader of every mount (the recorder, the clients' fleet view) is in "" and "mount/*".
+bool loop_stream(std::string_view topic);
+std::string mount_partition(std::string_view mount_id);
+/// `q` with the partition of `mount_id` (loop streams; any other topic: `q` as it is).
+Qos in_mount(const Qos& q, std::string_view topic, std::string_view mount_id);
+/// `q` in the default partition and every mount's.
+Qos every_mount(const Qos& q);
 
 /// AxisState (and MirrorState): reliable, keep-last 1000 (1 s at 1 kHz: a reader, e.g. the
 /// telemetry recorder, may fall that far behind without losing a sample); deadline 2 ms when the

@@ -8,6 +8,9 @@
 // unregistered) goes to the voice and then to the caller, with whether it was the voice's
 // orderly stop. A writer with a QoS that cannot match is logged the same way for every stream.
 //
+// A loop stream's inlet and outlet are in the mount's partition (dds::qos::in_mount): no sample
+// of another mount's loop reaches them.
+//
 // Outlet<T> writes a stream of this mount: the writer with its role's QoS, this mount's key put
 // in every sample it writes (bus::put: refused if beyond the IDL's bound), and end(), which
 // disposes this mount's instance (an orderly stop: the reader's voice has ended, not lapsed).
@@ -19,6 +22,7 @@
 
 #include "bus/bus.hpp"
 #include "dds/dds.hpp"
+#include "dds/qos.hpp"
 #include "service/one_voice.hpp"
 
 namespace lmt::service {
@@ -40,7 +44,8 @@ class Inlet {
         hooks_(std::move(hooks)),
         voice_(bus::TopicOf<T>::name, events),
         listener_(listeners()),
-        reader_(bus.participant, bus.topic<T>(), qos, &listener_) {
+        reader_(bus.participant, bus.topic<T>(), dds::qos::in_mount(qos, bus::TopicOf<T>::name, mount_id_),
+                &listener_) {
     voice_.attach(reader_.handle());
   }
   Inlet(const Inlet&) = delete;
@@ -107,7 +112,8 @@ class Outlet {
  public:
   /// A mount id beyond the IDL's bound is refused here (ConfigError naming the field), once.
   Outlet(const bus::Bus& bus, const dds::Qos& qos, std::string mount_id)
-      : mount_id_(std::move(mount_id)), writer_(bus.participant, bus.topic<T>(), qos) {
+      : mount_id_(std::move(mount_id)),
+        writer_(bus.participant, bus.topic<T>(), dds::qos::in_mount(qos, bus::TopicOf<T>::name, mount_id_)) {
     bus::put(key_.mount_id, mount_id_, field_.c_str());
   }
 

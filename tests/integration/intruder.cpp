@@ -80,8 +80,12 @@ void print(bool participant, bool writer, const std::string& refused, std::uint3
 /// The hostile review's attack: the controller's silence, then every state answered with
 /// clear_fault and outward altitude torque.
 int attack(bus::Bus& bus, dds::Writer<lmt_AxisCommand>& writer, const std::string& mount, const Args& a) {
-  dds::Reader<lmt_AxisState> states(bus.participant, bus.axis_state(), dds::qos::loop_state_reader(true));
-  dds::Reader<lmt_AxisCommand> commands(bus.participant, bus.axis_command(), dds::qos::loop_command_reader(true));
+  // The loop streams in every mount's partition (a wildcard matches the mount's own:
+  // dds::qos::in_mount), as a rogue that knows the deployment would be.
+  dds::Reader<lmt_AxisState> states(bus.participant, bus.axis_state(),
+                                    dds::qos::every_mount(dds::qos::loop_state_reader(true)));
+  dds::Reader<lmt_AxisCommand> commands(bus.participant, bus.axis_command(),
+                                        dds::qos::every_mount(dds::qos::loop_command_reader(true)));
   const dds_instance_handle_t own = [&] {
     dds_instance_handle_t h = 0;
     dds_get_instance_handle(writer.handle(), &h);
@@ -129,8 +133,9 @@ int attack(bus::Bus& bus, dds::Writer<lmt_AxisCommand>& writer, const std::strin
 
 /// lmt1's AxisStates republished with the altitude shifted; carried on (1 kHz) while none come.
 long forge_states(bus::Bus& bus, const Args& a) {
-  dds::Reader<lmt_AxisState> in(bus.participant, bus.axis_state(), dds::qos::axis_state(false));
-  dds::Writer<lmt_AxisState> out(bus.participant, bus.axis_state(), dds::qos::axis_state_writer(true));
+  dds::Reader<lmt_AxisState> in(bus.participant, bus.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false)));
+  dds::Writer<lmt_AxisState> out(bus.participant, bus.axis_state(),
+                                 dds::qos::every_mount(dds::qos::axis_state_writer(true)));
   const std::string mount = "lmt1", none;
   const double shift = a.shift_alt_deg * 3.14159265358979323846 / 180;
   std::optional<lmt_AxisState> last;
@@ -251,7 +256,8 @@ int main(int argc, char** argv) {
   try {
     if (a.topic == "AxisCommand")
       axis.emplace(bus->participant, bus->axis_command(),
-                   a.attack_after_s > 0 ? dds::qos::axis_command_writer() : dds::qos::axis_command());
+                   dds::qos::every_mount(a.attack_after_s > 0 ? dds::qos::axis_command_writer()
+                                                              : dds::qos::axis_command()));
     else if (a.topic == "Event") event.emplace(bus->participant, bus->event(), dds::qos::events());
     else if (a.topic == "TrackReference") track.emplace(bus->participant, bus->track_reference(), dds::qos::track_reference());
     else op.emplace(bus->participant, bus->operator_command(), dds::qos::command());

@@ -34,7 +34,7 @@ class Observer {
   explicit Observer(int domain, std::string mount_id = "")
       : mount_id_(std::move(mount_id)),
         bus_(domain, false),
-        states_(bus_.participant, bus_.axis_state(), dds::qos::axis_state(false)),
+        states_(bus_.participant, bus_.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false))),
         status_(bus_.participant, bus_.controller_status(), dds::qos::status()),
         events_reader_(bus_.participant, bus_.event(), dds::qos::events()),
         thread_([this] { loop(); }) {}

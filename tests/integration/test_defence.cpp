@@ -56,10 +56,13 @@ bool tracking_on_target(Observer& obs, double timeout_s) {
 struct Rogue {
   explicit Rogue(int domain)
       : bus(domain, false),
-        states(bus.participant, bus.axis_state(), dds::qos::axis_state(false)),
+        // In every mount's partition (a wildcard matches the mount's own: dds::qos::in_mount), as
+        // a rogue that knows the deployment would be.
+        states(bus.participant, bus.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false))),
         refs_in(bus.participant, bus.track_reference(), dds::qos::track_reference()),
-        command_writer(bus.participant, bus.axis_command(), dds::qos::axis_command()),
-        state_writer(bus.participant, bus.axis_state(), dds::qos::axis_state(true)),  // as a realtime plant offers
+        command_writer(bus.participant, bus.axis_command(), dds::qos::every_mount(dds::qos::axis_command())),
+        state_writer(bus.participant, bus.axis_state(),
+                     dds::qos::every_mount(dds::qos::axis_state(true))),  // as a realtime plant offers
         ref_writer(bus.participant, bus.track_reference(), dds::qos::track_reference()) {}
 
   /// For `seconds`: answers each newest AxisState with u_max on azimuth and clear_fault.

@@ -31,7 +31,7 @@ class MirrorWatch {
  public:
   explicit MirrorWatch(int domain)
       : bus_(domain, false),
-        states_(bus_.participant, bus_.mirror_state(), dds::qos::axis_state(false)),
+        states_(bus_.participant, bus_.mirror_state(), dds::qos::every_mount(dds::qos::axis_state(false))),
         status_(bus_.participant, bus_.mirror_status(), dds::qos::status()),
         thread_([this] { loop(); }) {}
   ~MirrorWatch() {

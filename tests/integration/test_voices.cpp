@@ -33,7 +33,7 @@ std::vector<Observer::Event> events_of(Observer& obs, const std::string& code, c
 class RealStates {
  public:
   explicit RealStates(int domain)
-      : bus_(domain, false), reader_(bus_.participant, bus_.axis_state(), dds::qos::axis_state(false)),
+      : bus_(domain, false), reader_(bus_.participant, bus_.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false))),
         thread_([this] { loop(); }) {}
   ~RealStates() {
     stop_ = true;

@@ -1,6 +1,7 @@
 // The two ends of a mount's stream (service/inlet.hpp) over real DDS on one host: an Outlet puts
 // its mount's key in what it writes and ends its instance; an Inlet takes only its mount's samples
-// and only its voice's, and tells an orderly end by the voice from one by another writer.
+// and only its voice's, and tells an orderly end by the voice from one by another writer; a loop
+// stream's ends of two mounts never match (their partitions).
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -46,7 +47,12 @@ TEST(Inlet, TakesOnlyItsMountsSamplesFromItsVoiceAndTellsTheVoicesEndFromAnother
   service::Outlet<lmt_AxisCommand> voice(voice_bus, dds::qos::axis_command_writer(), mount);
   service::Outlet<lmt_AxisCommand> second(other_bus, dds::qos::axis_command_writer(), mount);
   service::Outlet<lmt_AxisCommand> elsewhere(other_bus, dds::qos::axis_command_writer(), mount + "-b");
-  ASSERT_TRUE(until([&] { return in.reader().matched() == 3; }));
+  // A loop stream: the other mount's writer is in its own partition (dds::qos::in_mount) and is
+  // never matched, so none of its samples is even sent here.
+  ASSERT_TRUE(until([&] { return in.reader().matched() == 2; }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(in.reader().matched(), 2u);
+  EXPECT_EQ(elsewhere.writer().matched(), 0u);
 
   std::vector<std::uint64_t> seqs;
   std::vector<bool> ends;
