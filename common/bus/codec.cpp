@@ -230,6 +230,16 @@ Event decode(const lmt_Event& e) {
                static_cast<int>(e.severity)};
 }
 
+void encode(const Event& v, lmt_Event& e) {
+  e = lmt_Event{};
+  put(e.mount_id, v.mount_id, "Event.mount_id", Oversize::truncate);
+  e.t_ns = v.t_ns;
+  put(e.source, v.source, "Event.source", Oversize::truncate);
+  e.severity = static_cast<lmt_EventSeverity>(v.severity);
+  put(e.code, v.code, "Event.code", Oversize::truncate);
+  put(e.text, v.text, "Event.text", Oversize::truncate);
+}
+
 Event decode(const lmt_EventMark& m) {
   return Event{str_or_empty(m.mount_id), m.t_ns, str_or_empty(m.source), str_or_empty(m.code), str_or_empty(m.text),
                static_cast<int>(m.severity)};

@@ -36,6 +36,9 @@ void encode(const PointingModelState& m, lmt_PointingModelState& out);
 void encode(const PlanState& p, lmt_PlanState& out);
 /// lmt-axis-controller publishes its alarm list through it (texts beyond their bound are cut).
 void encode(const Alarm& a, lmt_AlarmState& out);
+/// An Event back into its sample (texts beyond their bound are cut): its JSON comes from the
+/// IDL's reflection of the sample (client/format.cpp).
+void encode(const Event& e, lmt_Event& out);
 
 /// A char* member of a sample as a string ("" for null).
 inline std::string str_or_empty(const char* s) { return s ? s : ""; }

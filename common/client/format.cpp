@@ -35,48 +35,27 @@ __attribute__((format(printf, 2, 3))) void appendf(std::string& out, const char*
 
 std::string num(double x) { return format_number(x); }
 
+/// A topic's sample as the IDL's reflection has it (telemetry::sample_json): every member under
+/// its IDL name, enums by their short names. `v`, a bus type, back into its IDL sample first.
+template <class Sample, class V>
+OJson reflected(const char* topic, const V& v) {
+  Sample s{};
+  bus::encode(v, s);
+  return telemetry::sample_json(telemetry::topic(topic), &s);
+}
+
+/// An instant as ISO 8601 UTC, "" for none (0: before any clock).
+std::string utc_or_empty(std::int64_t t_ns, int digits = 3) { return t_ns > 0 ? format_utc_iso8601(t_ns, digits) : ""; }
+
 }  // namespace
 
-const char* mode_name(int mode) {
-  switch (mode) {
-    case bus::kModeIdle: return "IDLE";
-    case bus::kModeSlewing: return "SLEWING";
-    case bus::kModeTracking: return "TRACKING";
-    case bus::kModeHolding: return "HOLDING";
-    case bus::kModeFault: return "FAULT";
-    default: return "UNKNOWN";
-  }
-}
-
-const char* ack_name(int state) {
-  switch (state) {
-    case bus::kAckAccepted: return "ACCEPTED";
-    case bus::kAckInProgress: return "IN_PROGRESS";
-    case bus::kAckComplete: return "COMPLETE";
-    case bus::kAckRejected: return "REJECTED";
-    case bus::kAckFailed: return "FAILED";
-    case bus::kAckTimeout: return "TIMEOUT";
-    case bus::kAckSuperseded: return "SUPERSEDED";
-    default: return "UNKNOWN";
-  }
-}
-
-const char* mirror_state_name(int state) {
-  static const char* names[] = {"STOPPED", "SPINNING_UP", "SETTLING", "READY", "SPINNING_DOWN", "FAULT"};
-  return state >= 0 && state < 6 ? names[state] : "?";
-}
-
-const char* severity_name(int s) {
-  static const char* names[] = {"INFO", "WARNING", "ERROR"};
-  return s >= 0 && s <= 2 ? names[s] : "?";
-}
-
-const char* fault_code_name(int code) {
-  static const char* const names[] = {"NONE",  "WATCHDOG",  "ESTOP",     "END_STOP",  "SOFT_LIMIT",
-                                      "STALL", "OVERSPEED", "OVERACCEL", "STATE_JUMP"};
-  constexpr int n = static_cast<int>(sizeof(names) / sizeof(names[0]));
-  return code >= 0 && code < n ? names[code] : "UNKNOWN";
-}
+// The IDL's enums by their short names, from its reflection (telemetry/schema.hpp): an
+// enumerator added to the IDL is named here without code.
+const char* mode_name(int mode) { return telemetry::enum_name("ControllerMode", mode); }
+const char* ack_name(int state) { return telemetry::enum_name("AckState", state); }
+const char* mirror_state_name(int state) { return telemetry::enum_name("MirrorMode", state, "?"); }
+const char* severity_name(int s) { return telemetry::enum_name("EventSeverity", s, "?"); }
+const char* fault_code_name(int code) { return telemetry::enum_name("FaultCode", code); }
 
 double wrap360(double deg) {
   double a = std::fmod(deg, 360.0);
@@ -86,32 +65,21 @@ double wrap360(double deg) {
 }
 
 OJson sky_json(const bus::SkyReadout& v, double age_s) {
-  OJson j = {{"az_deg", v.az_deg},
-             {"alt_deg", v.alt_deg},
-             {"ra_icrs_deg", v.ra_icrs_deg},
-             {"dec_icrs_deg", v.dec_icrs_deg},
-             {"ra_app_deg", v.ra_app_deg},
-             {"dec_app_deg", v.dec_app_deg},
-             {"ha_deg", v.ha_deg},
-             {"lst_deg", v.lst_deg},
-             {"airmass", v.airmass >= 0 ? OJson(v.airmass) : OJson(nullptr)},
-             {"parallactic_deg", v.parallactic_deg},
-             {"on_sky_error_arcsec", v.has_target ? OJson(v.on_sky_error_arcsec) : OJson(nullptr)},
-             {"pointing_model", v.pointing_model},
-             {"atmosphere", v.atmosphere},
-             {"q_axis_deg", {v.q_axis_deg[0], v.q_axis_deg[1]}},
-             {"utc", format_utc_iso8601(v.t_ns, 3)},
-             {"age_s", std::round(age_s * 1000) / 1000}};
-  if (v.has_target)
-    j["target"] = {{"name", v.target},
-                   {"az_deg", v.target_az_deg},
-                   {"alt_deg", v.target_alt_deg},
-                   {"ra_icrs_deg", v.target_ra_icrs_deg},
-                   {"dec_icrs_deg", v.target_dec_icrs_deg},
-                   {"ra_app_deg", v.target_ra_app_deg},
-                   {"dec_app_deg", v.target_dec_app_deg}};
-  else
-    j["target"] = nullptr;
+  // Every member by its IDL name; where the listener knows better, "not known" as null and the
+  // target's place as one object (null without a target), then when it was and how long ago.
+  OJson j = reflected<lmt_SkyReadout>("SkyReadout", v);
+  j["airmass"] = v.airmass >= 0 ? OJson(v.airmass) : OJson(nullptr);
+  j["on_sky_error_arcsec"] = v.has_target ? OJson(v.on_sky_error_arcsec) : OJson(nullptr);
+  j["target"] = v.has_target ? OJson{{"name", v.target},
+                                     {"az_deg", v.target_az_deg},
+                                     {"alt_deg", v.target_alt_deg},
+                                     {"ra_icrs_deg", v.target_ra_icrs_deg},
+                                     {"dec_icrs_deg", v.target_dec_icrs_deg},
+                                     {"ra_app_deg", v.target_ra_app_deg},
+                                     {"dec_app_deg", v.target_dec_app_deg}}
+                             : OJson(nullptr);
+  j["utc"] = format_utc_iso8601(v.t_ns, 3);
+  j["age_s"] = std::round(age_s * 1000) / 1000;
   return j;
 }
 
@@ -211,29 +179,18 @@ OJson status_json(const Snapshot& m, const std::string& mount_id) {
 }
 
 OJson alarm_json(const bus::Alarm& a) {
-  static const char* const kSeverity[] = {"INFO", "WARNING", "ERROR"};
-  return OJson{{"source", a.source},
-               {"code", a.code},
-               {"severity", a.severity >= 0 && a.severity <= 2 ? kSeverity[a.severity] : "?"},
-               {"state", a.active ? "ACTIVE" : "CLEARED"},
-               {"acknowledged", a.acknowledged},
-               {"acknowledged_by", a.acknowledged_by},
-               {"acknowledged_utc", a.acknowledged_t_ns > 0 ? format_utc_iso8601(a.acknowledged_t_ns, 3) : ""},
-               {"count", a.count},
-               {"text", a.text},
-               {"cleared_by", a.cleared_by},
-               {"raised_utc", a.raised_t_ns > 0 ? format_utc_iso8601(a.raised_t_ns, 3) : ""},
-               {"utc", a.t_ns > 0 ? format_utc_iso8601(a.t_ns, 3) : ""}};
+  // Every member of AlarmState by its IDL name, then its state in a word and its instants in UTC.
+  OJson j = reflected<lmt_AlarmState>("AlarmState", a);
+  j["state"] = a.active ? "ACTIVE" : "CLEARED";
+  j["acknowledged_utc"] = utc_or_empty(a.acknowledged_t_ns);
+  j["raised_utc"] = utc_or_empty(a.raised_t_ns);
+  j["utc"] = utc_or_empty(a.t_ns);
+  return j;
 }
 
 const char* recorder_state_name(const bus::RecorderHealth& r) {
-  if (r.age_s > kRecorderSilentAfter_s && r.state != 2) return "SILENT";  // STOPPED said so: it stays STOPPED
-  switch (r.state) {
-    case 0: return "RECORDING";
-    case 1: return "DEGRADED";
-    case 2: return "STOPPED";
-    default: return "?";
-  }
+  if (r.age_s > kRecorderSilentAfter_s && r.state != bus::kRecorderStopped) return "SILENT";  // STOPPED stays STOPPED
+  return telemetry::enum_name("RecorderState", r.state, "?");
 }
 
 std::string recording_summary(const std::vector<bus::RecorderHealth>& rs) {
@@ -413,9 +370,9 @@ std::string no_status_message(const Options& opts, bool all) {
 }
 
 OJson event_json(const bus::Event& e) {
-  return OJson{{"t_ns", e.t_ns},   {"utc", e.t_ns > 0 ? format_utc_iso8601(e.t_ns, 3) : ""},
-               {"source", e.source}, {"severity", severity_name(e.severity)},
-               {"code", e.code},     {"text", e.text}};
+  OJson j = reflected<lmt_Event>("Event", e);  // every member of Event by its IDL name
+  j["utc"] = utc_or_empty(e.t_ns);
+  return j;
 }
 
 std::vector<bus::Event> event_history(std::vector<bus::Event> v) {
@@ -456,20 +413,14 @@ std::string eta_text(const std::string& command, double eta_s) {
 }
 
 OJson plan_json(const bus::PlanState& p, double heard_s_ago) {
-  const bool running = p.state == bus::PlanRunState::running;
-  return OJson{{"plan", p.plan},
-               {"run_id", p.run_id},
-               {"operator", p.operator_name},
-               {"state", bus::plan_run_state_name(p.state)},
-               {"step", p.step},
-               {"steps", p.steps},
-               {"step_text", p.step_text},
-               {"step_ack", p.step_ack},
-               {"eta_s", p.eta_s >= 0 && std::isfinite(p.eta_s) ? OJson(std::round(p.eta_s * 10) / 10) : OJson(nullptr)},
-               {"reason", p.reason},
-               {"utc", p.t_ns > 0 ? format_utc_iso8601(p.t_ns, 0) : ""},
-               {"heard_s_ago", std::round(heard_s_ago * 10) / 10},
-               {"lost", running && heard_s_ago > kPlanLost_s}};
+  // Every member of PlanState by its IDL name (an ETA not known as null), then what only the
+  // listener knows: how long ago it was heard, and a running plan unheard for too long as lost.
+  OJson j = reflected<lmt_PlanState>("PlanState", p);
+  j["eta_s"] = p.eta_s >= 0 && std::isfinite(p.eta_s) ? OJson(std::round(p.eta_s * 10) / 10) : OJson(nullptr);
+  j["utc"] = utc_or_empty(p.t_ns, 0);
+  j["heard_s_ago"] = std::round(heard_s_ago * 10) / 10;
+  j["lost"] = p.state == bus::PlanRunState::running && heard_s_ago > kPlanLost_s;
+  return j;
 }
 
 std::string progress_line(const std::string& name, const std::string& id, const bus::CommandAck& a) {

@@ -20,7 +20,8 @@ const char* mirror_state_name(int state);
 const char* severity_name(int severity);
 /// An azimuth in [0, 360) deg.
 double wrap360(double deg);
-/// idl FaultCode as its name: NONE, WATCHDOG, ESTOP, END_STOP, SOFT_LIMIT, STALL.
+/// idl FaultCode by its short name (the IDL's reflection: NONE, WATCHDOG, ESTOP, ...), UNKNOWN for
+/// a value it does not name. mode_name, ack_name likewise; mirror_state_name, severity_name "?".
 const char* fault_code_name(int code);
 
 /// A recorder publishes its health about 1 Hz: older than this, it is SILENT (dead or stalled).
@@ -54,14 +55,15 @@ struct Snapshot {
   std::vector<bus::Alarm> alarms;      ///< the mount's alarm list (AlarmState), newest first
 };
 
-/// One alarm as status_json's "alarms" lists it: source, code, severity, state (ACTIVE or
-/// CLEARED), acknowledged (and by whom, when), count, text, cleared_by, raised_utc, utc.
+/// One alarm as status_json's "alarms" lists it: every AlarmState member under its IDL name (the
+/// IDL's reflection, severity by name), then "state" (ACTIVE or CLEARED) and acknowledged_utc,
+/// raised_utc and utc ("" for none).
 OJson alarm_json(const bus::Alarm& a);
 
-/// The sky readout (SkyReadout, lmt-ephemeris) as status_json's "sky": ra_icrs_deg, dec_icrs_deg,
-/// ra_app_deg, dec_app_deg, ha_deg, lst_deg, airmass (null below the horizon), parallactic_deg,
-/// on_sky_error_arcsec (null without a target), az_deg, alt_deg, "target" (or null), the model,
-/// the atmosphere, utc and age_s.
+/// The sky readout (SkyReadout, lmt-ephemeris) as status_json's "sky": every SkyReadout member
+/// under its IDL name (the IDL's reflection), but airmass null below the horizon,
+/// on_sky_error_arcsec null without a target and "target" the target's name and place as one
+/// object (null without one); then utc and age_s.
 OJson sky_json(const bus::SkyReadout& v, double age_s);
 /// The same for a person; says so when none was heard (`v` null).
 std::string sky_text(const bus::SkyReadout* v, double age_s);
@@ -105,16 +107,18 @@ std::string event_line(const bus::Event& e, bool json);
 /// The history a late joiner has: the daemons' recent Events and their EventMarks (the first and
 /// the latest of each code), one list in time order (stable for equal times), each Event once.
 std::vector<bus::Event> event_history(std::vector<bus::Event> recent_and_marks);
-/// One Event as `events --json` prints it.
+/// One Event as `events --json` prints it: every Event member under its IDL name (the IDL's
+/// reflection, severity by name), then its utc ("" before any clock).
 OJson event_json(const bus::Event& e);
 std::string no_events_text(const Options& o);
 
 /// What an ETA means for a command, as "<what> in ~12.8 s" ("on target", "parked", "mirror READY").
 std::string eta_text(const std::string& command, double eta_s);
 /// A night plan's state as lmt-web serves it (GET /api/plan, the status stream's "plan"):
-/// {"plan", "run_id", "operator", "state", "step", "steps", "step_text", "step_ack", "eta_s",
-/// "reason", "heard_s_ago", "lost"}; "lost": RUNNING but not heard for over kPlanLost_s (its
-/// lmtctl is gone: the plan runs no more).
+/// every PlanState member under its IDL name (the IDL's reflection: plan, run_id, operator_name,
+/// state, step, steps, step_text, step_ack, eta_s (null: not known), reason, ...), then utc,
+/// heard_s_ago and "lost": RUNNING but not heard for over kPlanLost_s (its lmtctl is gone: the
+/// plan runs no more).
 OJson plan_json(const bus::PlanState& p, double heard_s_ago);
 inline constexpr double kPlanLost_s = 5.0;
 /// ACCEPTED / IN_PROGRESS, as text (nothing with --json): "track X: IN_PROGRESS by lmt-ephemeris,

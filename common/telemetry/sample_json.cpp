@@ -19,8 +19,7 @@ nlohmann::ordered_json element(const void* sample, const Field& f, std::size_t i
     case Kind::Enum: {
       const auto v = detail::integer_at(sample, f, i);
       const Enum* e = find_enum(f.enum_type);
-      if (e && v >= 0 && static_cast<std::size_t>(v) < e->enumerators.size())
-        return e->enumerators[static_cast<std::size_t>(v)];
+      if (e && v >= 0 && static_cast<std::size_t>(v) < e->names.size()) return e->names[static_cast<std::size_t>(v)];
       return v;  // a value the IDL does not name: the number itself
     }
     case Kind::Text: {

@@ -1,7 +1,8 @@
 #pragma once
 // Any IDL sample as JSON, from the IDL's reflection (telemetry/schema.hpp) that the recorder's
 // tables come from: one key per member in IDL order, with the IDL's name; a fixed array as a
-// JSON array; an enum as its enumerator's name; a null string as null. A member added to the IDL
+// JSON array; an enum by its enumerator's short name (Enum::names: FAULT_OVERACCEL -> OVERACCEL),
+// as lmtctl prints it; a null string as null. A member added to the IDL
 // is in the JSON without code here (lmtctl's and lmt-web's recorder health: client/format.cpp).
 #include <nlohmann/json.hpp>
 

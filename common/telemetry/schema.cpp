@@ -82,6 +82,29 @@ std::vector<std::string> tokens(const std::string& s) {
 
 [[noreturn]] void idl_error(const std::string& what) { throw std::runtime_error("idl/lmt.idl: " + what); }
 
+// The enumerators less the prefix they all share, cut back to its last underscore and never the
+// whole of one: MIRROR_STOPPED, MIRROR_SPINNING_UP -> STOPPED, SPINNING_UP; a lone FOO_BAR -> BAR.
+std::vector<std::string> short_names(const std::vector<std::string>& all) {
+  if (all.empty()) return {};
+  std::size_t common = all.front().size();
+  for (const auto& n : all) {
+    std::size_t k = 0;
+    while (k < common && k < n.size() && n[k] == all.front()[k]) ++k;
+    common = k;
+  }
+  std::size_t cut = 0;  // one past the last '_' within the shared prefix that leaves every name non-empty
+  for (std::size_t k = 0; k < common; ++k)
+    if (all.front()[k] == '_') {
+      bool leaves_some = true;
+      for (const auto& n : all) leaves_some = leaves_some && n.size() > k + 1;
+      if (leaves_some) cut = k + 1;
+    }
+  std::vector<std::string> out;
+  out.reserve(all.size());
+  for (const auto& n : all) out.push_back(n.substr(cut));
+  return out;
+}
+
 }  // namespace
 
 IdlFile parse_idl(std::string_view text) {
@@ -109,6 +132,7 @@ IdlFile parse_idl(std::string_view text) {
       }
       expect("}");
       expect(";");
+      e.names = short_names(e.enumerators);
       f.enums.push_back(std::move(e));
     } else if (t[i] == "struct") {
       IdlStruct s;
@@ -275,6 +299,12 @@ const Enum* find_enum(std::string_view name) {
   for (const auto& e : enums())
     if (e.name == name) return &e;
   return nullptr;
+}
+
+const char* enum_name(std::string_view enum_name, long long v, const char* unknown) {
+  const Enum* e = find_enum(enum_name);
+  if (e == nullptr || v < 0 || static_cast<unsigned long long>(v) >= e->names.size()) return unknown;
+  return e->names[static_cast<std::size_t>(v)].c_str();
 }
 
 const TopicSchema& topic(std::string_view name) {

@@ -37,6 +37,9 @@ struct Field {
 struct Enum {
   std::string name;
   std::vector<std::string> enumerators;  ///< in order: value i is enumerators[i]
+  /// The enumerators without the prefix up to an underscore that they all share, as a person
+  /// reads them (EVENT_INFO, EVENT_WARNING -> INFO, WARNING; MIRROR_SPINNING_UP -> SPINNING_UP).
+  std::vector<std::string> names;
 };
 
 struct TopicSchema {
@@ -58,6 +61,9 @@ const TopicSchema& topic(std::string_view name);
 /// Every enum of the IDL.
 const std::vector<Enum>& enums();
 const Enum* find_enum(std::string_view name);
+/// Value `v` of IDL enum `enum_name` by its short name (Enum::names); `unknown` for a value the
+/// IDL does not name (or an enum it does not have).
+const char* enum_name(std::string_view enum_name, long long v, const char* unknown = "UNKNOWN");
 
 /// Parses IDL text into structs and enums (the subset lmt.idl uses: one module, structs of
 /// primitive members, fixed arrays, strings and bounded strings, enums, @key). Exposed for tests.

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "client/command.hpp"
+#include "telemetry/sample_json.hpp"
 #include "telemetry/schema.hpp"
 #include "control/controller.hpp"
 #include "client/format.hpp"
@@ -395,6 +396,101 @@ TEST(LmtctlFormat, StatusShowsEachRecorderAndTheWorstOfThemAndSaysWhenNoneIsHear
   EXPECT_EQ(status_json(m, "lmt1")["recording"], "STOPPED");
   m.recorders[1].age_s = 60;  // it said STOPPED, then went away: still STOPPED
   EXPECT_EQ(status_json(m, "lmt1")["recorders"][1]["state"], "STOPPED");
+}
+
+// The JSON of each topic a client shows is the IDL's reflection: every member of the topic under
+// its IDL name (a member added to the IDL appears without code), the members the listener does
+// not reinterpret equal to telemetry::sample_json's, then the derived keys each function names.
+TEST(LmtctlFormat, EachTopicsJsonIsTheIdlsReflectionPlusWhatTheListenerKnows) {
+  const auto check = [](const char* topic, const OJson& j, const OJson& reflected, std::set<std::string> reinterpreted,
+                        std::vector<std::string> derived) {
+    std::vector<std::string> keys, expect;
+    for (const auto& [k, v] : j.items()) keys.push_back(k);
+    for (const auto& f : lmt::telemetry::topic(topic).fields) {
+      expect.push_back(f.name);
+      if (!reinterpreted.count(f.name)) {
+        EXPECT_EQ(j.at(f.name), reflected.at(f.name)) << topic << "." << f.name;
+      }
+    }
+    for (auto& d : derived)
+      if (std::find(expect.begin(), expect.end(), d) == expect.end()) expect.push_back(d);
+    EXPECT_EQ(keys, expect) << topic;
+  };
+  const Event e{"lmt1", t0(), "lmt-plant", "end_stop", "the altitude axis reached its end-stop", kEventError};
+  lmt_Event es{};
+  encode(e, es);
+  OJson j = event_json(e);
+  check("Event", j, lmt::telemetry::sample_json(lmt::telemetry::topic("Event"), &es), {}, {"utc"});
+  EXPECT_EQ(j["severity"], "ERROR");
+  EXPECT_EQ(j["utc"], "2023-03-02T04:00:00.000Z");
+
+  Alarm a;
+  a.mount_id = "lmt1", a.source = "lmt-plant", a.code = "end_stop", a.t_ns = t0() + 1000000000, a.severity = 2;
+  a.active = false, a.acknowledged = true, a.acknowledged_by = "carol", a.acknowledged_t_ns = t0() + 2000000000;
+  a.raised_t_ns = t0(), a.count = 3, a.text = "end-stop", a.cleared_by = "reset by carol";
+  lmt_AlarmState as{};
+  encode(a, as);
+  j = alarm_json(a);
+  check("AlarmState", j, lmt::telemetry::sample_json(lmt::telemetry::topic("AlarmState"), &as), {},
+        {"state", "acknowledged_utc", "raised_utc", "utc"});
+  EXPECT_EQ(j["severity"], "ERROR");
+  EXPECT_EQ(j["state"], "CLEARED");
+  EXPECT_EQ(j["acknowledged_utc"], "2023-03-02T04:00:02.000Z");
+  a.acknowledged_t_ns = 0;
+  EXPECT_EQ(alarm_json(a)["acknowledged_utc"], "");
+
+  PlanState p;
+  p.mount_id = "lmt1", p.t_ns = t0(), p.run_id = "r1", p.plan = "night.plan", p.operator_name = "carol";
+  p.state = PlanRunState::running, p.step = 2, p.steps = 5, p.step_text = "track Vega", p.step_ack = "IN_PROGRESS";
+  p.eta_s = 123.456;
+  lmt_PlanState ps{};
+  encode(p, ps);
+  j = plan_json(p, 0.25);
+  check("PlanState", j, lmt::telemetry::sample_json(lmt::telemetry::topic("PlanState"), &ps), {"eta_s"},
+        {"utc", "heard_s_ago", "lost"});
+  EXPECT_EQ(j["state"], "RUNNING");
+  EXPECT_EQ(j["operator_name"], "carol");
+  EXPECT_DOUBLE_EQ(j["eta_s"].get<double>(), 123.5);
+  EXPECT_EQ(j["lost"], false);
+  EXPECT_EQ(plan_json(p, kPlanLost_s + 1)["lost"], true);
+  p.eta_s = -1;
+  EXPECT_TRUE(plan_json(p, 0)["eta_s"].is_null());
+
+  SkyReadout v;
+  v.mount_id = "lmt1", v.t_ns = t0(), v.az_deg = 120.25, v.alt_deg = 55.5, v.airmass = 1.2, v.has_target = true;
+  v.target = "Vega", v.target_az_deg = 120.3, v.on_sky_error_arcsec = 0.5, v.q_axis_deg[0] = 120.25;
+  lmt_SkyReadout ss{};
+  encode(v, ss);
+  j = sky_json(v, 0.25);
+  check("SkyReadout", j, lmt::telemetry::sample_json(lmt::telemetry::topic("SkyReadout"), &ss),
+        {"airmass", "on_sky_error_arcsec", "target"}, {"utc", "age_s"});
+  EXPECT_EQ(j["target"]["name"], "Vega");
+  EXPECT_EQ(j["target_az_deg"], 120.3);
+}
+
+// The IDL's enums by their short names, from the reflection: every enumerator of every enum less
+// the prefix they share, and never empty.
+TEST(LmtctlFormat, EnumNamesAreTheIdlsLessTheirSharedPrefix) {
+  for (const auto& e : lmt::telemetry::enums()) {
+    ASSERT_EQ(e.names.size(), e.enumerators.size()) << e.name;
+    for (std::size_t i = 0; i < e.names.size(); ++i) {
+      EXPECT_FALSE(e.names[i].empty()) << e.name;
+      EXPECT_TRUE(e.enumerators[i].ends_with(e.names[i])) << e.enumerators[i];
+      EXPECT_STREQ(lmt::telemetry::enum_name(e.name, static_cast<long long>(i)), e.names[i].c_str());
+    }
+    EXPECT_STREQ(lmt::telemetry::enum_name(e.name, static_cast<long long>(e.names.size())), "UNKNOWN");
+  }
+  EXPECT_STREQ(fault_code_name(lmt_FAULT_STATE_JUMP), "STATE_JUMP");
+  EXPECT_STREQ(mirror_state_name(lmt_MIRROR_SPINNING_DOWN), "SPINNING_DOWN");
+  EXPECT_STREQ(lmt::telemetry::enum_name("NoSuchEnum", 0, "?"), "?");
+  // The prefix ends at an underscore and never takes a whole name.
+  const auto f = lmt::telemetry::parse_idl("module m { enum E { FOO_BAR }; enum F { A_X_1, A_X_2 }; "
+                                           "enum G { M_S, M_SPIN }; enum H { PLAIN, OTHER }; };");
+  ASSERT_EQ(f.enums.size(), 4u);
+  EXPECT_EQ(f.enums[0].names, (std::vector<std::string>{"BAR"}));
+  EXPECT_EQ(f.enums[1].names, (std::vector<std::string>{"1", "2"}));
+  EXPECT_EQ(f.enums[2].names, (std::vector<std::string>{"S", "SPIN"}));
+  EXPECT_EQ(f.enums[3].names, (std::vector<std::string>{"PLAIN", "OTHER"}));
 }
 
 TEST(LmtctlFormat, WithoutThePlantStatusJsonFallsBackToTheControllerAndSaysWhoseFaultItIs) {

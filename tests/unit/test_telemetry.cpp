@@ -681,7 +681,7 @@ TEST(Health, SaysDiskLowOnceRecoversAndSaysRecordingStoppedOnceWithTheRowsLost) 
 }
 
 // Any sample as JSON from the reflection: every member under its IDL name in IDL order, arrays
-// as arrays, an enum by its enumerator's name (a value the IDL does not name as the number), a
+// as arrays, an enum by its enumerator's short name (a value the IDL does not name as the number), a
 // null string as null, a bounded string read only to its bound.
 TEST(SampleJson, EveryMemberOfEveryTopicByItsIdlNameWithEnumsByName) {
   for (const auto& t : topics()) {
@@ -697,7 +697,7 @@ TEST(SampleJson, EveryMemberOfEveryTopicByItsIdlNameWithEnumsByName) {
       } else if (f.count > 1) {
         EXPECT_EQ(v.size(), f.count) << t.name << "." << k;
       } else if (f.kind == Kind::Enum) {
-        EXPECT_EQ(v, find_enum(f.enum_type)->enumerators[0]) << t.name << "." << k;
+        EXPECT_EQ(v, find_enum(f.enum_type)->names[0]) << t.name << "." << k;
       }
     }
   }
@@ -714,5 +714,5 @@ TEST(SampleJson, EveryMemberOfEveryTopicByItsIdlNameWithEnumsByName) {
   EXPECT_EQ(j["braked"], true);
   EXPECT_EQ(j["fault_code"], 99) << "a value the IDL does not name";
   s.fault_code = lmt_FAULT_OVERACCEL;
-  EXPECT_EQ(sample_json(topic("AxisState"), &s)["fault_code"], "FAULT_OVERACCEL");
+  EXPECT_EQ(sample_json(topic("AxisState"), &s)["fault_code"], "OVERACCEL");
 }

@@ -376,7 +376,7 @@ class Api(unittest.TestCase):
                 plan = http('GET', '/api/plan')[1]['plan']
                 return plan and plan['run_id'] and plan['step'] == 2 and plan['state'] == 'RUNNING' and plan
             plan = wait_for('/api/plan at the wait', waiting, 30)
-            self.assertEqual((plan['plan'], plan['operator'], plan['steps'], plan['step_text']),
+            self.assertEqual((plan['plan'], plan['operator_name'], plan['steps'], plan['step_text']),
                              ('test night', 'carol', 3, 'wait 60 s'), plan)
             self.assertGreater(plan['eta_s'], 30, plan)
             self.assertFalse(plan['lost'], plan)

@@ -473,7 +473,7 @@ function showPlan(p) {
   setText('plan-name', p.plan + (p.utc ? ' (' + p.utc + ')' : ''));
   setText('plan-state', p.lost ? 'LOST: not heard for ' + fmt(p.heard_s_ago, 0) + ' s' : p.state,
     p.lost || p.state === 'STOPPED' || p.state === 'ABORTED' ? 'bad' : running ? 'warn' : 'good');
-  setText('plan-operator', p.operator || '–');
+  setText('plan-operator', p.operator_name || '–');
   setText('plan-step', p.step + '/' + p.steps + (p.step_text ? ' ' + p.step_text : '') +
     (p.step_ack ? ': ' + p.step_ack : '') + (p.reason ? ' — ' + p.reason : ''));
   setText('plan-eta', running && p.eta_s !== null ? 'ends in ≥ ' + fmt(p.eta_s, 0) + ' s' : '–');
