@@ -41,7 +41,7 @@ MountRemote::MountRemote(const Config& c)
     waitset_.attach(*status_ready_, 1);
     waitset_.attach(*mirror_ready_, 2);
   }
-  if (c.events) event_reader_.emplace(bus_.participant, bus_.event(), dds::qos::events());
+  if (c.events) event_reader_.emplace(bus_.participant, bus_.event(), dds::qos::events_reader());
   if (c.commands) {
     ack_reader_.emplace(bus_.participant, bus_.command_ack(), dds::qos::command());
     try {

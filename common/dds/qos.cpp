@@ -98,6 +98,20 @@ Qos track_reference() {
   return q;
 }
 
+namespace {
+/// Over shared memory, a reader of a topic whose writers iceoryx cannot carry: keep-all, at most
+/// `depth` samples an instance (the writers' depth), which iceoryx cannot carry either
+/// (iceoryx_carries: the two must agree). Unchanged without shared memory.
+Qos off_iceoryx_reader(Qos q, int depth, int max_instances) {
+  if (!shared_memory()) return q;
+  dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
+  dds_qset_resource_limits(q.get(), DDS_LENGTH_UNLIMITED, max_instances, depth);
+  return q;
+}
+}  // namespace
+
+Qos track_reference_reader() { return off_iceoryx_reader(track_reference(), 4096, kMaxMountInstances); }
+
 Qos status() {
   Qos q = reliable_keep_last(1);
   dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
@@ -141,6 +155,8 @@ Qos sim_clock() {
 
 Qos events() { return durable_keep_last(100); }
 
+Qos events_reader() { return off_iceoryx_reader(events(), 100, kMaxMountInstances); }
+
 Qos event_marks() { return durable_keep_last(1, kMaxMarkInstances); }
 
 Qos topic(std::string_view name, bool realtime) {
@@ -162,6 +178,12 @@ Qos topic(std::string_view name, bool realtime) {
                     "': not a topic of idl/lmt.idl (AxisState, AxisCommand, TrackReference, ControllerStatus, "
                     "OperatorCommand, CommandAck, SimClock, MirrorState, MirrorCommand, MirrorStatus, Event, "
                     "EventMark, RecorderHealth, Weather, SkyReadout, PointingModelState, PlanState, AlarmState)");
+}
+
+Qos writers_of(std::string_view name, bool realtime) {
+  if (name == "AxisState" || name == "MirrorState") return axis_state_writer(realtime);
+  if (name == "AxisCommand" || name == "MirrorCommand") return axis_command_writer();
+  return topic(name, realtime);
 }
 
 bool loop_stream(std::string_view topic) {
@@ -186,6 +208,38 @@ Qos every_mount(const Qos& q) {
   return c;
 }
 
+bool iceoryx_carries(const Qos& q, bool reader) {
+  dds_history_kind_t history = DDS_HISTORY_KEEP_LAST;
+  int32_t depth = 1;
+  dds_qget_history(q.get(), &history, &depth);
+  if (history != DDS_HISTORY_KEEP_LAST) return false;
+  dds_durability_kind_t durability = DDS_DURABILITY_VOLATILE;
+  dds_qget_durability(q.get(), &durability);
+  if (durability != DDS_DURABILITY_VOLATILE && durability != DDS_DURABILITY_TRANSIENT_LOCAL) return false;
+  dds_liveliness_kind_t liveliness = DDS_LIVELINESS_AUTOMATIC;
+  dds_duration_t lease = DDS_INFINITY;
+  dds_qget_liveliness(q.get(), &liveliness, &lease);
+  if (liveliness != DDS_LIVELINESS_AUTOMATIC) return false;
+  dds_duration_t deadline = DDS_INFINITY;
+  dds_qget_deadline(q.get(), &deadline);
+  if (deadline != DDS_INFINITY) return false;
+  if (reader) {
+    dds_ignorelocal_kind_t ignore = DDS_IGNORELOCAL_NONE;
+    dds_qget_ignorelocal(q.get(), &ignore);
+    return ignore == DDS_IGNORELOCAL_NONE;
+  }
+  if (durability == DDS_DURABILITY_TRANSIENT_LOCAL) {
+    dds_duration_t delay = 0;
+    dds_history_kind_t service_history = DDS_HISTORY_KEEP_LAST;
+    int32_t service_depth = 1, max_samples = 0, max_instances = 0, max_per_instance = 0;
+    if (dds_qget_durability_service(q.get(), &delay, &service_history, &service_depth, &max_samples, &max_instances,
+                                    &max_per_instance) &&
+        service_history == DDS_HISTORY_KEEP_LAST && service_depth > kShmMaxHistory)
+      return false;
+  }
+  return true;
+}
+
 Qos recording(std::string_view topic) {
   Qos q;
   if (loop_stream(topic)) {  // every mount's (qos::in_mount)
@@ -193,11 +247,15 @@ Qos recording(std::string_view topic) {
     dds_qset_partition(q.get(), 2, names);
   }
   dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
-  // iceoryx carries keep-last readers only: over shared memory the recorder keeps the streams'
-  // last kStreamDepth samples per instance (a second at 1 kHz; it drains every 5 ms), of which
-  // iceoryx's queue holds 256 before it hands them over.
-  if (shared_memory()) dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, kStreamDepth);
-  else dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
+  // iceoryx carries keep-last readers only: over shared memory the recorder keeps the last
+  // kStreamDepth samples per instance of a topic whose writers are on iceoryx (a second of a
+  // stream at 1 kHz; it drains every 5 ms), of which iceoryx's queue holds 256 before it hands
+  // them over. A topic whose writers are not keeps all, as without shared memory: a reader on
+  // iceoryx would receive nothing from them (iceoryx_carries).
+  if (shared_memory() && iceoryx_carries(writers_of(topic, false), false))
+    dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, kStreamDepth);
+  else
+    dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
   bound_instances(q, kMaxMarkInstances);  // EventMark's keys are the most numerous
   if (topic != "OperatorCommand" && topic != "CommandAck") dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
   return q;

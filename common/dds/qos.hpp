@@ -68,6 +68,9 @@ Qos loop_command_reader(bool realtime);
 /// controller receives the track it joins; automatic liveliness with a 500 ms lease (a killed
 /// ephemeris has gone for the controller's voice, service::OneVoice, and a restarted one is followed).
 Qos track_reference();
+/// A TrackReference reader: track_reference(), but over shared memory keep-all (bounded to 4096
+/// samples a mount), so that it stays off iceoryx as its writer does (off_iceoryx_reader).
+Qos track_reference_reader();
 /// ControllerStatus / MirrorStatus: reliable, transient-local, keep-last 1.
 Qos status();
 /// RecorderHealth: as status() (reliable, transient-local, keep-last 1 per recorder): a late
@@ -95,6 +98,9 @@ Qos command();
 Qos sim_clock();
 /// Event: reliable, transient-local, keep-last 100 (a late lmtctl or recorder sees the recent ones).
 Qos events();
+/// An Event reader: events(), but over shared memory keep-all (bounded to 100 a mount), off
+/// iceoryx as its writers are (off_iceoryx_reader).
+Qos events_reader();
 /// EventMark (the first and the latest Event of each code): reliable, transient-local, keep-last 1.
 Qos event_marks();
 
@@ -103,10 +109,32 @@ Qos event_marks();
 /// leaves a policy unset inherits the topic's. ConfigError for a name the IDL does not have.
 Qos topic(std::string_view name, bool realtime);
 
+/// The QoS the writers of topic `name` use: topic()'s, a stream's with its history for a held
+/// recorder (axis_state_writer, axis_command_writer).
+Qos writers_of(std::string_view name, bool realtime);
+
 /// The telemetry recorder's reader of a topic: reliable, keep-all (nothing dropped on the
-/// reader's side; over shared memory, dds::shared_memory, keep-last 1000, what iceoryx carries);
-/// transient-local where the topic's writers offer it (every topic but OperatorCommand and
-/// CommandAck), so that it receives what was written before it matched.
+/// reader's side; over shared memory, dds::shared_memory, keep-last 1000, what iceoryx carries,
+/// for a topic whose writers iceoryx carries); transient-local where the topic's writers offer
+/// it (every topic but OperatorCommand and CommandAck), so that it receives what was written
+/// before it matched.
 Qos recording(std::string_view topic);
+
+/// Whether Cyclone 0.10 puts a writer (`writer`) or a reader (`reader` true) with this QoS on
+/// iceoryx when shared memory is on: keep-last, volatile or transient-local, automatic
+/// liveliness, no deadline; a writer's transient-local history at most dds::kShmMaxHistory; a
+/// reader that ignores no local writer (Cyclone's dds_writer_support_shm, dds_reader_support_shm;
+/// every LMT type is fixed-size).
+///
+/// Over shared memory a writer and its readers in other processes must agree. Cyclone 0.10.2
+/// takes a writer that is not on iceoryx for one that is when its participant is (the writer's
+/// discovery data names no address of its own, so it inherits its participant's, iceoryx's among
+/// them), and then delivers none of its network samples to a reader on iceoryx (and the other
+/// way, takes a reader off iceoryx for one on it and sends it nothing). Measured: lockstep over
+/// --shm did not start in 5 of 12 runs, the controller never having a TrackReference; the
+/// recorder had none of the Events and acks. So a topic whose writers iceoryx cannot carry
+/// (TrackReference's 4096, Event's 100, the commands' keep-all) has readers it cannot carry
+/// either: the *_reader() profiles and recording(); `IceoryxAgreement.*` checks every topic.
+bool iceoryx_carries(const Qos& q, bool reader);
 
 }  // namespace lmt::dds::qos

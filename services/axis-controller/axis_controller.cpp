@@ -87,11 +87,11 @@ class AxisControllerDaemon final : public sv::Outputs, public service::Component
                            spdlog::warn("AxisState deadline (2 ms) missed: {} so far", st.total_count);
                        }}),
         command_out_(bus_, dds::qos::axis_command_writer(), o.mount_id),
-        ref_in_(bus_, dds::qos::track_reference(), o.mount_id, &events_),
+        ref_in_(bus_, dds::qos::track_reference_reader(), o.mount_id, &events_),
         status_out_(bus_, dds::qos::status(), o.mount_id),
         model_reader_(bus_.participant, bus_.pointing_model(), dds::qos::pointing_model()),
         commands_(bus_, "lmt-axis-controller", o.mount_id, clock_),
-        event_reader_(bus_.participant, bus_.event(), dds::qos::events()),
+        event_reader_(bus_.participant, bus_.event(), dds::qos::events_reader()),
         alarm_writer_(optional_alarm_writer(bus_)),
         alarms_(o.mount_id),
         supervisor_(config::supervisor_config(env_, scenario_ ? &*scenario_ : nullptr), model_, commands_.desk(), *this),

@@ -7,6 +7,10 @@
 # holds, and lo's packets are counted over 3 s of the 1 kHz loop. With --shm, Cyclone's own trace
 # shows the loop's writers on iceoryx, and lo carries less than a tenth of the UDP run's packets
 # (what is left is discovery and the checks' lmtctl). down leaves no process, RouDi last.
+# Writers iceoryx cannot carry (the commands' keep-all, TrackReference's 4096 for a late
+# controller) reach their readers all the same (dds/qos.hpp, iceoryx_carries): the recorder has
+# the slew's OperatorCommand and acks, and the lockstep stack with its ephemeris starts every time
+# (before, it did not in 5 of 12 runs: the controller never had a TrackReference).
 # Needs root (ip netns, unshare); every process it started is gone when it ends, and so is the
 # namespace, also on failure.
 set -euo pipefail
@@ -34,6 +38,10 @@ export LMT_BIN="$bin"
 domain=188
 fail() { echo "shm_stack: $*" >&2; for f in /tmp/run-*/logs/*.log; do [ -f "$f" ] && { echo "---- $f" >&2; tail -n 12 "$f" >&2; }; done; exit 1; }
 packets() { cat /sys/class/net/lo/statistics/tx_packets; }
+rows() {  # rows RUN_DIR TOPIC: the rows of TOPIC in the run's recording
+  "$bin/lmt-telemetry" info --db "$(ls "$1"/telemetry/*.db | head -n 1)" |
+    python3 -c "import json, sys; print(json.load(sys.stdin)['rows'].get('$2', 0))"
+}
 # Cyclone's shared-memory trace of every process (its writers and readers on iceoryx).
 cat >/tmp/trace.xml <<'XML'
 <CycloneDDS xmlns="https://cdds.io/config"><Domain Id="any"><Tracing><Category>shm</Category>
@@ -54,6 +62,9 @@ run() {  # run NAME STACK_ARGS...: up, slew and hold, lo's packets/s over 3 s, d
   p1=$(packets)
   "$bin/lmtctl" --domain "$domain" --json status | grep -q '"mode":"HOLDING"' || fail "$name: not holding after 3 s"
   "$repo/deploy/stack.sh" down --domain "$domain" --run-dir "$run_dir" >&2 || fail "$name: down"
+  for t in OperatorCommand CommandAck; do
+    [ "$(rows "$run_dir" "$t")" -ge 1 ] || fail "$name: the recorder has no $t row (the slew's)"
+  done
   for p in $pids; do
     state=$(awk '{print $3}' "/proc/$p/stat" 2>/dev/null || echo gone)
     [ "$state" = gone ] || [ "$state" = Z ] || fail "$name: process $p still running after down"
@@ -71,6 +82,17 @@ grep -q "RouDi is ready for clients" /tmp/run-shm/logs/iox-roudi.log || fail "--
 for topic in AxisState AxisCommand; do
   grep -l "topic name will be DDS:Cyclone:$topic" /tmp/trace-*.log >/dev/null ||
     fail "--shm: Cyclone's trace shows no $topic writer or reader on iceoryx"
+done
+# Lockstep with the ephemeris, three times: each starts (stack.sh up waits for the controller's
+# steps, which wait for the TrackReference covering the start) and the recorder has the references.
+for i in 1 2 3; do
+  run_dir="/tmp/run-lockstep-$i"
+  "$repo/deploy/stack.sh" up --separate --shm --mode lockstep --domain "$domain" --run-dir "$run_dir" \
+    --scenario "$repo/deploy/scenarios/regulus-mirror.json" >&2 || fail "--shm lockstep, run $i: up"
+  "$repo/deploy/stack.sh" down --domain "$domain" --run-dir "$run_dir" >&2 || fail "--shm lockstep, run $i: down"
+  n=$(rows "$run_dir" TrackReference)
+  [ "$n" -ge 100 ] || fail "--shm lockstep, run $i: the recorder has $n TrackReference rows"
+  echo "shm_stack: --separate --shm --mode lockstep, run $i: started, $n TrackReference rows recorded"
 done
 [ "$udp" -gt 1000 ] || fail "the UDP run carried only $udp packets/s: the 1 kHz loop did not run over lo"
 [ $((shm * 10)) -lt "$udp" ] || fail "--shm carried $shm packets/s on lo, not less than a tenth of UDP's $udp"

@@ -36,7 +36,7 @@ class Observer {
         bus_(domain, false),
         states_(bus_.participant, bus_.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false))),
         status_(bus_.participant, bus_.controller_status(), dds::qos::status()),
-        events_reader_(bus_.participant, bus_.event(), dds::qos::events()),
+        events_reader_(bus_.participant, bus_.event(), dds::qos::events_reader()),
         thread_([this] { loop(); }) {}
   ~Observer() {
     stop_ = true;

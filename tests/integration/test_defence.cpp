@@ -59,7 +59,7 @@ struct Rogue {
         // In every mount's partition (a wildcard matches the mount's own: dds::qos::in_mount), as
         // a rogue that knows the deployment would be.
         states(bus.participant, bus.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false))),
-        refs_in(bus.participant, bus.track_reference(), dds::qos::track_reference()),
+        refs_in(bus.participant, bus.track_reference(), dds::qos::track_reference_reader()),
         command_writer(bus.participant, bus.axis_command(), dds::qos::every_mount(dds::qos::axis_command())),
         state_writer(bus.participant, bus.axis_state(),
                      dds::qos::every_mount(dds::qos::axis_state(true))),  // as a realtime plant offers

@@ -117,7 +117,7 @@ class Watch {
  public:
   explicit Watch(int domain)
       : bus_(domain, false),
-        refs_(bus_.participant, bus_.track_reference(), dds::qos::track_reference()),
+        refs_(bus_.participant, bus_.track_reference(), dds::qos::track_reference_reader()),
         status_(bus_.participant, bus_.controller_status(), dds::qos::status()),
         thread_([this] { loop(); }) {}
   ~Watch() {

@@ -749,7 +749,7 @@ TEST(Ephemeris, APointingModelInSiteJsonShiftsTheTrackReferenceByItsPrediction) 
 
   Observer obs(kDomain);
   bus::Bus bus(kDomain, false);
-  dds::Reader<lmt_TrackReference> refs(bus.participant, bus.track_reference(), dds::qos::track_reference());
+  dds::Reader<lmt_TrackReference> refs(bus.participant, bus.track_reference(), dds::qos::track_reference_reader());
   st.start("lmt-ephemeris", {"--mode", "lockstep", "--config-dir", cfg.string(), "--scenario", file.string()});
   // The scenario's first 20 s (--horizon) are published at once, before any SimClock.
   std::map<std::uint64_t, Eigen::Vector2d> got;
@@ -967,7 +967,7 @@ TEST(Weather, AStationsPressureReachesTheReferenceAndAStaleOneFallsBackWithAnEve
 
   Observer obs(kDomain);
   bus::Bus bus(kDomain, false);
-  dds::Reader<lmt_TrackReference> refs(bus.participant, bus.track_reference(), dds::qos::track_reference());
+  dds::Reader<lmt_TrackReference> refs(bus.participant, bus.track_reference(), dds::qos::track_reference_reader());
   const fs::path db = st.dir() / "run.db";
   const pid_t rec = st.start("lmt-telemetry", {"--mode", "realtime", "--db", db.string()});
   ASSERT_TRUE(st.wait_log("lmt-telemetry", "ready")) << st.log("lmt-telemetry");

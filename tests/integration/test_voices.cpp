@@ -195,7 +195,7 @@ TEST(Voices, AForgedSimClockAheadIsRefusedWithOneEventAndTheTrackStartsOnTime) {
       << obs.event_text() << st.log("intruder");
   // The track's first reference sample lies at the command's "now", not 300 s later.
   bus::Bus bus(domain, false);
-  dds::Reader<lmt_TrackReference> refs(bus.participant, bus.track_reference(), dds::qos::track_reference());
+  dds::Reader<lmt_TrackReference> refs(bus.participant, bus.track_reference(), dds::qos::track_reference_reader());
   const TimeNs commanded = Clock::wall_now();
   ASSERT_EQ(st.lmtctl({"--timeout", "30", "track", "--star", star}).status, 0) << st.log("lmt-ephemeris");
   std::optional<TimeNs> first;

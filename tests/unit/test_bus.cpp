@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <thread>
 
@@ -10,6 +11,7 @@
 #include "bus/codec.hpp"
 #include "client/command.hpp"
 #include "client/mount_remote.hpp"
+#include "dds/dds.hpp"
 #include "dds/qos.hpp"
 #include "util/clock.hpp"
 
@@ -60,6 +62,64 @@ TEST(Bus, EveryIdlTopicHasARoleQosAndAnUnknownNameIsRefusedNamingIt) {
 
 namespace lmt {
 namespace {
+
+// Over shared memory a writer and the readers it meets in other processes are both on iceoryx or
+// both off it (dds/qos.hpp, iceoryx_carries: Cyclone 0.10.2 delivers nothing across the two): for
+// every topic the recorder's reader and each role's reader agree with the topic's writers, and
+// the loop's streams are on iceoryx (what --shm is for). Without shared memory nothing changes.
+TEST(IceoryxAgreement, EveryReaderIsOnIceoryxExactlyWhenItsWritersAre) {
+  const char* before = std::getenv("CYCLONEDDS_URI");
+  const std::string saved = before ? before : "";
+  struct Restore {
+    const char* before;
+    std::string saved;
+    ~Restore() { before ? ::setenv("CYCLONEDDS_URI", saved.c_str(), 1) : ::unsetenv("CYCLONEDDS_URI"); }
+  } restore{before, saved};
+  namespace q = dds::qos;
+  const char* topics[] = {"AxisState", "AxisCommand", "TrackReference", "ControllerStatus", "OperatorCommand",
+                          "CommandAck", "SimClock", "MirrorState", "MirrorCommand", "MirrorStatus", "Event",
+                          "EventMark", "RecorderHealth", "Weather", "SkyReadout", "PointingModelState",
+                          "PlanState", "AlarmState"};
+  ::setenv("CYCLONEDDS_URI", "file:///x/cyclonedds.xml,file:///x/cyclonedds-shm.xml", 1);
+  ASSERT_TRUE(dds::shared_memory());
+  for (bool rt : {false, true}) {
+    for (const char* t : topics)
+      EXPECT_EQ(q::iceoryx_carries(q::writers_of(t, rt), false), q::iceoryx_carries(q::recording(t), true))
+          << t << ": the recorder's reader";
+    const auto agree = [rt](const char* t, const dds::Qos& w, const dds::Qos& r) {
+      EXPECT_EQ(q::iceoryx_carries(w, false), q::iceoryx_carries(r, true)) << t << " (realtime " << rt << ")";
+    };
+    agree("AxisState", q::axis_state_writer(rt), q::loop_state_reader(rt));
+    agree("AxisCommand", q::axis_command_writer(), q::loop_command_reader(rt));
+    agree("TrackReference", q::track_reference(), q::track_reference_reader());
+    agree("Event", q::events(), q::events_reader());
+    agree("EventMark", q::event_marks(), q::event_marks());
+    agree("OperatorCommand", q::command(), q::command());
+    agree("ControllerStatus", q::status(), q::status());
+    agree("SimClock", q::sim_clock(), q::sim_clock());
+    agree("AlarmState", q::alarm_state(), q::alarm_state());
+    agree("RecorderHealth", q::recorder_health(), q::recorder_health());
+    agree("Weather", q::weather(), q::weather());
+    EXPECT_TRUE(q::iceoryx_carries(q::axis_state_writer(rt), false));
+    EXPECT_TRUE(q::iceoryx_carries(q::loop_state_reader(rt), true));
+    EXPECT_TRUE(q::iceoryx_carries(q::axis_command_writer(), false));
+    EXPECT_TRUE(q::iceoryx_carries(q::loop_command_reader(rt), true));
+  }
+  EXPECT_FALSE(q::iceoryx_carries(q::track_reference(), false)) << "4096 samples for a late controller";
+  EXPECT_FALSE(q::iceoryx_carries(q::track_reference_reader(), true));
+  EXPECT_FALSE(q::iceoryx_carries(q::events_reader(), true));
+  // Without shared memory the readers keep their depth, keep-last.
+  ::unsetenv("CYCLONEDDS_URI");
+  ASSERT_FALSE(dds::shared_memory());
+  dds_history_kind_t kind{};
+  int32_t depth = 0;
+  ASSERT_TRUE(dds_qget_history(q::track_reference_reader().get(), &kind, &depth));
+  EXPECT_EQ(kind, DDS_HISTORY_KEEP_LAST);
+  EXPECT_EQ(depth, 4096);
+  ASSERT_TRUE(dds_qget_history(q::events_reader().get(), &kind, &depth));
+  EXPECT_EQ(kind, DDS_HISTORY_KEEP_LAST);
+  EXPECT_EQ(depth, 100);
+}
 
 TEST(Codec, EveryMemberOfAControllerStatusAndARecorderHealthIsCopied) {
   lmt_ControllerStatus s{};
