@@ -1,5 +1,7 @@
 #include "dds/dds.hpp"
 
+#include <atomic>
+
 #include <pthread.h>
 #include <sched.h>
 #include <spdlog/spdlog.h>
@@ -45,6 +47,10 @@ bool may_create_fifo_thread() {
 }
 }  // namespace
 
+namespace {
+std::atomic<bool> batching{false};
+}  // namespace
+
 void use_loopback_config() {
   static std::mutex mutex;  // lmt-drive's parts make their participants from their own threads
   std::lock_guard<std::mutex> lock(mutex);
@@ -52,10 +58,17 @@ void use_loopback_config() {
   std::string value = uri != nullptr && *uri != '\0' ? std::string(uri) : deploy_file_uri("cyclonedds.xml");
   if (realtime_receive && value.find("cyclonedds-rt.xml") == std::string::npos)
     value.append(1, ',').append(deploy_file_uri("cyclonedds-rt.xml"));
+  if (write_batching() && value.find("cyclonedds-batch.xml") == std::string::npos)
+    value.append(1, ',').append(deploy_file_uri("cyclonedds-batch.xml"));
   if (security_identity() && value.find("cyclonedds-secure.xml") == std::string::npos)
     value.append(1, ',').append(deploy_file_uri("cyclonedds-secure.xml"));  // DDS Security: see the file
   ::setenv("CYCLONEDDS_URI", value.c_str(), 1);
 }
+
+
+void use_write_batching() { batching.store(true); }
+
+bool write_batching() { return batching.load(std::memory_order_relaxed); }
 
 bool shared_memory() {
   const char* uri = std::getenv("CYCLONEDDS_URI");

@@ -46,6 +46,18 @@ bool use_realtime_receive_thread();
 /// profiles (dds/qos.hpp) then keep to what iceoryx can carry: a writer's history of at most
 /// kShmMaxHistory samples and no deadline.
 bool shared_memory();
+/// Write batching, for a process whose loop never leaves it (a co-located drive): Cyclone's
+/// writers then send a sample over the network only when flushed (deploy/cyclonedds-batch.xml,
+/// appended to CYCLONEDDS_URI by use_loopback_config), and every Writer flushes at once after
+/// each write, except one told to batch (batch_every), which flushes every n-th. Its readers in
+/// the process get each sample inside its write as before. Without it, each write of a loop
+/// stream costs the step thread a sendmsg to the recorder, with the kernel's loopback delivery
+/// and the recorder's wake-up inside it (tests/bench/README.md, "bench_fleet"). Call before the
+/// process's first participant; it stays on for the process.
+void use_write_batching();
+/// Whether use_write_batching was called.
+bool write_batching();
+
 /// iceoryx 2.0's largest publisher history (iox_cfg_max_publisher_history): a transient-local
 /// writer with more stays off shared memory.
 constexpr int kShmMaxHistory = 16;
@@ -170,13 +182,33 @@ class Writer : public Entity {
   Writer(const Participant& p, const Topic<T>& t, const Qos& qos, const Listener* l = nullptr) {
     h_ = check(dds_create_writer(p.handle(), t.handle(), qos.get(), l ? l->get() : nullptr), t.name().c_str());
   }
-  void write(const T& sample) { check(dds_write(h_, &sample), "dds_write"); }
+  void write(const T& sample) {
+    check(dds_write(h_, &sample), "dds_write");
+    if (!write_batching()) return;
+    if (batch_ == 0) {
+      dds_write_flush(h_);
+    } else if (++pending_ >= batch_) {  // a batched writer is written by one thread at a time
+      pending_ = 0;
+      dds_write_flush(h_);
+    }
+  }
   /// Disposes the instance of `key` (only its key fields are read): readers see it
   /// NOT_ALIVE_DISPOSED. A daemon that stops cleanly says so this way; a crash does not.
-  void dispose(const T& key) { check(dds_dispose(h_, &key), "dds_dispose"); }
+  void dispose(const T& key) {
+    check(dds_dispose(h_, &key), "dds_dispose");
+    if (write_batching()) flush();
+  }
   /// Unregisters the instance of `key`: the writer keeps nothing of it (after a dispose, so that
   /// keys that come and go do not fill the instance bound).
-  void unregister(const T& key) { check(dds_unregister_instance(h_, &key), "dds_unregister_instance"); }
+  void unregister(const T& key) {
+    check(dds_unregister_instance(h_, &key), "dds_unregister_instance");
+    if (write_batching()) flush();
+  }
+  /// With write batching on (enable_write_batching): send what was written every `n` writes
+  /// (0: after each, the default). Without it, every write is sent at once anyway.
+  void batch_every(unsigned n) { batch_ = n; }
+  /// Sends what was written and not yet sent (write batching).
+  void flush() { dds_write_flush(h_); }
   /// Waits until every matched reliable reader has acknowledged what was written, at most
   /// `timeout`; false when it ran out (e.g. before a process exits with news to tell).
   bool wait_for_acks(std::chrono::nanoseconds timeout) { return dds_wait_for_acks(h_, timeout.count()) == DDS_RETCODE_OK; }
@@ -185,6 +217,10 @@ class Writer : public Entity {
     check(dds_get_publication_matched_status(h_, &st), "publication matched status");
     return st.current_count;
   }
+
+ private:
+  unsigned batch_ = 0;    ///< batch_every's n (0: flush after every write)
+  unsigned pending_ = 0;  ///< written since the last flush, of a batched writer
 };
 
 template <class T>

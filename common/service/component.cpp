@@ -14,6 +14,7 @@
 #include "dds/dds.hpp"
 #include "dds/security.hpp"
 #include "service/colocation.hpp"
+#include "service/inlet.hpp"
 #include "service/notify.hpp"
 #include "util/log.hpp"
 
@@ -57,6 +58,24 @@ struct Part {
   DaemonOptions opts;
   std::unique_ptr<Component> component;
 };
+
+/// Whether the parts hold whole loops only: every plant's mount has its axis and mirror
+/// controllers here, and every controller its plant (lmt-drive, one mount or several).
+bool holds_whole_loops(const std::vector<Part>& parts) {
+  const auto has = [&](const char* program, const std::string& mount) {
+    return std::any_of(parts.begin(), parts.end(),
+                       [&](const Part& p) { return p.spec->program == program && p.opts.mount_id == mount; });
+  };
+  bool any = false;
+  for (const auto& p : parts) {
+    const std::string& prog = p.spec->program;
+    if (prog != "lmt-plant" && prog != "lmt-axis-controller" && prog != "lmt-mirror-controller") continue;
+    any = true;
+    const std::string& m = p.opts.mount_id;
+    if (!has("lmt-plant", m) || !has("lmt-axis-controller", m) || !has("lmt-mirror-controller", m)) return false;
+  }
+  return any;
+}
 
 }  // namespace
 
@@ -143,6 +162,14 @@ int run_components(const std::string& process, const std::vector<ComponentSpec>&
       dds::use_realtime_receive_thread();
     for (const auto& p : parts)
       if (p.opts.keystore) dds::use_security(*p.opts.keystore, p.opts.identity);
+    // A process that holds its mounts' whole loops: the loop's samples reach the loop's readers
+    // inside their writes, and only the recorder and the clients outside the process read them,
+    // so the loop streams go out in batches (service::Outlet), the rest at once.
+    if (holds_whole_loops(parts)) {
+      dds::use_write_batching();
+      spdlog::info("{}: each mount's loop is in this process: its streams go to other processes every {} writes",
+                   process, kLoopBatchWrites);
+    }
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
     return dynamic_cast<const ConfigError*>(&e) ? 2 : 1;

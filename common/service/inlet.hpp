@@ -27,6 +27,11 @@
 
 namespace lmt::service {
 
+/// A loop stream's writes per send to other processes when its process holds the whole loop
+/// (dds::enable_write_batching; service::run_components decides): 10 ms at 1 kHz, for the
+/// recorder and the clients, who read a loop that never leaves its process.
+inline constexpr unsigned kLoopBatchWrites = 10;
+
 template <class T>
 class Inlet {
  public:
@@ -111,11 +116,16 @@ template <class T>
 class Outlet {
  public:
   /// A mount id beyond the IDL's bound is refused here (ConfigError naming the field), once.
+  /// A loop stream's writer batches kLoopBatchWrites when the process does (write batching).
   Outlet(const bus::Bus& bus, const dds::Qos& qos, std::string mount_id)
       : mount_id_(std::move(mount_id)),
         writer_(bus.participant, bus.topic<T>(), dds::qos::in_mount(qos, bus::TopicOf<T>::name, mount_id_)) {
     bus::put(key_.mount_id, mount_id_, field_.c_str());
+    if (dds::qos::loop_stream(bus::TopicOf<T>::name)) writer_.batch_every(kLoopBatchWrites);
   }
+  Outlet(const Outlet&) = delete;
+  Outlet& operator=(const Outlet&) = delete;
+  ~Outlet() { writer_.flush(); }  // what a batch still holds goes out before the writer does
 
   /// Writes `sample` with this mount's key put in it (no allocation: a loop's path).
   void write(T& sample) {
@@ -124,6 +134,9 @@ class Outlet {
   }
   /// Disposes this mount's instance: its readers' voice has ended (an orderly stop).
   void end() { writer_.dispose(key_); }
+  /// Sends what a batch still holds (write batching): a daemon that stops calls it, so that its
+  /// last samples are recorded.
+  void flush() { writer_.flush(); }
   dds::Writer<T>& writer() { return writer_; }
   const std::string& mount_id() const { return mount_id_; }
 

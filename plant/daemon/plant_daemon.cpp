@@ -166,6 +166,11 @@ class PlantDaemon final : public service::Component {
   }
 
   void deactivate() override {
+    {
+      std::lock_guard lock(loop_guard_);  // the loop has ended: its last states go to the recorder
+      state_out_.flush();
+      mirror_out_.flush();
+    }
     background_.stop();  // its last run writes the state file
     spdlog::info("lmt-plant stopped at step {} (t = {:.3f} s), {} commands, {} rejected, {} deadline misses",
                  plant_.steps(), plant_.t(), commands_, rejected_, deadline_misses_);

@@ -52,7 +52,7 @@ export CYCLONEDDS_URI="file://$repo/deploy/cyclonedds.xml,file:///tmp/trace.xml"
 run() {  # run NAME STACK_ARGS...: up, slew and hold, lo's packets/s over 3 s, down; prints the rate
   local name="$1" run_dir="/tmp/run-$1" pids p0 p1 state p
   shift
-  "$repo/deploy/stack.sh" up --separate "$@" --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z \
+  "$repo/deploy/stack.sh" up "$@" --domain "$domain" --run-dir "$run_dir" --start 2023-03-02T04:00:00Z \
     --without lmt-ephemeris >&2 || fail "$name: up"
   pids=$(cat "$run_dir"/pids/*.pid)
   "$bin/lmtctl" --domain "$domain" --timeout 60 slew --az 2 --alt 10 >&2 || fail "$name: the slew"
@@ -72,10 +72,10 @@ run() {  # run NAME STACK_ARGS...: up, slew and hold, lo's packets/s over 3 s, d
   echo $(((p1 - p0) / 3))
 }
 
-udp=$(run udp)
+udp=$(run udp --separate)
 echo "shm_stack: --separate over loopback UDP: lo carried $udp packets/s while the mount held"
 rm -f /tmp/trace-*.log
-shm=$(run shm --shm)
+shm=$(run shm --separate --shm)
 echo "shm_stack: --separate --shm: lo carried $shm packets/s while the mount held"
 ls /tmp/run-shm/pids/ 2>/dev/null | grep -q . && fail "--shm: pid files left after down"
 grep -q "RouDi is ready for clients" /tmp/run-shm/logs/iox-roudi.log || fail "--shm: RouDi's log does not say it was ready"
@@ -83,6 +83,18 @@ for topic in AxisState AxisCommand; do
   grep -l "topic name will be DDS:Cyclone:$topic" /tmp/trace-*.log >/dev/null ||
     fail "--shm: Cyclone's trace shows no $topic writer or reader on iceoryx"
 done
+# The default, co-located drive: its loop never leaves the process, and its streams go to the
+# recorder in batches of 10 writes (deploy/cyclonedds-batch.xml, service::Outlet): lo carries a
+# fraction of what the separate processes send over UDP, and the recorder has every state.
+colocated=$(run colocated)
+steps=$(grep -o "lmt-plant stopped at step [0-9]*" /tmp/run-colocated/logs/lmt-drive.log | grep -o "[0-9]*$")
+states=$(rows /tmp/run-colocated AxisState)
+echo "shm_stack: co-located: lo carried $colocated packets/s while the mount held; $states AxisState rows of $steps steps"
+grep -q "its streams go to other processes every 10 writes" /tmp/run-colocated/logs/lmt-drive.log ||
+  fail "co-located: lmt-drive does not say that it batches its streams"
+[ $((colocated * 3)) -lt "$udp" ] || fail "co-located: lo carried $colocated packets/s, not less than a third of UDP's $udp"
+[ "$states" -ge "$steps" ] || fail "co-located: the recorder has $states AxisState rows of the plant's $steps steps"
+
 # Lockstep with the ephemeris, three times: each starts (stack.sh up waits for the controller's
 # steps, which wait for the TrackReference covering the start) and the recorder has the references.
 for i in 1 2 3; do

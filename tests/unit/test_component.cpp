@@ -12,6 +12,7 @@
 #include <thread>
 #include <vector>
 
+#include "dds/dds.hpp"
 #include "service/component.hpp"
 #include "service/notify.hpp"
 #include "util/config.hpp"
@@ -169,4 +170,20 @@ TEST(Component, NamedPartsAreTheKindsTheirNamesSayAndABadNameMakesNothing) {
   EXPECT_EQ(named(many), 2);
   EXPECT_TRUE(journal.lines.empty());
   EXPECT_EQ(named({"--help"}), 0);
+}
+
+// A process that holds a mount's whole loop (plant and both controllers, lmt-drive) batches its
+// loop streams to other processes (dds::use_write_batching, before its first participant); one
+// that holds only part of a loop does not, as its loop crosses processes. (The flag stays on for
+// the process: ctest runs each test in its own, and these two in this order otherwise.)
+TEST(Component, APartOfALoopSendsEveryWriteAtOnce) {
+  ASSERT_EQ(run({fake("plant"), fake("axis-controller")}, 2, {"--status", "0", "--", "--status", "0"}), 0);
+  EXPECT_FALSE(lmt::dds::write_batching());
+}
+
+TEST(Component, AWholeLoopInOneProcessBatchesItsStreamsToOthers) {
+  ASSERT_EQ(run({fake("plant"), fake("axis-controller"), fake("mirror-controller")}, 3,
+                {"--status", "0", "--", "--status", "0", "--", "--status", "0"}),
+            0);
+  EXPECT_TRUE(lmt::dds::write_batching());
 }
