@@ -150,7 +150,7 @@ struct Markers {
     std::size_t marked = 0;
     for (const auto& e : events) {
       if (e.t_s < x0 || e.t_s > x1 || ++marked > kMaxEventMarks) continue;
-      const char* colour = e.severity >= 2 ? "red" : e.severity == 1 ? "sienna" : "gray50";
+      const char* colour = e.severity >= 2 ? "red" : e.severity == 1 ? "brown" : "gray50";
       g << "set arrow from " << num(e.t_s) << ", graph 0 to " << num(e.t_s) << ", graph 1 nohead dashtype 3 linecolor rgb '"
         << colour << "' back\n";
       g << "set label " << gp_quote(e.code) << " at " << num(e.t_s) << ", graph 0.04 rotate by 90 left offset character "
