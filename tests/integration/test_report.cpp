@@ -291,6 +291,33 @@ TEST(Report, LawSwitchesOfARunAreFoundCountedAndMarked) {
   }
 }
 
+// Each Event inside the plotted window is marked in every time figure, in its severity's colour,
+// and gnuplot draws them (lmt-report fails when gnuplot does: deploy/demo.sh once did, on a
+// WARNING's colour that gnuplot does not name).
+TEST(Report, AnEventOfEachSeverityIsMarkedAndDrawn) {
+  TempDir dir("events");
+  Json sc = scenario_json("regulus-2023-03-01");
+  sc["duration_s"] = 10.0;
+  sc["metrics"]["steady_from_s"] = 5.0;
+  const fs::path db = dir / "events.db";
+  record_run(db, sc, "idc", sim::RunOptions{});
+  {
+    lmt::telemetry::Database d(db, false);
+    const long long t0 = 1677729600000000000LL;  // the scenario's start, 2023-03-02T04:00:00Z
+    const char* codes[] = {"an_info", "a_warning", "an_error"};
+    for (int sev = 0; sev < 3; ++sev)
+      d.exec("INSERT INTO Event (mount_id, t_ns, source, severity, code, text) VALUES ('lmt1', " +
+             std::to_string(t0 + (3 + 2 * sev) * 1000000000LL) + ", 'lmt-plant', " + std::to_string(sev) + ", '" +
+             codes[sev] + "', 'a test event')");
+  }
+  const Result r = run("lmt-report", "--db " + db.string() + " --out " + (dir / "rep").string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  const std::string gp = lmt::testing::read_file(dir / "rep" / "data" / "figures.gp");
+  for (const char* code : {"an_info", "a_warning", "an_error"})
+    EXPECT_NE(gp.find(std::string("set label '") + code + "'"), std::string::npos) << code;
+  for (const char* f : kTimeFigures) EXPECT_TRUE(fs::exists(dir / "rep" / (std::string(f) + ".png"))) << f;
+}
+
 TEST(Report, WithAStructuralModeTheRecordsTubeSideGivesLmtSimsOnSkyError) {
   // regulus-realistic (a 15 Hz two-mass mode: the encoder on the motor side, the optics on the
   // tube side) recorded through the library: AxisState carries q_tube, and the record's on-sky
