@@ -207,9 +207,7 @@ std::string recording_summary(const std::vector<bus::RecorderHealth>& rs) {
 OJson recorder_json(const bus::RecorderHealth& r) {
   // Every member of RecorderHealth from the IDL's reflection, as the recorder's table has them;
   // then what only the listener knows: SILENT when unheard for a while, and how long ago.
-  lmt_RecorderHealth sample{};
-  bus::encode(r, sample);
-  OJson j = telemetry::sample_json(telemetry::topic("RecorderHealth"), &sample);
+  OJson j = reflected<lmt_RecorderHealth>("RecorderHealth", r);
   j["state"] = recorder_state_name(r);
   j["age_s"] = std::round(r.age_s * 1000) / 1000;
   return j;

@@ -186,10 +186,10 @@ class Writer : public Entity {
     check(dds_write(h_, &sample), "dds_write");
     if (!write_batching()) return;
     if (batch_ == 0) {
-      dds_write_flush(h_);
+      flush();
     } else if (++pending_ >= batch_) {  // a batched writer is written by one thread at a time
       pending_ = 0;
-      dds_write_flush(h_);
+      flush();
     }
   }
   /// Disposes the instance of `key` (only its key fields are read): readers see it
@@ -204,7 +204,7 @@ class Writer : public Entity {
     check(dds_unregister_instance(h_, &key), "dds_unregister_instance");
     if (write_batching()) flush();
   }
-  /// With write batching on (enable_write_batching): send what was written every `n` writes
+  /// With write batching on (use_write_batching): send what was written every `n` writes
   /// (0: after each, the default). Without it, every write is sent at once anyway.
   void batch_every(unsigned n) { batch_ = n; }
   /// Sends what was written and not yet sent (write batching).

@@ -28,7 +28,7 @@
 namespace lmt::service {
 
 /// A loop stream's writes per send to other processes when its process holds the whole loop
-/// (dds::enable_write_batching; service::run_components decides): 10 ms at 1 kHz, for the
+/// (dds::use_write_batching; service::run_components decides): 10 ms at 1 kHz, for the
 /// recorder and the clients, who read a loop that never leaves its process.
 inline constexpr unsigned kLoopBatchWrites = 10;
 
@@ -123,9 +123,6 @@ class Outlet {
     bus::put(key_.mount_id, mount_id_, field_.c_str());
     if (dds::qos::loop_stream(bus::TopicOf<T>::name)) writer_.batch_every(kLoopBatchWrites);
   }
-  Outlet(const Outlet&) = delete;
-  Outlet& operator=(const Outlet&) = delete;
-  ~Outlet() { writer_.flush(); }  // what a batch still holds goes out before the writer does
 
   /// Writes `sample` with this mount's key put in it (no allocation: a loop's path).
   void write(T& sample) {
@@ -134,8 +131,8 @@ class Outlet {
   }
   /// Disposes this mount's instance: its readers' voice has ended (an orderly stop).
   void end() { writer_.dispose(key_); }
-  /// Sends what a batch still holds (write batching): a daemon that stops calls it, so that its
-  /// last samples are recorded.
+  /// Sends what a batch still holds (write batching): a daemon that stops calls it in its
+  /// deactivate, so that its last samples are recorded (end() does it with its dispose).
   void flush() { writer_.flush(); }
   dds::Writer<T>& writer() { return writer_; }
   const std::string& mount_id() const { return mount_id_; }
