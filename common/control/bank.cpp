@@ -33,7 +33,18 @@ std::size_t ControllerBank::index_of(std::string_view name) const {
   throw ConfigError("controller '" + std::string(name) + "' is not one of: " + controller_names_text());
 }
 
-void ControllerBank::request_switch(std::string_view name) { pending_ = index_of(name); }
+void ControllerBank::request_switch(std::string_view name) {
+  const std::size_t i = index_of(name);
+  if (braked_) {
+    // No law's torque reaches the axes: the switch is taken now, as the release would take it
+    // (update(): no cross-fade, the law activated afresh from the hold), and shown at once.
+    if (i != active_) ++switches_;
+    active_ = i;
+    pending_.reset();
+    return;
+  }
+  pending_ = i;
+}
 
 void ControllerBank::configure(std::string_view name, const Json& gains) { laws_[index_of(name)]->configure(gains); }
 

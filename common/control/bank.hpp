@@ -26,7 +26,8 @@ class ControllerBank {
  public:
   ControllerBank(const model::MountModel& model, const ControllersConfig& config, const Vec2& u_max);
 
-  /// Requests a switch; it takes effect at the start of the next update(). Unknown name: ConfigError.
+  /// Requests a switch; it takes effect at the start of the next update(), or at once while the
+  /// brakes hold the mount (brake()). Unknown name: ConfigError.
   void request_switch(std::string_view name);
   /// Reconfigures one law (active or not); nothing changes on ConfigError.
   void configure(std::string_view name, const Json& gains);

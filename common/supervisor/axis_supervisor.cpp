@@ -961,6 +961,16 @@ void AxisSupervisor::do_unpark(const Json& args) {
 
 void AxisSupervisor::do_controller(const Json& args) {
   const std::string name = service::parse_controller(args);
+  if (!enabled()) {
+    // Idle, a fault or an estop: the brakes hold the axes and no law runs, so the law changes now
+    // (ControllerBank::brake) and the status shows it, not at the next enabled step.
+    const std::string before(bank_.active());
+    bank_.brake();
+    bank_.request_switch(name);
+    spdlog::info("control law {} -> {} (axes braked: the new law starts at the brake release)", before, name);
+    publish_status();
+    return;
+  }
   bank_.request_switch(name);
   spdlog::info("control law {} -> {} at the next control step", bank_.active(), name);
 }

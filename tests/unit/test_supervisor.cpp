@@ -545,6 +545,32 @@ TEST(Supervisor, LawSwitchAndGainsApplyInAnyState) {
             AckState::complete);
 }
 
+TEST(Supervisor, ALawSwitchedWhileBrakedIsTheActiveLawAtOnceAndShownSo) {
+  // IDLE: the brakes hold the axes and no law runs, so nothing waits for a control step that an
+  // idle mount never takes; the status says so at once (it showed the old law until the next
+  // enabled step). The release then starts the new law from the hold (BumplessRelease.*).
+  Rig rig;
+  rig.step();
+  ASSERT_EQ(rig.sup.state(), State::idle);
+  ASSERT_NE(std::string(rig.sup.bank().active()), "nbc-stsm");
+  const std::size_t published = rig.statuses.size();
+  ASSERT_EQ(rig.command("controller", {{"controller", "nbc-stsm"}}).back().state, AckState::complete);
+  EXPECT_EQ(std::string(rig.sup.bank().active()), "nbc-stsm");
+  EXPECT_FALSE(rig.sup.bank().pending());
+  ASSERT_GT(rig.statuses.size(), published);
+  EXPECT_EQ(rig.statuses.back().controller, "nbc-stsm");
+  EXPECT_EQ(rig.statuses.back().switches, 1u);
+  rig.step();
+  rig.step();
+  EXPECT_EQ(std::string(rig.sup.bank().active()), "nbc-stsm");
+  ASSERT_EQ(rig.command("stop").back().state, AckState::complete);
+  rig.run(1.0);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  EXPECT_EQ(std::string(rig.sup.bank().active()), "nbc-stsm");
+  EXPECT_EQ(rig.sup.bank().switches(), 1);
+  EXPECT_FALSE(rig.interlock.fault().latched()) << rig.interlock.fault().reason;
+}
+
 TEST(Supervisor, PlantLivelinessLossAndReturnAreEvents) {
   Rig rig;
   rig.sup.plant_liveliness(1);
