@@ -26,11 +26,12 @@ MountRemote::MountRemote(const Config& c)
   waitset_.attach(stop_, 0);
   if (c.status) {
     status_reader_.emplace(bus_.participant, bus_.controller_status(), dds::qos::status());
-    // No deadline; its mount's partition, or every mount's (the loop streams: dds::qos::in_mount).
-    axis_reader_.emplace(bus_.participant, bus_.axis_state(),
-                         c.mount_id ? dds::qos::in_mount(dds::qos::axis_state(false), "AxisState", *c.mount_id)
-                                    : dds::qos::every_mount(dds::qos::axis_state(false)));
-    clock_reader_.emplace(bus_.participant, bus_.sim_clock(), dds::qos::sim_clock());
+    // No deadline; its mount's partition, or every mount's (dds::qos::mount_partitioned).
+    const auto mounts = [&](const dds::Qos& q, std::string_view topic) {
+      return c.mount_id ? dds::qos::in_mount(q, topic, *c.mount_id) : dds::qos::every_mount(q);
+    };
+    axis_reader_.emplace(bus_.participant, bus_.axis_state(), mounts(dds::qos::axis_state(false), "AxisState"));
+    clock_reader_.emplace(bus_.participant, bus_.sim_clock(), mounts(dds::qos::sim_clock(), "SimClock"));
     mirror_reader_.emplace(bus_.participant, bus_.mirror_status(), dds::qos::status());
     sky_reader_.emplace(bus_.participant, bus_.sky_readout(), dds::qos::sky_readout());
     plan_reader_.emplace(bus_.participant, bus_.plan_state(), dds::qos::plan_state());

@@ -190,11 +190,13 @@ bool loop_stream(std::string_view topic) {
   return topic == "AxisState" || topic == "AxisCommand" || topic == "MirrorState" || topic == "MirrorCommand";
 }
 
+bool mount_partitioned(std::string_view topic) { return loop_stream(topic) || topic == "SimClock"; }
+
 std::string mount_partition(std::string_view mount_id) { return "mount/" + std::string(mount_id); }
 
 Qos in_mount(const Qos& q, std::string_view topic, std::string_view mount_id) {
   Qos c = q.copy();
-  if (loop_stream(topic)) {
+  if (mount_partitioned(topic)) {
     const std::string name = mount_partition(mount_id);
     dds_qset_partition1(c.get(), name.c_str());
   }
@@ -242,7 +244,7 @@ bool iceoryx_carries(const Qos& q, bool reader) {
 
 Qos recording(std::string_view topic) {
   Qos q;
-  if (loop_stream(topic)) {  // every mount's (qos::in_mount)
+  if (mount_partitioned(topic)) {  // every mount's (qos::in_mount)
     const char* names[] = {"", "mount/*"};
     dds_qset_partition(q.get(), 2, names);
   }

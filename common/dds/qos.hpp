@@ -29,8 +29,13 @@ inline constexpr int kMaxWeatherInstances = 16;  ///< weather stations
 /// by key (measured: each drive's receive thread busy 11 % of a core at 4 mounts, growing as N²).
 /// A reader of every mount (the recorder, the clients' fleet view) is in "" and "mount/*".
 bool loop_stream(std::string_view topic);
+/// The topics in the mount's partition: the loop streams and SimClock. The plant sends SimClock
+/// every 10 ms of sim time; in lockstep that is a sample every 10 steps, and outside the partition
+/// each mount's ephemeris was sent every mount's clock only to drop it by key (measured at 8
+/// lockstep mounts: each ephemeris 10 % of a core).
+bool mount_partitioned(std::string_view topic);
 std::string mount_partition(std::string_view mount_id);
-/// `q` with the partition of `mount_id` (loop streams; any other topic: `q` as it is).
+/// `q` with the partition of `mount_id` (mount_partitioned topics; any other: `q` as it is).
 Qos in_mount(const Qos& q, std::string_view topic, std::string_view mount_id);
 /// `q` in the default partition and every mount's.
 Qos every_mount(const Qos& q);

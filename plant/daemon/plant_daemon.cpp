@@ -92,7 +92,7 @@ class PlantDaemon final : public service::Component {
         bus_(o.domain, o.mode == "realtime"),
         events_(bus_, "lmt-plant", o.mount_id, event_clock_),
         state_out_(bus_, dds::qos::axis_state_writer(bus_.realtime), o.mount_id),
-        clock_writer_(bus_.participant, bus_.sim_clock(), dds::qos::sim_clock()),
+        clock_writer_(bus_.participant, bus_.sim_clock(), dds::qos::in_mount(dds::qos::sim_clock(), "SimClock", o.mount_id)),
         command_in_(bus_, dds::qos::loop_command_reader(bus_.realtime), o.mount_id, &events_,
                     {.data = [this] { loop_guard_.notify(); },
                      .liveliness =

@@ -100,7 +100,8 @@ class EphemerisDaemon final : public service::Component {
         clock_listener_(dds::on_liveliness([this](const dds_liveliness_changed_status_t& st) {
           clock_voice_.voice().liveliness(st);
         })),
-        clock_reader_(bus_.participant, bus_.sim_clock(), dds::qos::sim_clock(), &clock_listener_),
+        clock_reader_(bus_.participant, bus_.sim_clock(), dds::qos::in_mount(dds::qos::sim_clock(), "SimClock", o.mount_id),
+                      &clock_listener_),  // its mount's clock only (qos::mount_partitioned)
         status_reader_(bus_.participant, bus_.controller_status(), dds::qos::status()),
         recorder_reader_(bus_.participant, bus_.recorder_health(), dds::qos::recorder_health()),
         weather_reader_(bus_.participant, bus_.weather(), dds::qos::weather()),

@@ -175,10 +175,11 @@ long forge_states(bus::Bus& bus, const Args& a) {
   return written;
 }
 
-/// lmt1's SimClock, ahead_s later (its steps too), at 100 Hz.
+/// lmt1's SimClock, ahead_s later (its steps too), at 100 Hz; in every mount's partition
+/// (dds::qos::mount_partitioned), as a rogue that knows the deployment would be.
 long forge_clock(bus::Bus& bus, const Args& a) {
-  dds::Reader<lmt_SimClock> in(bus.participant, bus.sim_clock(), dds::qos::sim_clock());
-  dds::Writer<lmt_SimClock> out(bus.participant, bus.sim_clock(), dds::qos::sim_clock());
+  dds::Reader<lmt_SimClock> in(bus.participant, bus.sim_clock(), dds::qos::every_mount(dds::qos::sim_clock()));
+  dds::Writer<lmt_SimClock> out(bus.participant, bus.sim_clock(), dds::qos::every_mount(dds::qos::sim_clock()));
   const std::string mount = "lmt1";
   std::optional<lmt_SimClock> real;
   long written = 0;

@@ -110,3 +110,44 @@ TEST(Outlet, RefusesAMountIdBeyondTheIdlsBoundNamingTheField) {
     EXPECT_NE(std::string(e.what()).find("AxisCommand.mount_id: 65 bytes, at most 64"), std::string::npos) << e.what();
   }
 }
+
+TEST(MountPartition, AMountsSimClockReachesOnlyItsMountsReadersAndThoseOfEveryMount) {
+  // The plant writes SimClock in its mount's partition (dds::qos::mount_partitioned): its mount's
+  // ephemeris matches it alone, as the recorder and a fleet's client match every mount's.
+  const std::string a = "clock-a-" + std::to_string(::getpid()), b = "clock-b-" + std::to_string(::getpid());
+  EXPECT_TRUE(dds::qos::mount_partitioned("SimClock"));
+  EXPECT_TRUE(dds::qos::mount_partitioned("AxisState"));
+  EXPECT_FALSE(dds::qos::mount_partitioned("ControllerStatus"));
+  EXPECT_FALSE(dds::qos::loop_stream("SimClock")) << "SimClock is partitioned, not batched";
+  bus::Bus plants(kDomain, false), ephemeris(kDomain, false), fleet(kDomain, false);
+  const auto clock = [](std::string_view mount) { return dds::qos::in_mount(dds::qos::sim_clock(), "SimClock", mount); };
+  dds::Writer<lmt_SimClock> clock_a(plants.participant, plants.sim_clock(), clock(a));
+  dds::Writer<lmt_SimClock> clock_b(plants.participant, plants.sim_clock(), clock(b));
+  dds::Reader<lmt_SimClock> of_a(ephemeris.participant, ephemeris.sim_clock(), clock(a));
+  dds::Reader<lmt_SimClock> every(fleet.participant, fleet.sim_clock(), dds::qos::every_mount(dds::qos::sim_clock()));
+  dds::Reader<lmt_SimClock> recorder(fleet.participant, fleet.sim_clock(), dds::qos::recording("SimClock"));
+  ASSERT_TRUE(until([&] { return of_a.matched() == 1 && every.matched() == 2 && recorder.matched() == 2; }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(of_a.matched(), 1u);
+  EXPECT_EQ(clock_b.matched(), 2u) << "mount b's clock: the fleet's readers only";
+
+  lmt_SimClock c{};
+  bus::put(c.mount_id, b, "mount_id");
+  c.t_ns = 2;
+  clock_b.write(c);
+  bus::put(c.mount_id, a, "mount_id");
+  c.t_ns = 1;
+  clock_a.write(c);
+  std::vector<std::string> heard_by_a, heard_by_every;
+  ASSERT_TRUE(until([&] {
+    every.take_each([&](const lmt_SimClock& s) { heard_by_every.emplace_back(s.mount_id); });
+    return heard_by_every.size() == 2;
+  }));
+  ASSERT_TRUE(until([&] {
+    of_a.take_each([&](const lmt_SimClock& s) { heard_by_a.emplace_back(s.mount_id); });
+    return !heard_by_a.empty();
+  }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  of_a.take_each([&](const lmt_SimClock& s) { heard_by_a.emplace_back(s.mount_id); });
+  EXPECT_EQ(heard_by_a, std::vector<std::string>{a});
+}
