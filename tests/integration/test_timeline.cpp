@@ -6,6 +6,7 @@
 // from the listeners, Cyclone's intra-process delivery), domain 185.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
 
 #include "sim/simulation.hpp"
@@ -77,7 +78,8 @@ void night_timeline(int kDomain, bool colocated) {
   Observer obs(kDomain);
   const std::vector<std::string> args{"--mode", "lockstep", "--scenario", file.string()};
   if (colocated) {
-    st.start("lmt-drive", drive_line({args, args}, kDomain), "lmt-axis-controller");  // its log is both daemons'
+    // The whole loop, as deployed: the plant and both controllers (their log is lmt-drive's).
+    st.start("lmt-drive", drive_line({args, args, args}, kDomain), "lmt-axis-controller");
     st.start("lmt-ephemeris", args);
   } else {
     for (const char* d : {"lmt-plant", "lmt-ephemeris", "lmt-axis-controller"}) st.start(d, args);
@@ -118,6 +120,34 @@ void night_timeline(int kDomain, bool colocated) {
   for (const auto& e : obs.events()) got_ev[e.source].push_back(e.code + ": " + e.text);
   for (const auto& [source, list] : want_ev) EXPECT_EQ(got_ev[source], list) << source;
   for (const auto& [source, list] : got_ev) EXPECT_TRUE(want_ev.count(source)) << source << ": " << list.front();
+
+  // The run is over: the plant reports its final state every 100 ms until stopped, and each
+  // report reaches another process at once, from its write (the sample's source timestamp, the
+  // wall clock of this one host) to this reader's take, polled every 2 ms. Co-located, the
+  // drive's loop streams go out every 10th write (service::Outlet); a report in a partial batch
+  // is not held for the next nine, 1 s at this rate (measured p50 1.1-1.3 ms, with or without
+  // a flush after each report: the reliable writer's heartbeat has the reader ask for it).
+  if (colocated) {
+    EXPECT_NE(st.log("lmt-axis-controller").find("its streams go to other processes every 10 writes"), std::string::npos)
+        << "lmt-drive holds the whole loop and batches its streams";
+  }
+  bus::Bus late(kDomain, false);
+  dds::Reader<lmt_AxisState> reports(late.participant, late.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false)));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // matched, and what it had taken
+  reports.take_each([](const lmt_AxisState&) {});
+  std::vector<double> delay_ms;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+  while (std::chrono::steady_clock::now() < until) {
+    reports.take_each_with_info([&](const lmt_AxisState&, const dds_sample_info_t& info) {
+      delay_ms.push_back(static_cast<double>(Clock::wall_now() - info.source_timestamp) * 1e-6);
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  ASSERT_GE(delay_ms.size(), 15u) << "the final state is reported every 100 ms";
+  std::sort(delay_ms.begin(), delay_ms.end());
+  std::printf("final state reports in 2 s: %zu, write -> take p50 %.1f ms, max %.1f ms\n", delay_ms.size(),
+              delay_ms[delay_ms.size() / 2], delay_ms.back());
+  EXPECT_LT(delay_ms[delay_ms.size() / 2], 10.0) << "the final state's reports wait for a batch";
 }
 
 }  // namespace
