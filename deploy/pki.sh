@@ -198,7 +198,7 @@ EOF
     echo "        <publish><topics>"
     for t in $topics; do echo "          <topic>$t</topic>"; done
     echo "        </topics>"
-    # Every partition: a mount's loop streams are in its own, "mount/<id>" (dds::qos::in_mount).
+    # Every partition: a mount's loop streams and SimClock are in its own, "mount/<id>" (dds::qos::in_mount).
     echo "        <partitions><partition>*</partition></partitions></publish>"
   fi
   cat <<EOF
