@@ -55,7 +55,8 @@ class ControllerBank {
   const Vec2& u_max() const { return u_max_; }
   /// True on an axis whose last law output exceeded its limit.
   const std::array<bool, 2>& saturated() const { return saturated_; }
-  /// Number of switches performed.
+  /// Number of switches performed: while braked, each request that changes the law (A -> B -> A
+  /// counts two); otherwise each that the next update() takes.
   int switches() const { return switches_; }
 
  private:

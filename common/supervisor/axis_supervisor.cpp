@@ -961,14 +961,16 @@ void AxisSupervisor::do_unpark(const Json& args) {
 
 void AxisSupervisor::do_controller(const Json& args) {
   const std::string name = service::parse_controller(args);
-  if (!enabled()) {
-    // Idle, a fault or an estop: the brakes hold the axes and no law runs, so the law changes now
-    // (ControllerBank::brake) and the status shows it, not at the next enabled step.
+  if (!enabled() && !answered_enable_) {
+    // Idle, a fault or an estop, and the last answer the plant got braked the axes: no law's
+    // torque reaches them, so the law changes now (ControllerBank::brake) and the status shows
+    // it, not at the next enabled step. (Not between a change to FAULT or ESTOP and the braked
+    // answer that follows it: the plant still applies the last law's torque until then.)
     const std::string before(bank_.active());
     bank_.brake();
     bank_.request_switch(name);
     spdlog::info("control law {} -> {} (axes braked: the new law starts at the brake release)", before, name);
-    publish_status();
+    if (last_) publish_status();  // before the first AxisState there is no status to show
     return;
   }
   bank_.request_switch(name);

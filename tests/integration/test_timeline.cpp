@@ -126,26 +126,31 @@ void night_timeline(int kDomain, bool colocated) {
   // wall clock of this one host) to this reader's take, polled every 2 ms. Co-located, the
   // drive's loop streams go out every 10th write (service::Outlet); a report in a partial batch
   // is not held for the next nine, 1 s at this rate (measured p50 1.1-1.3 ms, with or without
-  // a flush after each report: the reliable writer's heartbeat has the reader ask for it).
+  // a flush after each report: Cyclone 0.10.2's reliable writer heartbeats the unsent sample
+  // and the reader asks for it, behaviour Cyclone does not document and this check guards).
   if (colocated) {
     EXPECT_NE(st.log("lmt-axis-controller").find("its streams go to other processes every 10 writes"), std::string::npos)
         << "lmt-drive holds the whole loop and batches its streams";
   }
   bus::Bus late(kDomain, false);
   dds::Reader<lmt_AxisState> reports(late.participant, late.axis_state(), dds::qos::every_mount(dds::qos::axis_state(false)));
-  std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // matched, and what it had taken
+  const auto matched_by = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (reports.matched() == 0 && std::chrono::steady_clock::now() < matched_by)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_GT(reports.matched(), 0u) << "no AxisState writer matched in 30 s";
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
   reports.take_each([](const lmt_AxisState&) {});
   std::vector<double> delay_ms;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(2);
-  while (std::chrono::steady_clock::now() < until) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (delay_ms.size() < 20 && std::chrono::steady_clock::now() < until) {
     reports.take_each_with_info([&](const lmt_AxisState&, const dds_sample_info_t& info) {
       delay_ms.push_back(static_cast<double>(Clock::wall_now() - info.source_timestamp) * 1e-6);
     });
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
-  ASSERT_GE(delay_ms.size(), 15u) << "the final state is reported every 100 ms";
+  ASSERT_GE(delay_ms.size(), 20u) << "the final state is reported every 100 ms";
   std::sort(delay_ms.begin(), delay_ms.end());
-  std::printf("final state reports in 2 s: %zu, write -> take p50 %.1f ms, max %.1f ms\n", delay_ms.size(),
+  std::printf("final state reports: %zu, write -> take p50 %.1f ms, max %.1f ms\n", delay_ms.size(),
               delay_ms[delay_ms.size() / 2], delay_ms.back());
   EXPECT_LT(delay_ms[delay_ms.size() / 2], 10.0) << "the final state's reports wait for a batch";
 }

@@ -571,6 +571,39 @@ TEST(Supervisor, ALawSwitchedWhileBrakedIsTheActiveLawAtOnceAndShownSo) {
   EXPECT_FALSE(rig.interlock.fault().latched()) << rig.interlock.fault().reason;
 }
 
+TEST(Supervisor, ALawSwitchedInAnEstopIsTakenAtOnceOnlyOnceThePlantHasBeenToldToBrake) {
+  Rig rig;
+  rig.step();
+  ASSERT_EQ(rig.command("stop").back().state, AckState::complete);
+  rig.run(0.5);
+  ASSERT_EQ(rig.sup.state(), State::holding);
+  const std::string first(rig.sup.bank().active());
+  const std::string other = first == "idc" ? "nbc-stsm" : "idc";
+  // The estop is commanded, but the plant has not had the braked answer yet: it still applies
+  // the holding law's torque, so the switch waits for the release (and is seeded there).
+  rig.command("estop");
+  ASSERT_EQ(rig.sup.state(), State::estop);
+  ASSERT_EQ(rig.command("controller", {{"controller", other}}).back().state, AckState::complete);
+  EXPECT_EQ(std::string(rig.sup.bank().active()), first);
+  EXPECT_EQ(rig.sup.bank().pending(), other);
+  rig.step();  // the braked answer
+  EXPECT_FALSE(rig.last.enable);
+  // Now no law's torque reaches the axes: a switch is the active law at once, each one counted.
+  ASSERT_EQ(rig.command("controller", {{"controller", first}}).back().state, AckState::complete);
+  EXPECT_EQ(std::string(rig.sup.bank().active()), first);
+  ASSERT_EQ(rig.command("controller", {{"controller", other}}).back().state, AckState::complete);
+  EXPECT_EQ(std::string(rig.sup.bank().active()), other);
+  EXPECT_EQ(rig.statuses.back().controller, other);
+  EXPECT_EQ(rig.sup.bank().switches(), 1) << "the pending switch was never taken: one switch, to " << other;
+  ASSERT_EQ(rig.command("reset").back().state, AckState::complete);
+  rig.run(0.2);
+  ASSERT_EQ(rig.command("stop").back().state, AckState::complete);
+  rig.run(1.0);
+  EXPECT_EQ(rig.sup.state(), State::holding);
+  EXPECT_EQ(std::string(rig.sup.bank().active()), other);
+  EXPECT_FALSE(rig.interlock.fault().latched()) << rig.interlock.fault().reason;
+}
+
 TEST(Supervisor, PlantLivelinessLossAndReturnAreEvents) {
   Rig rig;
   rig.sup.plant_liveliness(1);
